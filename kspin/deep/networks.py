@@ -1,0 +1,152 @@
+"""Actor-critic MLPs stacked on a leading seed axis.
+
+Every parameter has shape ``[S, ...]``: seed ``i`` owns slice ``i`` and nothing else, so a
+batched forward ``x [S, B, in] -> [S, B, out]`` (``torch.baddbmm``) is ``S`` independent
+networks in one call, and one loss summed over seeds gives each seed the gradient of its own
+loss. Initialisation (CleanRL's orthogonal ``layer_init``: gain sqrt(2) for hidden layers,
+0.01 for the actor's output, 1 for the critic's; zero biases; log-std 0) draws from a
+``torch.Generator`` seeded per seed, so seed ``i`` alone and seed ``i`` in a batch start
+from the same weights.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+class StackedLinear(nn.Module):
+    """``S`` independent affine maps: ``y[s] = x[s] @ W[s] + b[s]``.
+
+    Args:
+        n_seeds: ``S``.
+        in_features: input size.
+        out_features: output size.
+    """
+
+    def __init__(self, n_seeds: int, in_features: int, out_features: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(n_seeds, in_features, out_features))
+        self.bias = nn.Parameter(torch.zeros(n_seeds, 1, out_features))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``x [S, B, in] -> [S, B, out]``."""
+        return torch.baddbmm(self.bias, x, self.weight)
+
+    @torch.no_grad()
+    def init_seed(self, s: int, gain: float, generator: torch.Generator) -> None:
+        """Orthogonal init of slice ``s`` (same as ``nn.Linear`` + ``orthogonal_``)."""
+        w = torch.empty(self.weight.shape[2], self.weight.shape[1])  # [out, in] like nn.Linear
+        nn.init.orthogonal_(w, gain=gain, generator=generator)
+        self.weight[s].copy_(w.T)
+        self.bias[s].zero_()
+
+
+class StackedMLP(nn.Module):
+    """``in -> hidden... -> out`` with tanh/relu between layers, stacked over seeds."""
+
+    def __init__(
+        self,
+        n_seeds: int,
+        in_dim: int,
+        hidden: tuple[int, ...],
+        out_dim: int,
+        activation: str,
+        out_gain: float,
+    ) -> None:
+        super().__init__()
+        sizes = [in_dim, *hidden, out_dim]
+        self.layers = nn.ModuleList(
+            StackedLinear(n_seeds, a, b) for a, b in zip(sizes[:-1], sizes[1:], strict=True)
+        )
+        self.act = torch.tanh if activation == "tanh" else torch.relu
+        self.gains = [math.sqrt(2.0)] * len(hidden) + [out_gain]
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``x [S, B, in] -> [S, B, out]``."""
+        for layer in self.layers[:-1]:
+            x = self.act(layer(x))
+        return self.layers[-1](x)
+
+    def init_seed(self, s: int, generator: torch.Generator) -> None:
+        for layer, gain in zip(self.layers, self.gains, strict=True):
+            layer.init_seed(s, gain, generator)
+
+
+class StackedActorCritic(nn.Module):
+    """Gaussian actor with state-independent log-std (CleanRL) and a separate critic.
+
+    Args:
+        n_seeds: ``S``.
+        obs_dim: observation size.
+        act_dim: action size.
+        hidden: hidden layer sizes of both networks (Table 6: (256, 256, 256)).
+        activation: ``tanh`` or ``relu``.
+        init_seeds: one integer per seed for the init generator.
+    """
+
+    def __init__(
+        self,
+        n_seeds: int,
+        obs_dim: int,
+        act_dim: int,
+        hidden: tuple[int, ...],
+        activation: str,
+        init_seeds: list[int],
+    ) -> None:
+        super().__init__()
+        self.n_seeds = n_seeds
+        self.critic = StackedMLP(n_seeds, obs_dim, hidden, 1, activation, out_gain=1.0)
+        self.actor_mean = StackedMLP(n_seeds, obs_dim, hidden, act_dim, activation, out_gain=0.01)
+        self.actor_logstd = nn.Parameter(torch.zeros(n_seeds, 1, act_dim))
+        for s, init_seed in enumerate(init_seeds):
+            g = torch.Generator().manual_seed(int(init_seed))
+            self.critic.init_seed(s, g)
+            self.actor_mean.init_seed(s, g)
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """``obs [S, B, obs_dim] -> V [S, B]``."""
+        return self.critic(obs).squeeze(-1)
+
+    def mean_logstd(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``obs [S, B, obs_dim] -> (mean [S, B, act_dim], logstd [S, 1, act_dim])``."""
+        return self.actor_mean(obs), self.actor_logstd
+
+    @staticmethod
+    def log_prob(mean: torch.Tensor, logstd: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Diagonal Gaussian log-density summed over the action axis: ``[S, B]``."""
+        z = (action - mean) * torch.exp(-logstd)
+        return (-0.5 * z.pow(2) - logstd - 0.5 * LOG_2PI).sum(-1)
+
+    @staticmethod
+    def entropy(logstd: torch.Tensor) -> torch.Tensor:
+        """Entropy per seed of the (state-independent) Gaussian: ``[S]``."""
+        return (0.5 + 0.5 * LOG_2PI + logstd).sum(-1).squeeze(-1)
+
+
+def clip_grad_norm_per_seed(params: list[nn.Parameter], max_norm: float) -> torch.Tensor:
+    """``torch.nn.utils.clip_grad_norm_`` applied to each seed's slice separately.
+
+    Every parameter has the seed on axis 0. The norm of seed ``s`` is taken over its slices
+    of all parameters; its gradients are scaled by ``min(1, max_norm / (norm + 1e-6))``.
+
+    Returns:
+        ``[S]`` pre-clipping gradient norms.
+    """
+    sq = None
+    for p in params:
+        if p.grad is None:
+            continue
+        t = p.grad.pow(2).flatten(1).sum(1)
+        sq = t if sq is None else sq + t
+    assert sq is not None, "no gradients"
+    norm = sq.sqrt()
+    coef = (max_norm / (norm + 1e-6)).clamp(max=1.0)
+    for p in params:
+        if p.grad is not None:
+            p.grad.mul_(coef.view(-1, *([1] * (p.grad.dim() - 1))))
+    return norm
