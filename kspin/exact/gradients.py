@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import torch
 
 from .hamiltonian import DEFAULT_MAX_PATHS, _check_K, _policy_product, densities, path_count
 from .hamiltonian import hamiltonian as _hamiltonian
@@ -31,6 +30,8 @@ GRAD_METHODS = ("autodiff", "score", "score_enumerate", "fd")
 
 
 def _autodiff(mdp: TabularMDP, theta: np.ndarray, K: int) -> np.ndarray:
+    import torch  # imported here: the rest of kspin.exact does not need it
+
     th = torch.tensor(theta, dtype=torch.float64, requires_grad=True)
     pi = torch.softmax(th, dim=1)
     P = torch.tensor(mdp.P, dtype=torch.float64)

@@ -140,7 +140,7 @@ class GridworldEnv(gym.Env):
     ``self.np_random``; a test checks the sampled transitions against the tabular ``P``.
     """
 
-    metadata = {"render_modes": ["ansi"]}
+    metadata = {"render_modes": ["ansi"], "render_fps": 4}
 
     def __init__(self, slip: float = 0.0, render_mode: str | None = None):
         self.slip = _check_slip(slip)

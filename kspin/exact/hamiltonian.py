@@ -12,7 +12,8 @@ K-spin Hamiltonian, eq. (7)/(24), truncated to K terms::
   ``k + 1 <= K`` (exponential; refuses past ``max_paths``).
 * ``method="dp"``: the same number by the forward recursion of the state-action
   distribution ``x_0 = d0 * pi``, ``x_{k+1}(s', a') = pi(s', a') sum_{s,a} x_k(s, a) P(s, a, s')``,
-  ``H_K = - sum_{k<K} gamma^k <x_k, R>`` (polynomial: ``O(K S^2 A)``).
+  ``H_K = - sum_{k<K} gamma^k <x_k, R>`` (polynomial: ``O(S^2 A + K S^2)``; the recursion is
+  carried on the state marginal ``d_k``, ``x_k = d_k * pi``).
 * :func:`hamiltonian_limit`: ``K -> infinity``, ``H = -d0 . V^pi`` (one linear solve), so the
   Hamiltonian is minus the RL objective (eq. (7), first line).
 
@@ -113,12 +114,15 @@ def hamiltonian(
     pi = validate_policy(mdp, pi)
     K = _check_K(K)
     if method == "dp":
-        x = mdp.d0[:, None] * pi
+        # x_k(s, a) = d_k(s) pi(s, a) with d_{k+1} = d_k P_pi, so <x_k, R> = <d_k, r_pi>:
+        # the state-action recursion carried on its state marginal (O(S^2) per step).
+        P_pi, r_pi = policy_matrix(mdp, pi)
+        d = mdp.d0.copy()
         H = 0.0
         g = 1.0
         for _ in range(K):
-            H -= g * float(np.sum(x * mdp.R))
-            x = np.einsum("sa,sat->t", x, mdp.P)[:, None] * pi
+            H -= g * float(d @ r_pi)
+            d = d @ P_pi
             g *= mdp.gamma
         return H
     if method == "enumerate":

@@ -34,7 +34,7 @@ __all__ = [
 
 def _as_float_array(name: str, x: object) -> np.ndarray:
     try:
-        arr = np.asarray(x, dtype=np.float64)
+        arr = np.array(x, dtype=np.float64)  # a copy: the MDP freezes its arrays
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name}: must be an array of real numbers ({exc})") from None
     if not np.all(np.isfinite(arr)):

@@ -97,6 +97,23 @@ def _partial_sums_converge(P_c: np.ndarray, r_c: np.ndarray, scale: float) -> bo
     return True
 
 
+def _transient_solve(P_TT: np.ndarray, b: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """``(I - P_TT)^{-1} b`` on transient states, with a clear error when it is singular in
+    floating point (a policy that leaves a set of states with probability ~ 1e-16 or less)."""
+    M = np.eye(len(T)) - P_TT
+    try:
+        x = np.linalg.solve(M, b)
+    except np.linalg.LinAlgError:
+        x = None
+    if x is None or not np.all(np.isfinite(x)) or np.linalg.cond(M) > 1e14:
+        raise ValueError(
+            f"gamma = 1: states {T.tolist()} are transient but leave with a probability below "
+            "floating-point resolution under this policy; their expected visits are not "
+            "representable (use gamma < 1 or a less extreme policy)"
+        )
+    return x
+
+
 def _stationary(P_c: np.ndarray) -> np.ndarray:
     n = len(P_c)
     M = np.vstack([P_c.T - np.eye(n), np.ones((1, n))])
@@ -158,7 +175,7 @@ def undiscounted_value(
 
         pos, neg, nan = reaches(np.isposinf(VR)), reaches(np.isneginf(VR)), reaches(np.isnan(VR))
         finite_R = np.where(np.isfinite(VR), VR, 0.0)
-        VT = np.linalg.solve(np.eye(len(T)) - P_TT, r_pi[T] + P_TR @ finite_R)
+        VT = _transient_solve(P_TT, r_pi[T] + P_TR @ finite_R, T)
         VT = np.where(pos, np.inf, VT)
         VT = np.where(neg, -np.inf, VT)
         both = pos & neg
@@ -172,11 +189,12 @@ def undiscounted_value(
 
 
 def _raise_undefined(why: dict[str, list[int]], states: set[int] | None = None) -> None:
+    """Raise if any state (of ``states``, default all) is undefined; name the whole classes."""
+    if states is not None and not any(set(ss) & states for ss in why.values()):
+        return
     parts = []
     for reason, ss in why.items():
-        ss = sorted(set(ss) if states is None else set(ss) & states)
-        if not ss:
-            continue
+        ss = sorted(set(ss))
         if reason == "oscillating":
             parts.append(f"states {ss}: the undiscounted partial sums oscillate (a periodic "
                          "recurrent class with zero average but non-zero rewards)")
@@ -235,7 +253,7 @@ def occupancy(mdp: TabularMDP, pi: np.ndarray) -> np.ndarray:
     T = np.flatnonzero(~in_class)
     d = np.zeros(S)
     if len(T):
-        d[T] = np.linalg.solve((np.eye(len(T)) - P_pi[np.ix_(T, T)]).T, mdp.d0[T])
+        d[T] = _transient_solve(P_pi[np.ix_(T, T)].T, mdp.d0[T], T)
     # mass entering recurrent states: from d0 directly or from transient visits
     inflow = mdp.d0.copy()
     if len(T):
