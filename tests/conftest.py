@@ -11,13 +11,13 @@ from hypothesis import strategies as st
 
 matplotlib.use("Agg")
 
-settings.register_profile(
-    "ci", max_examples=40, deadline=None, derandomize=True,
-    suppress_health_check=[HealthCheck.too_slow],
-)
-settings.register_profile("dev", max_examples=40, deadline=None,
+# Derandomised by default so that a run is reproducible (CI included); set
+# HYPOTHESIS_PROFILE=explore to search new examples.
+settings.register_profile("default", max_examples=40, deadline=None, derandomize=True,
                           suppress_health_check=[HealthCheck.too_slow])
-settings.load_profile("ci" if os.environ.get("CI") else os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+settings.register_profile("explore", max_examples=300, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 GAMMAS = (0.3, 0.7, 0.9, 0.99, 1.0)
 

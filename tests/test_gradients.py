@@ -120,3 +120,28 @@ def test_gamma1_policy_gradient_undefined_when_never_terminating():
         policy_gradient(m, extreme)
     with pytest.raises(ValueError, match="theta: must have shape"):
         policy_gradient(m, np.zeros((2, 3)))
+
+
+def _builtins():
+    from kspin.exact import blackmailer, gridworld, optimal_stopping, shortest_path
+
+    return [shortest_path(0.9), shortest_path(1.0), blackmailer(0.9, demands=[0.1, 0.5, 1.0]),
+            optimal_stopping(0.9, n_radii=2, n_angles=3), frozenlake("4x4", gamma=0.9),
+            gridworld(gamma=0.9, slip=0.2)]
+
+
+@pytest.mark.parametrize("mdp", _builtins(), ids=lambda m: f"{m.name}-g{m.gamma:g}")
+def test_theorem1_and_three_ways_on_the_builtins(mdp):
+    from kspin.exact import hamiltonian
+
+    theta = _theta(mdp, 0)
+    pi = softmax_policy(theta)
+    for K in (1, 2, 3, 5):
+        if path_count(mdp, K) <= 300_000:
+            assert hamiltonian(mdp, pi, K, "enumerate") == pytest.approx(
+                hamiltonian(mdp, pi, K, "dp"), rel=1e-12, abs=1e-12)
+        auto = grad_hamiltonian(mdp, theta, K, method="autodiff")
+        assert np.allclose(grad_hamiltonian(mdp, theta, K, method="score"), auto, atol=1e-10)
+    if mdp.n_states * mdp.n_actions <= 64:
+        assert np.allclose(grad_hamiltonian(mdp, theta, 4, method="fd"), auto if K == 4 else
+                           grad_hamiltonian(mdp, theta, 4, method="autodiff"), atol=1e-6)

@@ -208,7 +208,8 @@ def test_gamma1_limit_matches_long_dp_when_finite(mdp, seed):
     except ValueError:
         return
     if not math.isfinite(lim):
-        h = hamiltonian(mdp, pi, 4000)
-        assert np.sign(h) == np.sign(lim) and abs(h) > 10
+        # divergence is eventually linear in K, with the sign of the limit
+        h1, h2 = hamiltonian(mdp, pi, 4000), hamiltonian(mdp, pi, 8000)
+        assert np.sign(h2 - h1) == np.sign(lim) and abs(h2) > abs(h1)
         return
     assert hamiltonian(mdp, pi, 20_000) == pytest.approx(lim, rel=1e-6, abs=1e-6)
