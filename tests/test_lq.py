@@ -374,3 +374,11 @@ def test_bad_arguments():
         lq_mc_grad_hamiltonian(sys, 0.0, 0, 10, np.random.default_rng(0))
     with pytest.raises(ValueError, match="rng"):
         lq_mc_grad_hamiltonian(sys, 0.0, 3, 10, 42)
+
+
+def test_overflow_is_reported_not_nan():
+    sys = LQSystem(A=50.0, B=0.1)
+    assert lq_hamiltonian(sys, 0.0, 20) == pytest.approx(_h_by_recursion(sys, 0.0, 20), rel=1e-10)
+    assert lq_hamiltonian(sys, 0.0, 300) == math.inf
+    with pytest.raises(OverflowError, match="overflows"):
+        lq_grad_hamiltonian(sys, 0.0, 300)

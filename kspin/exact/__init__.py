@@ -1,5 +1,6 @@
 """kspin.exact: the K-spin Hamiltonian of tabular MDPs, exactly."""
 
+from . import lq, variance  # submodules: Theorem 2 / Appendix E studies
 from .bellman import ValueIterationResult, bellman_optimality, greedy_policy, value_iteration
 from .examples import blackmailer, optimal_stopping, shortest_path
 from .frozenlake import frozenlake
@@ -15,12 +16,19 @@ from .hamiltonian import (
     state_hamiltonian,
     truncation_bound,
 )
+from .lq import LQSystem
 from .mdp import TabularMDP, random_mdp, softmax_policy, validate_logits, validate_policy
 from .values import occupancy, q_value, value
+from .variance import appendix_e_study, variance_study
 
 _register_envs()
 
 __all__ = [
+    "LQSystem",
+    "appendix_e_study",
+    "lq",
+    "variance",
+    "variance_study",
     "GridworldEnv",
     "ValueIterationResult",
     "bellman_optimality",

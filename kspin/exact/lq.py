@@ -85,6 +85,7 @@ __all__ = [
     "lq_delta_coefficient",
     "lq_mc_grad_hamiltonian",
     "lq_sample_trajectories",
+    "lq_report",
 ]
 
 
@@ -234,10 +235,10 @@ def _dgeom(y: float, n: float) -> float:
         return total
     try:
         yn1 = math.exp((n - 1) * math.log(y))
+        # 1 - n y^{n-1} + (n-1) y^n = (1 - y^n) - n y^{n-1} (1 - y)
+        num = -math.expm1(n * math.log1p(u)) - n * yn1 * (-u)
     except OverflowError:
         return math.inf
-    # 1 - n y^{n-1} + (n-1) y^n = (1 - y^n) - n y^{n-1} (1 - y)
-    num = -math.expm1(n * math.log1p(u)) - n * yn1 * (-u)
     return num / (u * u)
 
 
@@ -254,8 +255,11 @@ def _scaled_geom(g: float, f: float, n: float) -> tuple[float, float]:
     x = g * f
     inv = 1.0 / f
     gi, dgi = _geom(inv, n), _dgeom(inv, n)
-    xn1 = x ** (n - 1)
-    xn2 = x ** (n - 2) if n >= 2 else 0.0
+    try:
+        xn1 = x ** (n - 1)
+        xn2 = x ** (n - 2) if n >= 2 else 0.0
+    except OverflowError:
+        return math.inf, math.inf
     val = g * xn1 * gi
     der = g * ((n - 1) * xn2 * g * gi - xn1 * dgi / (f * f))
     return val, der
@@ -288,7 +292,11 @@ def lq_second_moment(sys: LQSystem, theta: float, k: int) -> float:
     c = B^2 delta^2 + sigma_w^2)."""
     k = _check_K(k, allow_inf=False)
     f = sys.closed_loop(theta) ** 2
-    return f**k * sys.M0 + sys.c * _geom(f, k)
+    try:
+        fk = f**k
+    except OverflowError:
+        return math.inf
+    return fk * sys.M0 + sys.c * _geom(f, k)
 
 
 def lq_hamiltonian(sys: LQSystem, theta: float, K: float) -> float:
@@ -307,7 +315,9 @@ def lq_hamiltonian(sys: LQSystem, theta: float, K: float) -> float:
     f = sys.closed_loop(theta) ** 2
     kappa = sys.q + sys.rho * theta**2
     sig, _ = _sigma(g, f, K)
-    return kappa * (sys.M0 * _geom(g * f, K) + sys.c * sig) + sys.rho * sys.delta**2 * _geom(g, K)
+    out = kappa * (sys.M0 * _geom(g * f, K) + sys.c * sig) + sys.rho * sys.delta**2 * _geom(g, K)
+    # every term of H_K is >= 0: a NaN can only come from inf - inf in an overflowed sum
+    return math.inf if math.isnan(out) else out
 
 
 def lq_grad_hamiltonian(sys: LQSystem, theta: float, K: float) -> float:
@@ -330,7 +340,13 @@ def lq_grad_hamiltonian(sys: LQSystem, theta: float, K: float) -> float:
     x = g * f
     part = sys.M0 * _geom(x, K) + sys.c * sig
     dpart = (sys.M0 * g * _dgeom(x, K) + sys.c * dsig) * df
-    return 2.0 * sys.rho * theta * part + kappa * dpart
+    out = 2.0 * sys.rho * theta * part + kappa * dpart
+    if not math.isfinite(out):
+        raise OverflowError(
+            f"dH_K/dtheta overflows float64 at theta={theta!r}, K={K!r} "
+            f"(gamma*(A+B*theta)^2 = {x:.6g} > 1 grows like its K-th power)"
+        )
+    return out
 
 
 def lq_return(sys: LQSystem, theta: float) -> float:
@@ -539,3 +555,107 @@ def lq_mc_grad_hamiltonian(
     est = float(per_traj.mean())
     se = float(per_traj.std(ddof=1) / math.sqrt(n)) if n > 1 else math.inf
     return est, se
+
+
+# ----------------------------------------------------------------------------------------
+# the numbers of docs/lq_and_variance.md:  python -m kspin.exact.lq
+# ----------------------------------------------------------------------------------------
+
+
+def lq_report(seed: int = 0, n_traj: int = 200_000) -> dict:
+    """Every LQ number quoted in docs/lq_and_variance.md (plain floats)."""
+    from dataclasses import replace
+
+    sys = LQSystem()  # A 0.9, B 1, q 1, rho 0.5, sigma_w 0.3, delta 0.2, s0 ~ N(1, 0.25), gamma 0.9
+    out: dict = {"system": {f.name: getattr(sys, f.name) for f in fields(sys)}}
+    rng = np.random.default_rng(seed)
+    mc = []
+    for theta, K in [(-0.5, 1), (-0.5, 5), (-0.3, 10), (0.0, 20), (-0.5, 40)]:
+        est, se = lq_mc_grad_hamiltonian(sys, theta, K, n_traj, rng)
+        exact = lq_grad_hamiltonian(sys, theta, K)
+        mc.append(
+            {"theta": theta, "K": K, "mc": est, "se": se, "exact": exact, "z": (est - exact) / se}
+        )
+    out["mc_vs_exact"] = mc
+    theta = -0.5
+    out["corollary2"] = {
+        "theta": theta,
+        "grad_H_inf": lq_grad_hamiltonian(sys, theta, math.inf),
+        "minus_dpg_discounted": -lq_dpg(sys, theta, "discounted"),
+        "minus_dpg_normalised": -lq_dpg(sys, theta, "normalised"),
+        "minus_dpg_d0_eq35": -lq_dpg(sys, theta, "d0"),
+        "grad_H_K": {K: lq_grad_hamiltonian(sys, theta, K) for K in (1, 5, 10, 20, 40, 80, 160)},
+    }
+    rates = []
+    for name, s_, th in [
+        ("|F|<1, noise", sys, -0.5),
+        ("F=1, noise", LQSystem(A=0.5, B=1.0), 0.5),
+        ("|F|>1, noise", LQSystem(A=1.3, B=0.5, rho=0.2, sigma_w=0.5, gamma=0.5), -0.5),
+        (
+            "no noise",
+            LQSystem(A=0.8, B=-1.2, sigma_w=0.0, delta=0.0, m0=0.0, v0=1.0, gamma=0.95),
+            0.2,
+        ),
+    ]:
+        r, p = lq_truncation_rate(s_, th)
+        lim = lq_grad_hamiltonian(s_, th, math.inf)
+        Ks, ts = [], []
+        for K in range(1, 3000):
+            t = abs(lq_grad_hamiltonian(s_, th, K) - lim)
+            if t < 1e-9 * abs(lim):
+                break
+            Ks.append(K)
+            ts.append(t)
+        Ks_a = np.array(Ks[len(Ks) // 2 :], dtype=float)
+        ts_a = np.array(ts[len(ts) // 2 :])
+        slope = np.polyfit(Ks_a, np.log(ts_a) - p * np.log(Ks_a), 1)[0]
+        rates.append(
+            {
+                "case": name,
+                "theta": th,
+                "F": s_.closed_loop(th),
+                "predicted_r": r,
+                "p": p,
+                "measured_r": math.exp(slope),
+                "K_range": [int(Ks_a[0]), int(Ks_a[-1])],
+                "K_gamma_F2_guess": s_.gamma * s_.closed_loop(th) ** 2,
+            }
+        )
+    out["truncation_rates"] = rates
+    deltas = [0.4, 0.2, 0.1, 0.05, 0.025]
+    dl = []
+    for K in (5, 30, math.inf):
+        g0 = lq_grad_hamiltonian(replace(sys, delta=0.0), theta, K)
+        diffs = [lq_grad_hamiltonian(replace(sys, delta=d), theta, K) - g0 for d in deltas]
+        slope = float(np.polyfit(np.log(deltas), np.log(np.abs(diffs)), 1)[0])
+        dl.append(
+            {
+                "K": K if K != math.inf else "inf",
+                "grad_delta0": g0,
+                "coef": lq_delta_coefficient(sys, theta, K),
+                "diffs": diffs,
+                "loglog_slope": slope,
+            }
+        )
+    out["corollary3"] = {"theta": theta, "deltas": deltas, "rows": dl}
+    ses = []
+    for d in (0.4, 0.2, 0.1, 0.05, 0.025):
+        est, se = lq_mc_grad_hamiltonian(
+            replace(sys, delta=d), theta, 5, 20_000, np.random.default_rng(5)
+        )
+        ses.append(
+            {
+                "delta": d,
+                "mc": est,
+                "se": se,
+                "exact": lq_grad_hamiltonian(replace(sys, delta=d), theta, 5),
+            }
+        )
+    out["mc_se_vs_delta"] = ses
+    return out
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import json
+
+    print(json.dumps(lq_report(), indent=1, default=str))
