@@ -25,17 +25,25 @@ from pathlib import Path
 
 import numpy as np
 
-from kspin.exact import blackmailer, hamiltonian, hamiltonian_limit, value_iteration
+from kspin.exact import (
+    blackmailer,
+    contraction_factor,
+    fixed_points,
+    greedy_sets,
+    hamiltonian,
+    hamiltonian_limit,
+    value_iteration,
+)
 
 DEFAULT_STARTS = (-2.0, 0.0, 0.5, 1.0, 1.5, 3.0, 10.0)
 CANDIDATES = (0.05, 0.25, 0.5, 1.0)
 KS = (1, 2, 4, 8, 16, 64)
 
 
-def greedy_demands(mdp, V: np.ndarray, tol: float = 1e-8) -> np.ndarray:
-    """Every demand whose Q value at state 1 is within ``tol`` of the best."""
-    q = mdp.R[1] + mdp.gamma * mdp.P[1] @ V
-    return mdp.info["demands"][q >= q.max() - tol]
+def greedy_demands(mdp, V: np.ndarray) -> np.ndarray:
+    """The demands that are greedy at state 1 for ``V`` (ties kept: ``greedy_sets``)."""
+    Q = mdp.R + mdp.gamma * (mdp.P @ np.where(mdp.terminal, 0.0, V))
+    return mdp.info["demands"][list(greedy_sets(Q)[1])]
 
 
 def _fmt_set(a: np.ndarray) -> str:
@@ -61,14 +69,16 @@ def report(gamma: float, starts: tuple[float, ...], max_iter: int) -> dict:
     runs = []
     for v0 in starts:
         res = value_iteration(mdp, np.array([0.0, v0]), max_iter=max_iter, record=True)
-        g = greedy_demands(mdp, res.V)
+        g = mdp.info["demands"][list(res.greedy[1])]
         first = greedy_demands(mdp, res.history[0])
         runs.append({"V0": v0, "history": res.history[:, 1], "V": res.V[1]})
         print(f"  {v0:>7g}  {res.V[1]:>16.10f}  {res.n_iter:>10d}  {str(res.converged):>9}  "
               f"{_fmt_set(g)}  (first step: {_fmt_set(first)})")
-    limits = sorted({round(float(r["V"]), 6) for r in runs})
-    print(f"  -> {len(limits)} distinct limit(s) of V(1): "
-          + ", ".join(f"{v:g}" for v in limits))
+    fps = fixed_points(mdp, np.array([[0.0, v] for v in starts]), max_iter=max_iter)
+    rho = contraction_factor(mdp, np.random.default_rng(0), n_pairs=500)
+    print(f"  -> {len(fps.points)} distinct limit(s) of V(1): "
+          + ", ".join(f"{p.V[1]:g} (from {p.count} starts)" for p in fps.points)
+          + f"; measured contraction factor {rho.sup_ratio:.4f} (gamma = {gamma:g})")
     print("K-spin Hamiltonian H_K of 'always demand a' (eq. (7)); H = -J, lower is better:")
     print("  " + f"{'a':>5}  " + "  ".join(f"{'H_' + str(K):>9}" for K in KS) + f"  {'H_inf':>9}")
     table = {}

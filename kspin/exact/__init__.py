@@ -1,7 +1,21 @@
 """kspin.exact: the K-spin Hamiltonian of tabular MDPs, exactly."""
 
-from . import lq, variance  # submodules: Theorem 2 / Appendix E studies
-from .bellman import ValueIterationResult, bellman_optimality, greedy_policy, value_iteration
+from .bellman import (
+    TIE_TOL,
+    ContractionEstimate,
+    FixedPoint,
+    FixedPointSet,
+    ValueIterationResult,
+    bellman_optimality,
+    contraction_factor,
+    fixed_points,
+    greedy_mask,
+    greedy_policy,
+    greedy_sets,
+    iteration_ratios,
+    tie_policy,
+    value_iteration,
+)
 from .examples import blackmailer, optimal_stopping, shortest_path
 from .frozenlake import frozenlake
 from .gradients import GRAD_METHODS, corollary1_tail_bound, grad_hamiltonian, policy_gradient
@@ -16,14 +30,54 @@ from .hamiltonian import (
     state_hamiltonian,
     truncation_bound,
 )
-from .lq import LQSystem
 from .mdp import TabularMDP, random_mdp, softmax_policy, validate_logits, validate_policy
+from .regularized import (
+    H_READINGS,
+    RegularizedResult,
+    optimal_state_hamiltonian,
+    regularized_fixed_points,
+    regularized_q,
+    regularized_value_iteration,
+)
 from .values import occupancy, q_value, value
-from .variance import appendix_e_study, variance_study
 
 _register_envs()
 
+# Heavier studies load on first use (PEP 562), so that ``import kspin`` stays fast:
+# ``symbolic`` (sympy), ``lq`` (Theorem 2 / Corollaries 2-3), ``variance`` (Appendix E),
+# ``claims`` (the audit).
+_LAZY_MODULES = ("symbolic", "lq", "variance", "claims")
+_LAZY_NAMES = {"LQSystem": "lq", "appendix_e_study": "variance", "variance_study": "variance"}
+
+
+def __getattr__(name: str):
+    import importlib
+
+    if name in _LAZY_MODULES:
+        return importlib.import_module(f".{name}", __name__)
+    if name in _LAZY_NAMES:
+        return getattr(importlib.import_module(f".{_LAZY_NAMES[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 __all__ = [
+    "TIE_TOL",
+    "ContractionEstimate",
+    "FixedPoint",
+    "FixedPointSet",
+    "contraction_factor",
+    "fixed_points",
+    "greedy_mask",
+    "greedy_sets",
+    "iteration_ratios",
+    "tie_policy",
+    "H_READINGS",
+    "RegularizedResult",
+    "optimal_state_hamiltonian",
+    "regularized_fixed_points",
+    "regularized_q",
+    "regularized_value_iteration",
+    "symbolic",
+    "claims",
     "LQSystem",
     "appendix_e_study",
     "lq",

@@ -75,6 +75,12 @@ def blackmailer(gamma: float = 1.0, demands: np.ndarray | None = None) -> Tabula
     uses, so it is what we build. On a finite grid every demand is a real action; the
     paper's ``a -> 0`` policy is the smallest demand.
 
+    Fig. 1(b)'s many fixed points (every ``V(1) >= 1``) need the supremum over all of
+    ``(0, 1]``, approached as ``a -> 0`` and never attained. On any grid whose smallest demand
+    is ``a_min > 0`` the Bellman operator contracts with factor ``1 - a_min`` even at
+    ``gamma = 1``: the only fixed point is ``V(1) = 1``, where every demand is greedy
+    (see ``docs/claims.md``).
+
     Defaults (ours): 20 demands ``0.05, 0.10, ..., 1.00``; Fig. 5 uses ``gamma = 0.9`` here.
     """
     gamma = _check_gamma(gamma)

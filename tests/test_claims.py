@@ -1,0 +1,78 @@
+"""The audit (kspin.exact.claims, paper_figs/claims.py) in quick mode: files and verdicts."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def audit(tmp_path_factory) -> dict:
+    out = tmp_path_factory.mktemp("claims")
+    proc = subprocess.run([sys.executable, str(ROOT / "paper_figs/claims.py"), "--quick",
+                           "--out", str(out)], capture_output=True, text=True, cwd=ROOT,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads((out / "claims.json").read_text())
+    return {"json": data, "md": (out / "claims.md").read_text(),
+            "rows": {r["id"]: r for r in data["rows"]}}
+
+
+def _v(audit: dict, cid: str) -> str:
+    r = audit["rows"][cid]
+    assert r["status"] == "computed", r["status"]
+    return r["verdict"]
+
+
+def test_files_and_rows(audit) -> None:
+    assert audit["md"].startswith("# Audit of the paper's claims")
+    assert "| # | Section / eq." in audit["md"]
+    for r in audit["json"]["rows"]:
+        assert r["status"] == "computed" or r["status"].startswith("not computed")
+        if r["status"] == "computed":
+            assert r["verdict"].startswith(("holds", "does not hold")), r["verdict"]
+    assert audit["json"]["regularized_table"]
+
+
+def test_gamma1_multiple_fixed_points(audit) -> None:
+    assert _v(audit, "fig1a").startswith("holds")
+    assert audit["rows"]["fig1a"]["numbers"]["n_distinct_limits"] > 1
+    assert _v(audit, "fig1c").startswith("holds")
+    assert _v(audit, "fig1b").startswith("holds only when demands arbitrarily close to 0")
+
+
+def test_appendix_a_uniqueness_does_not_hold(audit) -> None:
+    for cid in ("appA_a", "appA_b", "appA_c", "appA_c_threshold"):
+        assert _v(audit, cid).startswith("does not hold"), cid
+    for cid in ("appA_a", "appA_b", "appA_c"):
+        nums = audit["rows"][cid]["numbers"]
+        assert nums["n_distinct_limits"] == 1
+        assert nums["contraction_sup_ratio"] <= nums["gamma"] + 1e-9
+    assert _v(audit, "appA_eq19").startswith("holds")
+
+
+def test_H_values_and_regularised_iteration(audit) -> None:
+    assert _v(audit, "sec33_H").startswith("does not hold")
+    assert _v(audit, "appA_H").startswith("does not hold")
+    assert _v(audit, "sec33_reg_shortest_path").startswith("holds only when H is read as 'min'")
+    assert _v(audit, "sec33_reg_blackmailer").startswith("holds")
+    assert _v(audit, "sec33_reg_optimal_stopping").startswith("does not hold")
+
+
+def test_theorems(audit) -> None:
+    assert _v(audit, "eq7") == "holds"
+    assert _v(audit, "theorem1") == "holds"
+    assert _v(audit, "corollary1").startswith("holds")
+    assert _v(audit, "truncation").startswith("holds only as an absolute bound")
+
+
+def test_lq_and_variance_rows_present(audit) -> None:
+    ids = set(audit["rows"])
+    assert {"theorem2", "corollary2", "corollary3"} <= ids or any("lq" in i for i in ids)
+    assert any(i.startswith("appE") for i in ids)
