@@ -141,7 +141,7 @@ def clip_grad_norm_per_seed(params: list[nn.Parameter], max_norm: float) -> torc
     for p in params:
         if p.grad is None:
             continue
-        t = p.grad.pow(2).flatten(1).sum(1)
+        t = torch.linalg.vector_norm(p.grad.flatten(1), dim=1).square()
         sq = t if sq is None else sq + t
     assert sq is not None, "no gradients"
     norm = sq.sqrt()

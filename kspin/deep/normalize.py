@@ -132,7 +132,7 @@ class RewardNormalizer:
         if not self.enabled:
             return rewards.astype(np.float64)
         self.returns = self.returns * self.gamma + rewards
-        self.rms.update(self.returns[:, :, None].reshape(rewards.shape[0], -1))
+        self.rms.update(self.returns)
         out = rewards / np.sqrt(self.rms.var[:, None] + self.epsilon)
         self.returns = np.where(ends, 0.0, self.returns)
         return np.clip(out, -self.clip, self.clip)

@@ -1,0 +1,186 @@
+"""Throughput: kspin's batched PPO against Stable-Baselines3 PPO, one process per seed.
+
+For each seed count S (default 1, 4, 8, 20) on Hopper-v5 with 3 x 256 tanh networks, both
+sides do the same work: S seeds x ``--steps`` env steps, rollouts of 2048, minibatches of
+32, 10 epochs, observation and reward normalisation, Adam 3e-4, one torch thread per
+process. kspin runs all S seeds in one process (``kspin.deep.trainer.Trainer``); SB3 runs S
+processes at once, sharing the cores. Every worker builds its model and environments, then
+waits at a barrier; the clock runs from the barrier to the end of the last worker's
+``learn()``. Aggregate env steps/s = S * steps / that time. kspin PPO+H (K=16, lam=2^-3)
+at 8 seeds is timed beside it for the PPO+H / PPO time ratio.
+
+    .venv/bin/python benchmarks/bench_ppo_throughput.py --out docs/results/throughput.json
+
+The numbers depend on the machine and on what else runs on it: compare ratios measured in
+the same run only. Needs ``stable-baselines3`` (the ``bench`` extra).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _barrier(ready: Path, go: Path) -> float:
+    ready.write_text("ready")
+    while not go.exists():
+        time.sleep(0.005)
+    return time.time()
+
+
+def worker_kspin(seeds: int, steps: int, lam: float, ready: Path, go: Path, result: Path) -> None:
+    import torch
+
+    from kspin.deep.config import PPOConfig
+    from kspin.deep.trainer import Trainer
+
+    torch.set_num_threads(1)
+    cfg = PPOConfig(env_id="Hopper-v5", seeds=tuple(range(seeds)), total_steps=steps, lam=lam,
+                    k=16, eval_episodes=0, quiet=True, torch_threads=1).validate()
+    with tempfile.TemporaryDirectory() as tmp:
+        tr = Trainer(cfg, Path(tmp))
+        t0 = _barrier(ready, go)
+        while tr.update < cfg.num_updates:
+            tr.step_update()
+        t1 = time.time()
+    result.write_text(json.dumps({"start": t0, "end": t1, "steps": steps * seeds}))
+
+
+def worker_sb3(seed: int, steps: int, ready: Path, go: Path, result: Path) -> None:
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    torch.set_num_threads(1)
+    env = VecNormalize(make_vec_env("Hopper-v5", n_envs=1, seed=seed), norm_obs=True,
+                       norm_reward=True, clip_obs=10.0, clip_reward=10.0, gamma=0.99)
+    model = PPO(
+        "MlpPolicy", env, learning_rate=3e-4, n_steps=2048, batch_size=32, n_epochs=10,
+        gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, vf_coef=0.5,
+        max_grad_norm=0.5, seed=seed, device="cpu", verbose=0,
+        policy_kwargs=dict(net_arch=dict(pi=[256, 256, 256], vf=[256, 256, 256]),
+                           activation_fn=torch.nn.Tanh, log_std_init=0.0),
+    )
+    t0 = _barrier(ready, go)
+    model.learn(total_timesteps=steps)
+    t1 = time.time()
+    result.write_text(json.dumps({"start": t0, "end": t1, "steps": steps}))
+
+
+def run_group(kind: str, seeds: int, steps: int, lam: float = 0.0) -> dict:
+    """Start the workers of one measurement, release the barrier, return the timing."""
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        go = d / "go"
+        procs, results = [], []
+        n_workers = 1 if kind == "kspin" else seeds
+        for i in range(n_workers):
+            ready, res = d / f"ready{i}", d / f"res{i}.json"
+            args = [sys.executable, __file__, "--worker", kind, "--seeds", str(seeds),
+                    "--steps", str(steps), "--lam", str(lam), "--seed", str(i),
+                    "--ready", str(ready), "--go", str(go), "--result", str(res)]
+            env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+            procs.append(subprocess.Popen(args, env=env))
+            results.append((ready, res))
+        while not all(r.exists() for r, _ in results):
+            if any(p.poll() not in (None, 0) for p in procs):
+                raise RuntimeError(f"{kind} worker failed")
+            time.sleep(0.05)
+        go.write_text("go")
+        for p in procs:
+            if p.wait() != 0:
+                raise RuntimeError(f"{kind} worker failed")
+        rs = [json.loads(res.read_text()) for _, res in results]
+    wall = max(r["end"] for r in rs) - min(r["start"] for r in rs)
+    total = sum(r["steps"] for r in rs)
+    return {"kind": kind, "seeds": seeds, "lam": lam, "steps_per_seed": steps,
+            "wall_s": wall, "aggregate_sps": total / wall}
+
+
+def machine() -> str:
+    model = platform.processor() or "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}"
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--seed-counts", type=int, nargs="+", default=[1, 4, 8, 20])
+    p.add_argument("--steps", type=int, default=4096, help="env steps per seed (x2048)")
+    p.add_argument("--out", type=Path, default=ROOT / "docs/results/throughput.json")
+    p.add_argument("--worker", choices=["kspin", "sb3"], help=argparse.SUPPRESS)
+    p.add_argument("--seeds", type=int, help=argparse.SUPPRESS)
+    p.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
+    p.add_argument("--lam", type=float, default=0.0, help=argparse.SUPPRESS)
+    p.add_argument("--ready", type=Path, help=argparse.SUPPRESS)
+    p.add_argument("--go", type=Path, help=argparse.SUPPRESS)
+    p.add_argument("--result", type=Path, help=argparse.SUPPRESS)
+    a = p.parse_args()
+    if a.worker == "kspin":
+        worker_kspin(a.seeds, a.steps, a.lam, a.ready, a.go, a.result)
+        return
+    if a.worker == "sb3":
+        worker_sb3(a.seed, a.steps, a.ready, a.go, a.result)
+        return
+    if a.steps < 2048 or a.steps % 2048:
+        raise SystemExit("--steps: accepted: a multiple of 2048 (one rollout)")
+
+    import stable_baselines3
+    import torch
+
+    rows = []
+    for s in a.seed_counts:
+        for kind in ("kspin", "sb3"):
+            r = run_group(kind, s, a.steps)
+            rows.append(r)
+            print(f"{kind:5s} S={s:2d}: {r['wall_s']:7.1f} s, {r['aggregate_sps']:7.0f} steps/s",
+                  flush=True)
+    h8 = run_group("kspin", 8, a.steps, lam=0.125)
+    print(f"kspin PPO+H S=8: {h8['wall_s']:.1f} s", flush=True)
+    rows.append(h8)
+    table = []
+    for s in a.seed_counts:
+        k = next(r for r in rows if r["kind"] == "kspin" and r["seeds"] == s and r["lam"] == 0)
+        b = next(r for r in rows if r["kind"] == "sb3" and r["seeds"] == s)
+        table.append({"seeds": s, "kspin_sps": k["aggregate_sps"], "sb3_sps": b["aggregate_sps"],
+                      "ratio": k["aggregate_sps"] / b["aggregate_sps"]})
+    k8 = next((r for r in rows if r["kind"] == "kspin" and r["seeds"] == 8 and r["lam"] == 0),
+              None)
+    out = {
+        "command": " ".join([sys.executable, *sys.argv]),
+        "machine": machine(),
+        "versions": {"torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
+                     "python": platform.python_version()},
+        "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "settings": "Hopper-v5, 3x256 tanh actor and critic, n_steps 2048, minibatch 32, "
+                    "10 epochs, obs+reward normalisation, 1 torch thread per process",
+        "runs": rows,
+        "table": table,
+        "hterm_time_ratio_8_seeds": h8["wall_s"] / k8["wall_s"] if k8 is not None else None,
+    }
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = a.out.with_suffix(".tmp")
+    tmp.write_text(json.dumps(out, indent=2) + "\n")
+    os.replace(tmp, a.out)
+    print(json.dumps(table, indent=2))
+    print("PPO+H / PPO time at 8 seeds:", out["hterm_time_ratio_8_seeds"])
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,128 @@
+"""Every bad input gives one clear ValueError naming the parameter, before any work."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from kspin.deep import PPOConfig, train
+from kspin.deep.cli import build_parser, config_from_args
+
+BAD = [
+    ({"env_id": "NoSuchEnv-v0"}, r"env_id: got 'NoSuchEnv-v0', accepted: a registered Gymnasium id"),
+    ({"env_id": "CartPole-v1"}, r"env_id: 'CartPole-v1' has action space Discrete\(2\), accepted: .*Box"),
+    ({"env_id": ""}, r"env_id: got '', accepted"),
+    ({"k": 0}, r"k: got 0, accepted: an int >= 1"),
+    ({"k": 1001}, r"k: got 1001, accepted: an int in \[1, 1000\]"),
+    ({"k": 300, "max_episode_steps": 200}, r"k: got 300, accepted: an int in \[1, 200\]"),
+    ({"k": 2.5}, r"k: got 2.5, accepted: an int >= 1"),
+    ({"lam": -0.1}, r"lam: got -0.1, accepted: a float >= 0"),
+    ({"lam": float("nan")}, r"lam: got nan, accepted: a float >= 0"),
+    ({"seeds": ()}, r"seeds: got \(\), accepted: a non-empty tuple"),
+    ({"seeds": (1, 1)}, r"seeds: got \(1, 1\), accepted: distinct ints"),
+    ({"seeds": (-1,)}, r"seeds: got \(-1,\), accepted: ints in \[0, 2\*\*31\)"),
+    ({"seeds": [0, 1]}, r"seeds: got \[0, 1\], accepted: a non-empty tuple"),
+    ({"num_envs": 0}, r"num_envs: got 0, accepted: an int >= 1"),
+    ({"n_steps": 0}, r"n_steps: got 0, accepted: an int >= 1"),
+    ({"total_steps": 100}, r"total_steps: got 100, accepted: an int >= n_steps \* num_envs = 2048"),
+    ({"max_episode_steps": 0}, r"max_episode_steps: got 0, accepted: None or an int >= 1"),
+    ({"learning_rate": 0.0}, r"learning_rate: got 0.0, accepted: a float > 0"),
+    ({"adam_eps": -1.0}, r"adam_eps: got -1.0, accepted: a float > 0"),
+    ({"gamma": 1.5}, r"gamma: got 1.5, accepted: a float in \(0, 1\]"),
+    ({"gamma": 0.0}, r"gamma: got 0.0, accepted: a float in \(0, 1\]"),
+    ({"gae_lambda": -0.5}, r"gae_lambda: got -0.5, accepted: a float in \[0, 1\]"),
+    ({"minibatch_size": 0}, r"minibatch_size: got 0, accepted: an int in \[1, n_steps \* num_envs = 2048\]"),
+    ({"minibatch_size": 4096}, r"minibatch_size: got 4096, accepted: an int in \[1,"),
+    ({"minibatch_size": 30}, r"minibatch_size: got 30, accepted: a divisor of n_steps \* num_envs = 2048"),
+    ({"update_epochs": 0}, r"update_epochs: got 0, accepted: an int >= 1"),
+    ({"clip_coef": 0.0}, r"clip_coef: got 0.0, accepted: a float > 0"),
+    ({"ent_coef": -1.0}, r"ent_coef: got -1.0, accepted: a float >= 0"),
+    ({"vf_coef": -1.0}, r"vf_coef: got -1.0, accepted: a float >= 0"),
+    ({"max_grad_norm": 0.0}, r"max_grad_norm: got 0.0, accepted: a float > 0"),
+    ({"hidden_sizes": ()}, r"hidden_sizes: got \(\), accepted: a non-empty tuple of ints >= 1"),
+    ({"hidden_sizes": (64, 0)}, r"hidden_sizes: got \(64, 0\), accepted"),
+    ({"activation": "gelu"}, r"activation: got 'gelu', accepted: 'tanh' or 'relu'"),
+    ({"clip_obs": 0.0}, r"clip_obs: got 0.0, accepted: a float > 0"),
+    ({"clip_reward": -2.0}, r"clip_reward: got -2.0, accepted: a float > 0"),
+    ({"d2_capacity": 0}, r"d2_capacity: got 0, accepted: an int >= 1"),
+    ({"keep_fraction": 0.0}, r"keep_fraction: got 0.0, accepted: a float in \(0, 1\]"),
+    ({"keep_fraction": 1.2}, r"keep_fraction: got 1.2, accepted: a float in \(0, 1\]"),
+    ({"windows_per_minibatch": 0}, r"windows_per_minibatch: got 0, accepted: None or an int >= 1"),
+    ({"h_gamma": 0.0}, r"h_gamma: got 0.0, accepted: None or a float in \(0, 1\]"),
+    ({"h_reward_norm": "zscore"}, r"h_reward_norm: got 'zscore', accepted: 'none' or 'minmax'"),
+    ({"eval_episodes": -1}, r"eval_episodes: got -1, accepted: an int >= 0"),
+    ({"checkpoint_every": -1}, r"checkpoint_every: got -1, accepted: an int >= 0"),
+    ({"torch_threads": 0}, r"torch_threads: got 0, accepted: an int >= 1"),
+    ({"device": "tpu:7"}, r"device: got 'tpu:7', accepted: a torch device string"),
+]
+
+
+@pytest.mark.parametrize(("overrides", "message"), BAD, ids=[str(b[0]) for b in BAD])
+def test_bad_input_is_one_clear_error_before_any_work(
+    overrides: dict, message: str, tmp_path: Path
+) -> None:
+    out = tmp_path / "run"
+    cfg = PPOConfig(**overrides, out=str(out))
+    with pytest.raises(ValueError, match=message):
+        cfg.validate()
+    with pytest.raises(ValueError, match=message):
+        train(cfg)
+    assert not out.exists()  # nothing was written
+
+
+def test_defaults_follow_table6() -> None:
+    cfg = PPOConfig().validate()
+    assert cfg.learning_rate == 3e-4 and cfg.gamma == 0.99 and cfg.gae_lambda == 0.95
+    assert cfg.hidden_sizes == (256, 256, 256) and cfg.minibatch_size == 32
+    assert cfg.lam == 2**-3 and cfg.k == 16
+    assert cfg.resolved_windows_per_minibatch == 2  # max(1, 32 // 16)
+    assert cfg.resolved_h_gamma == 0.99
+
+
+def test_preset_cleanrl_and_unknown_preset() -> None:
+    cfg = PPOConfig.preset("cleanrl")
+    assert cfg.minibatch_size == 64 and cfg.hidden_sizes == (64, 64)
+    with pytest.raises(ValueError, match=r"preset: got 'x', accepted: one of"):
+        PPOConfig.preset("x")
+
+
+def test_round_trip_dict() -> None:
+    cfg = PPOConfig(seeds=(3, 4), hidden_sizes=(8,), h_gamma=0.8)
+    assert PPOConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match="config: unknown fields"):
+        PPOConfig.from_dict({"bogus": 1})
+
+
+def test_cli_flags_map_to_config() -> None:
+    args = build_parser().parse_args(
+        "--env Walker2d-v5 --algo ppo --lam 0 --k 8 --seeds 0 1 2 --total-steps 4096 "
+        "--eval-episodes 5 --out x --num-envs 2 --no-anneal-lr --h-gamma none "
+        "--hidden-sizes 64 64 --preset cleanrl".split()
+    )
+    cfg, given = config_from_args(args)
+    assert cfg.env_id == "Walker2d-v5" and cfg.lam == 0.0 and cfg.k == 8
+    assert cfg.seeds == (0, 1, 2) and cfg.total_steps == 4096 and cfg.eval_episodes == 5
+    assert cfg.out == "x" and cfg.num_envs == 2 and cfg.anneal_lr is False
+    assert cfg.h_gamma is None and cfg.hidden_sizes == (64, 64) and cfg.minibatch_size == 64
+    assert "gamma" not in given
+
+
+def _cli(*argv: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "kspin.deep.train", *argv], cwd=cwd,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_cli_help_and_bad_input_exit_code(tmp_path: Path) -> None:
+    res = _cli("--help", cwd=tmp_path)
+    assert res.returncode == 0
+    for flag in ("--env", "--algo", "--lam", "--k", "--seeds", "--total-steps",
+                 "--eval-episodes", "--out", "--resume", "--quiet", "--preset",
+                 "--tensorboard", "--checkpoint-every", "--num-envs", "--device"):
+        assert flag in res.stdout
+    res = _cli("--env", "Hopper-v5", "--k", "0", "--out", str(tmp_path / "r"), cwd=tmp_path)
+    assert res.returncode == 2
+    assert "error: k: got 0, accepted: an int >= 1" in res.stderr
+    assert not (tmp_path / "r").exists()
+    res = _cli("--resume", str(tmp_path / "none"), cwd=tmp_path)
+    assert res.returncode == 2 and "resume:" in res.stderr

@@ -1,0 +1,94 @@
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from kspin.deep.d2_buffer import D2Buffer
+
+
+def episode(t_len: int, rew: np.ndarray | None = None, start: float = 0.0):
+    obs = (start + np.arange(t_len, dtype=np.float64))[:, None].repeat(2, 1)
+    act = (start + np.arange(t_len, dtype=np.float64))[:, None]
+    r = np.arange(t_len, dtype=np.float64) if rew is None else rew
+    return obs, act, r
+
+
+def test_windows_ranked_and_top_fraction_kept() -> None:
+    buf = D2Buffer(1, capacity=100, k=3, obs_dim=2, act_dim=1, keep_fraction=0.8)
+    rew = np.array([5.0, 0.0, 0.0, 0.0, 0.0, 1.0, 9.0])  # 5 windows of length 3
+    obs, act, _ = episode(7)
+    n = buf.add_episode(0, obs, act, rew)
+    # window sums: [5, 0, 0, 1, 10] -> keep ceil(0.8 * 5) = 4, drop one of the zero windows
+    assert n == 4 and buf.size[0] == 4
+    starts = buf.obs[0, :4, 0, 0]
+    assert sorted(starts.tolist()) == [0.0, 1.0, 3.0, 4.0]  # stable: later zero-sum dropped
+    np.testing.assert_array_equal(buf.rew[0, 3], [0.0, 1.0, 9.0])
+
+
+def test_windows_never_cross_episodes_and_short_episodes_give_none() -> None:
+    buf = D2Buffer(2, capacity=50, k=4, obs_dim=2, act_dim=1, keep_fraction=1.0)
+    buf.add_episode(1, *episode(6, start=0.0))
+    buf.add_episode(1, *episode(5, start=100.0))
+    assert buf.add_episode(1, *episode(3, start=200.0)) == 0  # T < K
+    assert buf.size.tolist() == [0, 3 + 2]
+    for w in range(5):
+        o = buf.obs[1, w, :, 0]
+        np.testing.assert_array_equal(np.diff(o), 1.0)  # consecutive steps of one episode
+        assert (o < 100).all() or ((o >= 100) & (o < 200)).all()
+        np.testing.assert_array_equal(buf.act[1, w, :, 0], o)
+
+
+def test_capacity_evicts_oldest_first() -> None:
+    buf = D2Buffer(1, capacity=5, k=2, obs_dim=2, act_dim=1, keep_fraction=1.0)
+    buf.add_episode(0, *episode(4, start=0.0))  # 3 windows
+    buf.add_episode(0, *episode(4, start=10.0))  # 3 more: the first one is evicted
+    assert buf.size[0] == 5
+    starts = sorted(buf.obs[0, :, 0, 0].tolist())
+    assert starts == [1.0, 2.0, 10.0, 11.0, 12.0]
+
+
+def test_episode_longer_than_capacity_keeps_best() -> None:
+    buf = D2Buffer(1, capacity=3, k=1, obs_dim=2, act_dim=1, keep_fraction=1.0)
+    rew = np.array([3.0, 1.0, 4.0, 1.0, 5.0])
+    buf.add_episode(0, *episode(5, rew=rew))
+    assert sorted(buf.rew[0, :, 0].tolist()) == [3.0, 4.0, 5.0]
+
+
+def test_sampling_uses_each_seeds_generator_and_skips_empty() -> None:
+    buf = D2Buffer(2, capacity=10, k=2, obs_dim=2, act_dim=1, keep_fraction=1.0)
+    buf.add_episode(0, *episode(6))
+    r0, r1 = np.random.default_rng(1), np.random.default_rng(2)
+    idx = buf.sample_indices([r0, r1], 7)
+    assert idx.shape == (2, 7) and (idx[0] < 5).all() and (idx[1] == 0).all()
+    np.testing.assert_array_equal(idx[0], np.random.default_rng(1).integers(0, 5, 7))
+    # seed 1's buffer was empty: its generator was not touched
+    assert r1.bit_generator.state == np.random.default_rng(2).bit_generator.state
+    obs, act, rew = buf.gather(idx)
+    assert obs.shape == (2, 7, 2, 2) and act.shape == (2, 7, 2, 1) and rew.shape == (2, 7, 2)
+
+
+def test_h_values() -> None:
+    buf = D2Buffer(2, capacity=10, k=2, obs_dim=2, act_dim=1, keep_fraction=1.0)
+    buf.add_episode(0, *episode(3, rew=np.array([1.0, 2.0, 4.0])))
+    h = buf.h_values(0.5)
+    assert h[0] == pytest.approx(-((1 + 0.5 * 2) + (2 + 0.5 * 4)) / 2)
+    assert np.isnan(h[1])
+
+
+@given(lengths=st.lists(st.integers(1, 40), min_size=1, max_size=6), k=st.integers(1, 8),
+       cap=st.integers(1, 60), frac=st.floats(0.1, 1.0))
+def test_d2_invariants(lengths: list[int], k: int, cap: int, frac: float) -> None:
+    buf = D2Buffer(1, capacity=cap, k=k, obs_dim=2, act_dim=1, keep_fraction=frac)
+    rng = np.random.default_rng(0)
+    stored = 0
+    for i, t_len in enumerate(lengths):
+        obs, act, _ = episode(t_len, start=1000.0 * i)
+        n = buf.add_episode(0, obs, act, rng.normal(size=t_len))
+        n_win = max(0, t_len - k + 1)
+        assert n == (0 if n_win == 0 else min(cap, max(1, int(np.ceil(frac * n_win - 1e-9)))))
+        stored += n
+    assert buf.size[0] == min(cap, stored)
+    for w in range(buf.size[0]):
+        o = buf.obs[0, w, :, 0]
+        np.testing.assert_array_equal(np.diff(o), 1.0)  # one episode, consecutive steps
+        assert int(o[0] // 1000) == int(o[-1] // 1000)

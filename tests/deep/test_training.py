@@ -1,0 +1,234 @@
+"""End-to-end properties of the trainer: PPO identity at lam=0, seed independence, determinism,
+save/load, resume after SIGKILL, the CLI, the six paper tasks."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from deep_helpers import tiny_config
+
+import kspin.deep.ppo as ppo_mod
+from kspin.deep import PPOConfig, load_policy, train
+from kspin.deep.d2_buffer import D2Buffer
+from kspin.deep.trainer import TIME_COLUMNS, Trainer
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def run_updates(cfg: PPOConfig, tmp: Path, updates: int) -> Trainer:
+    tr = Trainer(cfg.validate(), tmp)
+    for _ in range(updates):
+        tr.step_update()
+    return tr
+
+
+def params(tr: Trainer) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in tr.model.state_dict().items()}
+
+
+def read_metrics(run_dir: Path) -> list[dict[str, str]]:
+    with open(run_dir / "metrics.csv") as f:
+        return [{k: v for k, v in r.items() if k not in TIME_COLUMNS} for r in csv.DictReader(f)]
+
+
+def test_lam_zero_is_plain_ppo(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    ref = run_updates(tiny_config(lam=0.0, k=4, seeds=(0, 1)), tmp_path, 3)
+    with_h = run_updates(tiny_config(lam=0.125, k=4, seeds=(0, 1)), tmp_path, 3)
+    assert with_h.d2.size.min() > 0
+    # plain PPO: the H-term machinery removed altogether (D2 never filled, sampled or used)
+    monkeypatch.setattr(D2Buffer, "add_episode", lambda self, *a, **k: 0)
+
+    def forbidden(*args: object, **kwargs: object) -> None:
+        raise AssertionError("H-term code used with lam = 0")
+
+    monkeypatch.setattr(D2Buffer, "sample_indices", forbidden)
+    monkeypatch.setattr(ppo_mod, "hterm_objective", forbidden)
+    plain = run_updates(
+        tiny_config(lam=0.0, k=8, d2_capacity=3, windows_per_minibatch=5, seeds=(0, 1)),
+        tmp_path, 3,
+    )
+    p_ref, p_plain, p_h = params(ref), params(plain), params(with_h)
+    for name in p_ref:
+        assert torch.equal(p_ref[name], p_plain[name]), name
+    assert [r.bit_generator.state for r in ref.rngs] == [r.bit_generator.state for r in plain.rngs]
+    # ... and the H-term does change the result when lam > 0 (the test can fail)
+    assert any(not torch.equal(p_ref[n], p_h[n]) for n in p_ref)
+
+
+def test_seed_alone_equals_seed_in_batch_of_8(tmp_path: Path) -> None:
+    common = dict(hidden_sizes=(256, 256, 256), lam=0.125, k=4, total_steps=128)
+    alone = run_updates(tiny_config(seeds=(3,), **common), tmp_path, 2)
+    batch = run_updates(tiny_config(seeds=tuple(range(8)), **common), tmp_path, 2)
+    assert batch.d2.size[3] > 0
+    pa, pb = params(alone), params(batch)
+    for name in pa:
+        torch.testing.assert_close(pa[name][0], pb[name][3], rtol=1e-4, atol=1e-5, msg=name)
+    np.testing.assert_allclose(alone.d2.obs[0], batch.d2.obs[3], rtol=1e-5, atol=1e-5)
+    cols = [c for c in alone.rows[0] if c.endswith("/seed_3")]
+    assert len(cols) >= 10
+    for ra, rb in zip(alone.rows, batch.rows, strict=True):
+        for c in cols:
+            np.testing.assert_allclose(float(ra[c]), float(rb[c]), rtol=1e-3, atol=1e-5,
+                                       err_msg=c)
+
+
+def test_same_seed_same_results_and_eval(tmp_path: Path) -> None:
+    a = train(tiny_config(seeds=(0, 1), out=str(tmp_path / "a")))
+    b = train(tiny_config(seeds=(0, 1), out=str(tmp_path / "b")))
+    ma, mb = read_metrics(a), read_metrics(b)
+    assert len(ma) == 3 and ma == mb
+    assert json.loads((a / "eval.json").read_text()) == json.loads((b / "eval.json").read_text())
+    c = train(tiny_config(seeds=(2, 1), out=str(tmp_path / "c")))  # other seeds differ
+    assert read_metrics(c) != ma
+
+
+def test_run_directory_contents_and_rerun_refused(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    cfg = tiny_config(seeds=(0, 4), out=str(out), eval_episodes=3, checkpoint_every=2)
+    train(cfg)
+    for name in ("config.json", "metrics.csv", "checkpoint.pt", "policy.pt", "eval.json"):
+        assert (out / name).exists(), name
+    assert PPOConfig.from_dict(json.loads((out / "config.json").read_text())) == cfg
+    ev = json.loads((out / "eval.json").read_text())
+    assert set(ev["seeds"]) == {"0", "4"}
+    assert all(len(ev["seeds"][s]["returns"]) == 3 for s in ("0", "4"))
+    rows = read_metrics(out)
+    assert [int(r["update"]) for r in rows] == [1, 2, 3]
+    assert [int(r["global_step"]) for r in rows] == [64, 128, 192]
+    for col in ("charts/episodic_return/seed_4", "losses/policy_loss", "losses/value_loss",
+                "losses/entropy", "losses/hterm", "charts/hvalue", "losses/approx_kl",
+                "losses/clipfrac", "charts/episodic_length/seed_0"):
+        assert col in rows[0]
+    assert float(rows[-1]["charts/hvalue/seed_0"]) < 0  # Hopper rewards are positive
+    with pytest.raises(ValueError, match="out: .* already holds a run"):
+        train(cfg)
+    # resuming a finished run is a no-op
+    before = (out / "eval.json").read_text()
+    train(resume=out)
+    assert (out / "eval.json").read_text() == before and len(read_metrics(out)) == 3
+
+
+def test_load_policy_round_trip(tmp_path: Path) -> None:
+    out = train(tiny_config(seeds=(0, 5), out=str(tmp_path / "run"), eval_episodes=2))
+    ev = json.loads((out / "eval.json").read_text())["seeds"]["5"]
+    policy = load_policy(out, 5)
+    env = gym.make("Hopper-v5")
+    for j in range(2):  # replay the test episodes of seed 5: same returns
+        obs, _ = env.reset(seed=ev["reset_seeds"][j])
+        total, done = 0.0, False
+        while not done:
+            obs, r, term, trunc, _ = env.step(policy(obs))
+            total += float(r)
+            done = term or trunc
+        assert total == pytest.approx(ev["returns"][j], rel=1e-6)
+    batch_obs = np.random.default_rng(0).normal(size=(4, 11))
+    acts = policy(batch_obs)
+    assert acts.shape == (4, 3)
+    np.testing.assert_allclose(acts[1], policy(batch_obs[1]), rtol=1e-6, atol=1e-7)
+    with pytest.raises(ValueError, match="seed: got 9"):
+        load_policy(out, 9)
+
+
+def _wait_rows(path: Path, n: int, proc: subprocess.Popen, timeout: float = 120.0) -> None:
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if path.exists() and len(path.read_text().splitlines()) >= n + 1:
+            return
+        if proc.poll() is not None:
+            raise AssertionError("run finished before it could be killed")
+        time.sleep(0.02)
+    raise AssertionError("timeout waiting for metrics rows")
+
+
+def test_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> None:
+    args = ["--env", "Hopper-v5", "--seeds", "0", "3", "--total-steps", "1920",
+            "--n-steps", "64", "--update-epochs", "2", "--hidden-sizes", "16", "16",
+            "--k", "4", "--lam", "0.125", "--eval-episodes", "2", "--checkpoint-every", "1",
+            "--quiet"]
+    cmd = [sys.executable, "-m", "kspin.deep.train", *args]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    full, killed = tmp_path / "full", tmp_path / "killed"
+    subprocess.run([*cmd, "--out", str(full)], check=True, env=env, timeout=300,
+                   capture_output=True)
+    proc = subprocess.Popen([*cmd, "--out", str(killed)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _wait_rows(killed / "metrics.csv", 8, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (killed / "eval.json").exists()
+    rows_at_kill = len(read_metrics(killed))
+    assert rows_at_kill < 30
+    res = subprocess.run([*cmd[:3], "--resume", str(killed), "--quiet"], env=env,
+                         timeout=300, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert read_metrics(killed) == read_metrics(full)
+    assert len(read_metrics(full)) == 30
+    assert (json.loads((killed / "eval.json").read_text())
+            == json.loads((full / "eval.json").read_text()))
+
+
+def test_cli_run_hopper_two_seeds(tmp_path: Path) -> None:
+    out = tmp_path / "cli"
+    res = subprocess.run(
+        [sys.executable, "-m", "kspin.deep.train", "--env", "Hopper-v5", "--algo", "ppo",
+         "--lam", "0.125", "--k", "16", "--seeds", "0", "1", "--total-steps", "2048",
+         "--n-steps", "1024", "--update-epochs", "2", "--eval-episodes", "2", "--out", str(out),
+         "--tensorboard", "--checkpoint-every", "1"],
+        capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    assert res.returncode == 0, res.stderr
+    assert "run directory" in res.stdout and "eval (2 episodes per seed)" in res.stdout
+    assert "step/s" in res.stderr  # the progress bar
+    rows = read_metrics(out)
+    assert len(rows) == 2 and rows[-1]["env_steps_total"] == "4096"
+    assert float(rows[-1]["charts/d2_size/seed_1"]) > 0
+    assert any((out / "tb").iterdir())
+    ev = json.loads((out / "eval.json").read_text())
+    assert len(ev["seeds"]["1"]["returns"]) == 2
+
+
+@pytest.mark.parametrize(
+    "env_id", ["Swimmer-v5", "Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Ant-v5", "Humanoid-v5"]
+)
+def test_paper_tasks_run(env_id: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT (a deprecation note) to the cwd
+    cfg = tiny_config(env_id=env_id, total_steps=128, max_episode_steps=100, k=16,
+                      out=str(tmp_path / "r"))
+    out = train(cfg)
+    rows = read_metrics(out)
+    assert len(rows) == 2
+    assert not np.isnan(float(rows[-1]["losses/value_loss"]))
+    ev = json.loads((out / "eval.json").read_text())
+    assert 1 <= ev["seeds"]["0"]["lengths"][0] <= 100
+
+
+def test_num_envs_per_seed(tmp_path: Path) -> None:
+    tr = run_updates(tiny_config(seeds=(0, 1), num_envs=2, total_steps=256), tmp_path, 1)
+    assert tr.global_step == 128 and tr.envs.ep_len.shape == (2, 2)
+
+
+@pytest.mark.parametrize("env_id", ["Hopper-v5", "Pendulum-v1"])
+def test_state_dict_round_trip_continues_exactly(env_id: str, tmp_path: Path) -> None:
+    cfg = tiny_config(env_id=env_id, seeds=(0, 2), total_steps=320, k=4)
+    a = run_updates(cfg, tmp_path, 2)
+    state = a.state_dict()
+    b = Trainer(cfg, tmp_path)  # fresh envs, networks, generators ...
+    b.load_state_dict(state)  # ... replaced by the checkpointed ones
+    for _ in range(2):
+        ra, rb = a.step_update(), b.step_update()
+        assert {k: v for k, v in ra.items() if k not in TIME_COLUMNS} == {
+            k: v for k, v in rb.items() if k not in TIME_COLUMNS}
+    for (n, pa), pb in zip(a.model.state_dict().items(), b.model.state_dict().values(),
+                           strict=True):
+        assert torch.equal(pa, pb), n
