@@ -19,7 +19,13 @@ import math
 
 import numpy as np
 
-from .hamiltonian import DEFAULT_MAX_PATHS, _check_K, _policy_product, densities, path_count
+from .hamiltonian import (
+    DEFAULT_MAX_PATHS,
+    _check_K,
+    _policy_product,
+    check_path_budget,
+    densities,
+)
 from .hamiltonian import hamiltonian as _hamiltonian
 from .mdp import TabularMDP, softmax_policy, validate_logits
 from .values import occupancy, q_value
@@ -78,12 +84,8 @@ def _score_enumerate(mdp: TabularMDP, theta: np.ndarray, K: int, max_paths: int)
     ``sum_{j<=k} grad log pi(mu_j)``; the score of ``mu_j`` only depends on ``(s_j, a_j)``, so
     the weights are summed over the other axes before the score is applied.
     """
-    n = path_count(mdp, K)
-    if n > max_paths:
-        raise ValueError(
-            f"grad_hamiltonian(method='score_enumerate'): K = {K} means {n:,} paths, more "
-            f"than max_paths = {max_paths:,}; use method='score'"
-        )
+    check_path_budget(mdp, K, max_paths, "grad_hamiltonian(method='score_enumerate')",
+                      "method='score'")
     pi = softmax_policy(theta)
     out = np.zeros_like(theta)
     for k in range(K):

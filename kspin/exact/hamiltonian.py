@@ -58,6 +58,17 @@ def path_count(mdp: TabularMDP, K: int) -> int:
     return sum(n ** (k + 1) for k in range(K))
 
 
+def check_path_budget(mdp: TabularMDP, K: int, max_paths: int, what: str, instead: str) -> None:
+    """Refuse a literal path sum over more than ``max_paths`` paths, naming the count."""
+    n = path_count(mdp, K)
+    if n > max_paths:
+        raise ValueError(
+            f"{what}: K = {K} means summing over {n:,} paths (sum over k < K of (S*A)^(k+1) "
+            f"with S*A = {mdp.n_states * mdp.n_actions}), more than max_paths = "
+            f"{max_paths:,}; use {instead}"
+        )
+
+
 def densities(mdp: TabularMDP, k: int, *, max_paths: int = DEFAULT_MAX_PATHS) -> np.ndarray:
     """The energy density tensor ``L`` of eq. (6) over all paths ``mu_0 .. mu_k``.
 
@@ -126,13 +137,7 @@ def hamiltonian(
             g *= mdp.gamma
         return H
     if method == "enumerate":
-        n = path_count(mdp, K)
-        if n > max_paths:
-            raise ValueError(
-                f"hamiltonian(method='enumerate'): K = {K} means summing over {n:,} paths "
-                f"(sum over k < K of (S*A)^(k+1) with S*A = {mdp.n_states * mdp.n_actions}), "
-                f"more than max_paths = {max_paths:,}; use method='dp'"
-            )
+        check_path_budget(mdp, K, max_paths, "hamiltonian(method='enumerate')", "method='dp'")
         return -sum(
             float(np.sum(densities(mdp, k, max_paths=max_paths) * _policy_product(pi, k)))
             for k in range(K)
