@@ -18,6 +18,7 @@ from kspin.exact.lq import (
     lq_grad_return,
     lq_hamiltonian,
     lq_mc_grad_hamiltonian,
+    lq_measured_truncation_rate,
     lq_q_function,
     lq_return,
     lq_sample_trajectories,
@@ -248,19 +249,10 @@ def test_truncation_rate(sys, theta):
     r, p = lq_truncation_rate(sys, theta)
     limit = -lq_dpg(sys, theta)
     assert lq_grad_hamiltonian(sys, theta, math.inf) == pytest.approx(limit, rel=1e-12)
-    # K range where the tail is well above round-off
-    tails, used = [], []
-    for K in range(1, 3000):
-        t = abs(lq_grad_hamiltonian(sys, theta, K) - limit)
-        if t < 1e-9 * abs(limit):
-            break
-        tails.append(t)
-        used.append(K)
-    assert len(used) >= 15
-    used = np.array(used[len(used) // 2 :], dtype=float)
-    tails = np.array(tails[len(tails) // 2 :])
-    slope = np.polyfit(used, np.log(tails) - p * np.log(used), 1)[0]
-    assert math.exp(slope) == pytest.approx(r, rel=0.01)
+    # fitted on the K range where the tail is well above round-off (its second half)
+    measured, used = lq_measured_truncation_rate(sys, theta)
+    assert 2 * len(used) >= 15
+    assert measured == pytest.approx(r, rel=0.01)
 
 
 def test_truncation_rate_is_not_k_gamma_f_in_general():

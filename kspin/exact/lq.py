@@ -82,6 +82,7 @@ __all__ = [
     "lq_dq_da",
     "lq_dpg",
     "lq_truncation_rate",
+    "lq_measured_truncation_rate",
     "lq_delta_coefficient",
     "lq_mc_grad_hamiltonian",
     "lq_sample_trajectories",
@@ -472,6 +473,33 @@ def lq_truncation_rate(sys: LQSystem, theta: float) -> tuple[float, int]:
     return g, 2
 
 
+def lq_measured_truncation_rate(
+    sys: LQSystem, theta: float, *, max_K: int = 3000, rtol: float = 1e-9
+) -> tuple[float, np.ndarray]:
+    """The rate ``r`` fitted to the closed-form tail ``|dH_K/dtheta - dH_inf/dtheta|``.
+
+    Tails are computed for ``K = 1, 2, ...`` until they fall below ``rtol`` times the limit
+    (round-off) or ``K = max_K``; on the second half of that range ``log(tail) - p log K``
+    (``p`` from :func:`lq_truncation_rate`) is fitted by a line whose slope is ``log r``.
+    Returns ``(r, Ks)``, ``Ks`` the K values used in the fit."""
+    _, p = lq_truncation_rate(sys, theta)
+    lim = lq_grad_hamiltonian(sys, theta, math.inf)
+    Ks, ts = [], []
+    for K in range(1, max_K):
+        t = abs(lq_grad_hamiltonian(sys, theta, K) - lim)
+        if t < rtol * abs(lim):
+            break
+        Ks.append(K)
+        ts.append(t)
+    Ks_a = np.array(Ks[len(Ks) // 2 :], dtype=float)
+    ts_a = np.array(ts[len(ts) // 2 :])
+    if len(Ks_a) < 2:
+        raise ValueError(f"theta: the tail falls below rtol = {rtol} after {len(Ks)} terms; "
+                         "too few to fit a rate")
+    slope = np.polyfit(Ks_a, np.log(ts_a) - p * np.log(Ks_a), 1)[0]
+    return math.exp(slope), Ks_a
+
+
 def lq_delta_coefficient(sys: LQSystem, theta: float, K: float) -> float:
     """C_K with dH_K/dtheta(delta) = dH_K/dtheta(0) + C_K delta^2 exactly (Corollary 3):
 
@@ -598,17 +626,7 @@ def lq_report(seed: int = 0, n_traj: int = 200_000) -> dict:
         ),
     ]:
         r, p = lq_truncation_rate(s_, th)
-        lim = lq_grad_hamiltonian(s_, th, math.inf)
-        Ks, ts = [], []
-        for K in range(1, 3000):
-            t = abs(lq_grad_hamiltonian(s_, th, K) - lim)
-            if t < 1e-9 * abs(lim):
-                break
-            Ks.append(K)
-            ts.append(t)
-        Ks_a = np.array(Ks[len(Ks) // 2 :], dtype=float)
-        ts_a = np.array(ts[len(ts) // 2 :])
-        slope = np.polyfit(Ks_a, np.log(ts_a) - p * np.log(Ks_a), 1)[0]
+        measured, Ks_a = lq_measured_truncation_rate(s_, th)
         rates.append(
             {
                 "case": name,
@@ -616,7 +634,7 @@ def lq_report(seed: int = 0, n_traj: int = 200_000) -> dict:
                 "F": s_.closed_loop(th),
                 "predicted_r": r,
                 "p": p,
-                "measured_r": math.exp(slope),
+                "measured_r": measured,
                 "K_range": [int(Ks_a[0]), int(Ks_a[-1])],
                 "K_gamma_F2_guess": s_.gamma * s_.closed_loop(th) ** 2,
             }
