@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mdp import TabularMDP
+from .mdp import TabularMDP, check_positive_int
 
 __all__ = [
     "bellman_optimality",
@@ -116,8 +116,7 @@ def value_iteration(
     V = _check_V(mdp, V0, "V0")
     if not tol > 0:
         raise ValueError(f"tol: must be > 0, got {tol}")
-    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
-        raise ValueError(f"max_iter: must be an integer >= 1, got {max_iter!r}")
+    max_iter = check_positive_int("max_iter", max_iter)
     V = np.where(mdp.terminal, 0.0, V)
     hist = [V.copy()] if record else None
     converged, message, n = False, "", 0

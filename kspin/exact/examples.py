@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from .mdp import TabularMDP
+from .mdp import TabularMDP, check_positive_int
 
 __all__ = ["shortest_path", "blackmailer", "optimal_stopping"]
 
@@ -151,9 +151,8 @@ def optimal_stopping(
     c = _check_finite("c", c)
     if not c > 0:
         raise ValueError(f"c: must be > 0, got {c}")
-    for nm, v in (("n_radii", n_radii), ("n_angles", n_angles)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise ValueError(f"{nm}: must be an integer >= 1, got {v!r}")
+    n_radii = check_positive_int("n_radii", n_radii)
+    n_angles = check_positive_int("n_angles", n_angles)
     r_min = _check_finite("r_min", r_min)
     if not r_min > 0:
         raise ValueError(f"r_min: must be > 0, got {r_min}")

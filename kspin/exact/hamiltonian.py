@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from .mdp import TabularMDP, validate_policy
+from .mdp import TabularMDP, check_positive_int, validate_policy
 from .values import _raise_undefined, policy_matrix, undiscounted_value, value
 
 __all__ = [
@@ -45,11 +45,7 @@ DEFAULT_MAX_PATHS = 5_000_000
 
 
 def _check_K(K: object, name: str = "K") -> int:
-    if isinstance(K, bool) or not isinstance(K, (int, np.integer)):
-        raise ValueError(f"{name}: must be an integer >= 1, got {K!r}")
-    if K < 1:
-        raise ValueError(f"{name}: must be an integer >= 1, got {K}")
-    return int(K)
+    return check_positive_int(name, K)
 
 
 def path_count(mdp: TabularMDP, K: int) -> int:

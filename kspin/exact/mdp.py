@@ -28,6 +28,7 @@ __all__ = [
     "validate_policy",
     "validate_logits",
     "random_mdp",
+    "check_positive_int",
     "PROB_TOL",
 ]
 
@@ -40,6 +41,15 @@ def _as_float_array(name: str, x: object) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}: every entry must be finite (found NaN or inf)")
     return arr
+
+
+def check_positive_int(name: str, v: object) -> int:
+    """``v`` as an ``int`` if it is an integer >= 1 (bools refused), else a ``ValueError``."""
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+        raise ValueError(f"{name}: must be an integer >= 1, got {v!r}")
+    if v < 1:
+        raise ValueError(f"{name}: must be an integer >= 1, got {int(v)}")
+    return int(v)
 
 
 @dataclass(frozen=True, eq=False)

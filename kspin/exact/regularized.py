@@ -52,7 +52,7 @@ from .bellman import (
     value_iteration,
 )
 from .hamiltonian import _check_K, state_hamiltonian
-from .mdp import TabularMDP, validate_policy
+from .mdp import TabularMDP, check_positive_int, validate_policy
 from .values import _expect_next, value
 
 __all__ = [
@@ -181,8 +181,7 @@ def regularized_value_iteration(
         raise ValueError(f"h: must be one of {H_READINGS}, got {h!r}")
     if not tol > 0:
         raise ValueError(f"tol: must be > 0, got {tol}")
-    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
-        raise ValueError(f"max_iter: must be an integer >= 1, got {max_iter!r}")
+    max_iter = check_positive_int("max_iter", max_iter)
     S = mdp.n_states
     H_const: np.ndarray | None = None
     if h == "fixed":

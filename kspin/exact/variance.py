@@ -68,7 +68,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .gradients import grad_hamiltonian, policy_gradient
-from .mdp import TabularMDP, softmax_policy, validate_logits
+from .mdp import TabularMDP, check_positive_int, softmax_policy, validate_logits
+from .values import value
 
 __all__ = [
     "Rollouts",
@@ -130,11 +131,6 @@ def _sparse_rows(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return order, cdf
 
 
-def _check_positive_int(name: str, v: object) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-        raise ValueError(f"{name}: must be an integer >= 1, got {v!r}")
-    return int(v)
-
 
 def sample_rollouts(
     mdp: TabularMDP, pi: np.ndarray, n: int, horizon: int, rng: np.random.Generator
@@ -143,8 +139,8 @@ def sample_rollouts(
 
     Draw order (so a seeded Generator is deterministic): ``n`` uniforms for s_0, then per
     step ``n`` uniforms for the actions and ``n`` for the next states."""
-    n = _check_positive_int("n", n)
-    T = _check_positive_int("horizon", horizon)
+    n = check_positive_int("n", n)
+    T = check_positive_int("horizon", horizon)
     if not isinstance(rng, np.random.Generator):
         raise ValueError("rng: must be a numpy.random.Generator")
     pi = np.asarray(pi, dtype=np.float64)
@@ -249,7 +245,7 @@ def reinforce_paper_expectation(mdp: TabularMDP, theta: np.ndarray, horizon: int
     with ``d_t = d0 P_pi^t`` and ``U_n(s, a) = sum_s' P(s'|s, a) V^{(n)}(s')``, ``V^{(n)}`` the
     n-step value (the expected G_t given mu_t, which starts at t+1)."""
     theta = validate_logits(mdp, theta)
-    T = _check_positive_int("horizon", horizon)
+    T = check_positive_int("horizon", horizon)
     pi = softmax_policy(theta)
     P_pi = np.einsum("sa,sat->st", pi, mdp.P)
     r_pi = np.sum(pi * mdp.R, axis=1)
@@ -280,10 +276,10 @@ def _check_inputs(mdp, theta, lam, K, n_rep, batch_size, horizon, rng):
         raise ValueError(f"lam: must be a real number, got {lam!r}")
     if not math.isfinite(float(lam)):
         raise ValueError(f"lam: must be finite, got {lam!r}")
-    K = _check_positive_int("K", K)
-    n_rep = _check_positive_int("n_rep", n_rep)
-    batch_size = _check_positive_int("batch_size", batch_size)
-    horizon = _check_positive_int("horizon", horizon)
+    K = check_positive_int("K", K)
+    n_rep = check_positive_int("n_rep", n_rep)
+    batch_size = check_positive_int("batch_size", batch_size)
+    horizon = check_positive_int("horizon", horizon)
     if K > horizon:
         raise ValueError(f"K: must be <= horizon = {horizon} (paper: K <= T), got {K}")
     if not isinstance(rng, np.random.Generator):
@@ -312,9 +308,9 @@ def estimate_gradients(
     ``buffer_rollouts`` (separate rollouts filling D2 per repetition) defaults to
     ``batch_size``.  Repetitions are simulated ``chunk`` at a time."""
     theta, _, K, n_rep, N, T = _check_inputs(mdp, theta, 0.0, K, n_rep, batch_size, horizon, rng)
-    Bp = max(1, N * T // K) if n_windows is None else _check_positive_int("n_windows", n_windows)
-    Nb = N if buffer_rollouts is None else _check_positive_int("buffer_rollouts", buffer_rollouts)
-    chunk = _check_positive_int("chunk", chunk)
+    Bp = max(1, N * T // K) if n_windows is None else check_positive_int("n_windows", n_windows)
+    Nb = N if buffer_rollouts is None else check_positive_int("buffer_rollouts", buffer_rollouts)
+    chunk = check_positive_int("chunk", chunk)
     pi = softmax_policy(theta)
     g = mdp.gamma
     disc = g ** np.arange(T)
@@ -404,7 +400,7 @@ def bootstrap_variance_ratios(
             raise ValueError(f"{k}: must have {n} rows like Y, got {X.shape[0]}")
     if not 0.0 < level < 1.0:
         raise ValueError(f"level: must be in (0, 1), got {level}")
-    n_boot = _check_positive_int("n_boot", n_boot)
+    n_boot = check_positive_int("n_boot", n_boot)
     vy = _total_variance(Y)
     if vy == 0.0:
         raise ValueError("Y: zero variance, the ratio is undefined")
@@ -578,14 +574,8 @@ def _config(mdp, theta, K, n_rep, N, T, n_windows, buffer_rollouts, quick) -> di
         "buffer_rollouts": int(N) if buffer_rollouts is None else int(buffer_rollouts),
         "quick": bool(quick),
         "mean_episode_length": float(lengths.mean()),
-        "J": float(mdp.d0 @ _value(mdp, softmax_policy(theta))),
+        "J": float(mdp.d0 @ value(mdp, softmax_policy(theta))),
     }
-
-
-def _value(mdp: TabularMDP, pi: np.ndarray) -> np.ndarray:
-    from .values import value
-
-    return value(mdp, pi)
 
 
 def variance_study(
@@ -629,7 +619,7 @@ def variance_study(
     if quick:
         n_rep = min(n_rep, 1000)
         n_boot = min(n_boot, 300)
-    n_boot = _check_positive_int("n_boot", n_boot)
+    n_boot = check_positive_int("n_boot", n_boot)
     est = estimate_gradients(
         mdp, theta, K, n_rep, N, T, rng, n_windows=n_windows, buffer_rollouts=buffer_rollouts
     )
