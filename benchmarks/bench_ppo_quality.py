@@ -11,6 +11,14 @@ latest metrics row) into a JSON file and a markdown table:
     .venv/bin/python benchmarks/bench_ppo_quality.py report --root runs/quality_cleanrl \
         --out docs/results/quality_cleanrl.json
 
+Any other run directories (for example a PPO+H variant started with ``python -m
+kspin.deep.train ...`` directly) are summarised with ``report --runs DIR [DIR ...]``; every
+finished PPO+H run is compared with the first finished PPO run on the same seeds:
+
+    .venv/bin/python benchmarks/bench_ppo_quality.py report --runs \
+        runs/quality_cleanrl/hopper-ppo runs/quality_authors/hopper-pph-authors \
+        --out docs/results/quality_authors.json
+
 ``launch`` resumes a run directory that already holds a run (``--resume``), so after a
 crash or a kill the same command continues it. Each run's ``config.json`` is the record
 of its settings; ``report`` copies it into the JSON summary.
@@ -83,15 +91,53 @@ def summarise(run: Path) -> dict:
     return out
 
 
+def _label(cfg: dict) -> str:
+    if cfg["lam"] == 0:
+        return "PPO"
+    extra = []
+    if cfg.get("h_reward_norm", "none") != "none":
+        extra.append(f"{cfg['h_reward_norm']} rewards")
+    if cfg.get("h_gamma") is not None:
+        extra.append(f"h_gamma={cfg['h_gamma']:g}")
+    tail = f", {', '.join(extra)}" if extra else ""
+    return f"PPO+H (K={cfg['k']}, lam={cfg['lam']:g}{tail})"
+
+
+def _compare(x: np.ndarray, y: np.ndarray) -> dict:
+    """Percentile bootstrap over seeds of std(y)/std(x) and mean(y) - mean(x)."""
+    rng = np.random.default_rng(0)  # each run resampled separately
+    ratios = []
+    for _ in range(10_000):
+        sx = np.std(rng.choice(x, x.size), ddof=1)
+        sy = np.std(rng.choice(y, y.size), ddof=1)
+        if sx > 0:
+            ratios.append(sy / sx)
+    lo, hi = np.percentile(ratios, [2.5, 97.5])
+    diffs = [rng.choice(y, y.size).mean() - rng.choice(x, x.size).mean() for _ in range(10_000)]
+    dlo, dhi = np.percentile(diffs, [2.5, 97.5])
+    return {
+        "std_ratio_pph_over_ppo": float(np.std(y, ddof=1) / np.std(x, ddof=1)),
+        "std_ratio_bootstrap_95ci": [float(lo), float(hi)],
+        "mean_diff_pph_minus_ppo": float(y.mean() - x.mean()),
+        "mean_diff_bootstrap_95ci": [float(dlo), float(dhi)],
+        "note": "percentile bootstrap over seeds (10000 resamples, numpy seed 0)",
+    }
+
+
 def report(a: argparse.Namespace) -> None:
     res = {"time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
            "command": " ".join([sys.executable, *sys.argv]), "runs": {}}
     lines = ["| run | steps/seed done | eval mean of seed means (± std over seeds) | "
              "per-seed eval means | train return, last 10 updates (mean over seeds) |",
              "|---|---|---|---|---|"]
-    for name in RUNS:
-        run = a.root / f"hopper-{name}"
+    if a.runs:
+        named = {Path(r).name.removeprefix("hopper-"): Path(r) for r in a.runs}
+    else:
+        named = {name: a.root / f"hopper-{name}" for name in RUNS}
+    for name, run in named.items():
         if not (run / "config.json").exists():
+            if a.runs:
+                raise SystemExit(f"--runs: {run} holds no run (no config.json)")
             continue
         s = summarise(run)
         res["runs"][name] = s
@@ -101,39 +147,32 @@ def report(a: argparse.Namespace) -> None:
         per = ", ".join(f"{v:.0f}" for v in ev["seed_means"].values()) if ev else "-"
         tr = s.get("train_return_last10_updates", {})
         tr_txt = f"{np.nanmean(list(tr.values())):.1f}" if tr else "-"
-        cfg = s["config"]
-        label = "PPO" if cfg["lam"] == 0 else f"PPO+H (K={cfg['k']}, lam={cfg['lam']:g})"
-        lines.append(f"| {label} | "
+        lines.append(f"| {_label(s['config'])} | "
                      f"{s.get('steps_per_seed_done', 0)} / "
                      f"{s['config']['total_steps']} | {ev_txt} | {per} | {tr_txt} |")
     runs = res["runs"]
-    if all(n in runs and "eval" in runs[n] for n in RUNS):
-        x = np.array(list(runs["ppo"]["eval"]["seed_means"].values()))
-        y = np.array(list(runs["pph"]["eval"]["seed_means"].values()))
-        rng = np.random.default_rng(0)  # bootstrap over seeds, each run resampled separately
-        ratios = []
-        for _ in range(10_000):
-            sx = np.std(rng.choice(x, x.size), ddof=1)
-            sy = np.std(rng.choice(y, y.size), ddof=1)
-            if sx > 0:
-                ratios.append(sy / sx)
-        lo, hi = np.percentile(ratios, [2.5, 97.5])
-        diff = y.mean() - x.mean()
-        diffs = [rng.choice(y, y.size).mean() - rng.choice(x, x.size).mean()
-                 for _ in range(10_000)]
-        dlo, dhi = np.percentile(diffs, [2.5, 97.5])
-        res["comparison"] = {
-            "std_ratio_pph_over_ppo": float(np.std(y, ddof=1) / np.std(x, ddof=1)),
-            "std_ratio_bootstrap_95ci": [float(lo), float(hi)],
-            "mean_diff_pph_minus_ppo": float(diff),
-            "mean_diff_bootstrap_95ci": [float(dlo), float(dhi)],
-            "note": "percentile bootstrap over seeds (10000 resamples, numpy seed 0)",
-        }
-        c = res["comparison"]
+    # every finished PPO+H run against the first finished PPO run on the same seeds
+    base = next((n for n, r in runs.items() if r["config"]["lam"] == 0 and "eval" in r), None)
+    comparisons = {}
+    for name, r in runs.items():
+        if base is None or r["config"]["lam"] == 0 or "eval" not in r:
+            continue
+        if r["config"]["seeds"] != runs[base]["config"]["seeds"]:
+            continue
+        x = np.array(list(runs[base]["eval"]["seed_means"].values()))
+        y = np.array(list(r["eval"]["seed_means"].values()))
+        c = _compare(x, y)
+        comparisons[f"{name}_vs_{base}"] = c
+        lo, hi = c["std_ratio_bootstrap_95ci"]
+        dlo, dhi = c["mean_diff_bootstrap_95ci"]
         lines.append("")
-        lines.append(f"across-seed std, PPO+H / PPO: {c['std_ratio_pph_over_ppo']:.2f} "
-                     f"(bootstrap 95% CI {lo:.2f} to {hi:.2f}); mean difference PPO+H - PPO: "
-                     f"{diff:.1f} (95% CI {dlo:.1f} to {dhi:.1f})")
+        lines.append(f"{name} vs {base}: across-seed std ratio "
+                     f"{c['std_ratio_pph_over_ppo']:.2f} (bootstrap 95% CI {lo:.2f} to {hi:.2f});"
+                     f" mean difference {c['mean_diff_pph_minus_ppo']:.1f} "
+                     f"(95% CI {dlo:.1f} to {dhi:.1f})")
+    if "pph_vs_ppo" in comparisons:  # the name earlier summaries used
+        res["comparison"] = comparisons["pph_vs_ppo"]
+    res["comparisons"] = comparisons
     a.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = a.out.with_suffix(".tmp")
     tmp.write_text(json.dumps(res, indent=2) + "\n")
@@ -151,7 +190,11 @@ def main() -> None:
     la.add_argument("--steps", type=int, default=1_000_000)
     la.add_argument("--eval-episodes", type=int, default=100)
     re_ = sub.add_parser("report")
-    re_.add_argument("--root", type=Path, default=Path("runs/quality"))
+    re_.add_argument("--root", type=Path, default=Path("runs/quality"),
+                     help="holds hopper-ppo and hopper-pph (ignored with --runs)")
+    re_.add_argument("--runs", type=Path, nargs="+",
+                     help="run directories to summarise instead (any names); each PPO+H run "
+                          "is compared with the first finished PPO run on the same seeds")
     re_.add_argument("--out", type=Path, default=ROOT / "docs/results/quality.json")
     a = p.parse_args()
     launch(a) if a.cmd == "launch" else report(a)

@@ -8,6 +8,7 @@ pids=""
 for f in runs/*/*.pid; do
   [ -f "$f" ] || continue
   p=$(cat "$f")
+  [ -r "/proc/$p/cmdline" ] || continue  # stale pid file: that run has ended
   if tr '\0' ' ' < "/proc/$p/cmdline" 2>/dev/null | grep -q "kspin.deep.train"; then
     pids="$pids $p"
   fi
