@@ -48,10 +48,13 @@ def build_parser() -> argparse.ArgumentParser:
         "Unset flags take the preset's value (default preset: paper, Table 6).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--algo", choices=["ppo"], default="ppo",
-                   help="base algorithm (PPO + GAE); --lam 0 is plain PPO, --lam > 0 PPO+H")
-    p.add_argument("--preset", choices=sorted(PRESETS), default="paper",
-                   help="base set of hyperparameters: paper (Table 6) or cleanrl")
+    # SUPPRESS: an unset flag leaves no attribute, so --resume can tell it was not given
+    p.add_argument("--algo", choices=["ppo"], default=argparse.SUPPRESS,
+                   help="base algorithm (PPO + GAE); --lam 0 is plain PPO, --lam > 0 PPO+H "
+                   "(default: ppo)")
+    p.add_argument("--preset", choices=sorted(PRESETS), default=argparse.SUPPRESS,
+                   help="base set of hyperparameters: paper (Table 6) or cleanrl "
+                   "(default: paper)")
     p.add_argument("--resume", metavar="RUN_DIR", default=None,
                    help="continue the run in RUN_DIR from its last checkpoint "
                    "(takes its config.json; no other config flags allowed)")
@@ -87,7 +90,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[PPOConfig, dict[str, Any
         if isinstance(v, list):
             v = tuple(v)
         given[f.name] = v
-    return PPOConfig.preset(args.preset, **given), given
+    return PPOConfig.preset(getattr(args, "preset", "paper"), **given), given
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -100,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.resume is not None:
             _, given = config_from_args(args)
             extra = sorted(set(given) - {"quiet"})
+            extra += [f"--{k}" for k in ("preset", "algo") if hasattr(args, k)]
             if extra:
                 raise ValueError(f"resume: config flags {extra} given with --resume; accepted: "
                                  "only --quiet (the run's config.json is used)")

@@ -43,7 +43,8 @@ class PPOConfig:
     env_id: str = "Hopper-v5"
     """Gymnasium id of any environment with a ``Box`` action space."""
     seeds: tuple[int, ...] = (0,)
-    """Run seeds (distinct, >= 0). Seed i's result does not depend on the other seeds."""
+    """Run seeds (distinct, >= 0). Seed i's result does not depend on the other seeds (to
+    float32 round-off: a batched matmul may round differently for another batch size)."""
     total_steps: int = 1_000_000
     """Environment steps per seed; rounded down to whole rollouts (``n_steps * num_envs``)."""
     num_envs: int = 1
@@ -180,7 +181,12 @@ class PPOConfig:
         def is_num(x: Any) -> bool:
             return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
-        # numbers first (cheap), then the environment
+        # types of the flags, then numbers (cheap), then the environment
+        for f in dataclasses.fields(self):
+            if f.type in (bool, "bool"):
+                need(isinstance(getattr(self, f.name), bool), f.name, "True or False")
+        need(self.out is None or (isinstance(self.out, str) and len(self.out) > 0), "out",
+             "None or a non-empty directory path")
         need(isinstance(self.seeds, tuple) and len(self.seeds) >= 1, "seeds",
              "a non-empty tuple of distinct ints >= 0")
         need(all(is_int(s) and 0 <= s < 2**31 for s in self.seeds), "seeds",
@@ -199,8 +205,10 @@ class PPOConfig:
         need(is_num(self.gamma) and 0 < self.gamma <= 1, "gamma", "a float in (0, 1]")
         need(is_num(self.gae_lambda) and 0 <= self.gae_lambda <= 1, "gae_lambda",
              "a float in [0, 1]")
-        need(is_int(self.minibatch_size) and 1 <= self.minibatch_size <= self.batch_size,
-             "minibatch_size", f"an int in [1, n_steps * num_envs = {self.batch_size}]")
+        mb_min = 2 if self.norm_adv is True else 1  # a std needs two samples
+        need(is_int(self.minibatch_size) and mb_min <= self.minibatch_size <= self.batch_size,
+             "minibatch_size", f"an int in [{mb_min}, n_steps * num_envs = {self.batch_size}]"
+             + (" (norm_adv divides by the minibatch's advantage std)" if mb_min == 2 else ""))
         need(self.batch_size % self.minibatch_size == 0, "minibatch_size",
              f"a divisor of n_steps * num_envs = {self.batch_size}")
         need(is_int(self.update_epochs) and self.update_epochs >= 1, "update_epochs",
@@ -234,7 +242,7 @@ class PPOConfig:
         need(is_int(self.torch_threads) and self.torch_threads >= 1, "torch_threads",
              "an int >= 1")
         need(isinstance(self.device, str) and _device_ok(self.device), "device",
-             "a torch device string that exists here, e.g. 'cpu' or 'cuda'")
+             "a torch device string that exists here, e.g. 'cpu', 'cuda' or 'cuda:0'")
 
         # the environment: registered, Box actions, episodes long enough for K
         need(isinstance(self.env_id, str) and len(self.env_id) > 0, "env_id",
@@ -246,7 +254,14 @@ class PPOConfig:
                 f"env_id: got {self.env_id!r}, accepted: a registered Gymnasium id "
                 f"such as 'Hopper-v5' ({exc})"
             ) from None
-        env = gym.make(self.env_id, disable_env_checker=True)
+        try:
+            env = gym.make(self.env_id, disable_env_checker=True)
+        except Exception as exc:  # missing extras (Box2D, Atari ...), bad kwargs, ...
+            raise ValueError(
+                f"env_id: {self.env_id!r} is registered but could not be created "
+                f"({type(exc).__name__}: {exc}); accepted: an env that gymnasium.make builds "
+                "here"
+            ) from None
         try:
             act_space, obs_space = env.action_space, env.observation_space
         finally:
@@ -285,11 +300,25 @@ class PPOConfig:
         if unknown:
             raise ValueError(f"config: unknown fields {sorted(unknown)}, accepted: {sorted(names)}")
         d = dict(d)
-        if "seeds" in d:
-            d["seeds"] = tuple(d["seeds"])
-        if "hidden_sizes" in d:
-            d["hidden_sizes"] = tuple(d["hidden_sizes"])
+        for key in ("seeds", "hidden_sizes"):  # JSON lists -> tuples; anything else is left
+            if isinstance(d.get(key), list):  # for validate() to reject by name
+                d[key] = tuple(d[key])
         return cls(**d)
+
+    def resolved(self, out: str) -> PPOConfig:
+        """A copy with every ``None`` that means "derived" replaced by its value.
+
+        ``max_episode_steps``, ``windows_per_minibatch`` and ``h_gamma`` take the values the
+        run uses, ``out`` the run directory; the run behaves the same. This is what a run
+        writes to ``config.json``. Call on a validated config.
+        """
+        return dataclasses.replace(
+            self,
+            max_episode_steps=self.resolved_max_episode_steps(),
+            windows_per_minibatch=self.resolved_windows_per_minibatch,
+            h_gamma=self.resolved_h_gamma,
+            out=out,
+        )
 
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> PPOConfig:
@@ -310,7 +339,8 @@ def _device_ok(device: str) -> bool:
     except (RuntimeError, ValueError):
         return False
     if dev.type == "cuda":
-        return torch.cuda.is_available()
+        n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        return n > 0 and (dev.index is None or dev.index < n)
     return dev.type == "cpu"
 
 

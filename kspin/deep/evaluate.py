@@ -36,7 +36,11 @@ def evaluate(
 
     Returns:
         ``{"seeds": {str(seed): {"returns": [...], "lengths": [...], "reset_seeds": [...],
-        "mean": m, "std": s}}, "mean_of_seed_means": ..., "std_of_seed_means": ...}``.
+        "mean": m, "std": s}}, "mean_of_seed_means": ..., "std_of_seed_means": ...}``
+        (``std`` with ``ddof=0``; the means and stds are ``None`` when ``n_episodes == 0``).
+        Episode ``j`` of a seed starts from ``reset_seeds[j]``, so its return depends only on
+        the policy and ``j``, up to float32 round-off of the batched actor pass (at most
+        ``parallel`` episodes of a seed run side by side; :func:`load_policy` runs one).
     """
     n_s = len(cfg.seeds)
     t_max = cfg.resolved_max_episode_steps()
@@ -94,17 +98,17 @@ def evaluate(
             "returns": [float(x) for x in returns[s]],
             "lengths": [int(x) for x in lengths[s]],
             "reset_seeds": [derive_seed(seed, STREAM_EVAL, j) for j in range(n_episodes)],
-            "mean": float(returns[s].mean()) if n_episodes else float("nan"),
-            "std": float(returns[s].std()) if n_episodes else float("nan"),
+            "mean": float(returns[s].mean()) if n_episodes else None,  # JSON null
+            "std": float(returns[s].std()) if n_episodes else None,
         }
-    means = np.array([v["mean"] for v in per_seed.values()])
+    means = np.array([v["mean"] for v in per_seed.values()], dtype=np.float64)
     return {
         "env_id": cfg.env_id,
         "episodes_per_seed": n_episodes,
         "policy": "deterministic (Gaussian mean), clipped to the action bounds",
         "seeds": per_seed,
-        "mean_of_seed_means": float(means.mean()) if n_episodes else float("nan"),
-        "std_of_seed_means": float(means.std()) if n_episodes else float("nan"),
+        "mean_of_seed_means": float(means.mean()) if n_episodes else None,
+        "std_of_seed_means": float(means.std()) if n_episodes else None,
     }
 
 

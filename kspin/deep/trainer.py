@@ -356,17 +356,27 @@ def train(
     """Train (or, with ``resume=RUN_DIR``, continue) a run; returns the run directory.
 
     A new run needs a ``config``; the run directory (``config.out``) must not hold a run
-    already. Writes ``config.json``, ``metrics.csv`` (one row per update, appended and
-    flushed), ``checkpoint.pt`` (atomically every ``checkpoint_every`` updates and at the
-    end), ``policy.pt`` and ``eval.json``; TensorBoard logs under ``tb/`` if asked.
+    already (none of ``config.json``, ``checkpoint.pt``, ``metrics.csv``, ``policy.pt``,
+    ``eval.json``). Writes ``config.json`` (the config with its derived values filled in,
+    :meth:`PPOConfig.resolved`, written once the run is set up), ``metrics.csv`` (one row
+    per update, appended and flushed), ``checkpoint.pt`` (atomically every
+    ``checkpoint_every`` updates and at the end), ``policy.pt`` and ``eval.json``;
+    TensorBoard logs under ``tb/`` if asked.
     """
     if resume is not None:
         run_dir = Path(resume)
         cfg_path = run_dir / CONFIG
         if not cfg_path.exists():
             raise ValueError(f"resume: {run_dir} has no {CONFIG}; accepted: a run directory")
-        cfg = PPOConfig.from_dict(json.loads(cfg_path.read_text()))
-        if config is not None and config.to_dict() != cfg.to_dict():
+        try:
+            cfg = PPOConfig.from_dict(json.loads(cfg_path.read_text()))
+        except (json.JSONDecodeError, UnicodeDecodeError, TypeError) as exc:
+            raise ValueError(f"resume: {cfg_path} is not a kspin config "
+                             f"({type(exc).__name__}: {exc}); accepted: the config.json "
+                             "a run wrote") from None
+        if config is not None and config.to_dict() != cfg.to_dict() and (
+            config.validate().resolved(cfg.out or str(run_dir)).to_dict() != cfg.to_dict()
+        ):  # the config.json of a new run holds the resolved config
             raise ValueError("resume: config differs from the run's config.json; "
                              "accepted: no config (or the same one) with resume")
         cfg.validate()
@@ -379,11 +389,19 @@ def train(
             raise ValueError("config: got None, accepted: a PPOConfig (or resume=RUN_DIR)")
         cfg = config.validate()
         run_dir = Path(cfg.out) if cfg.out is not None else default_run_dir(cfg)
-        if (run_dir / CONFIG).exists():
-            raise ValueError(f"out: {run_dir} already holds a run; accepted: a new directory, "
-                             f"or resume={str(run_dir)!r} to continue it")
-        run_dir.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(run_dir / CONFIG, cfg.to_json() + "\n")
+        if run_dir.exists() and not run_dir.is_dir():
+            raise ValueError(f"out: {run_dir} is a file; accepted: a directory path")
+        held = [n for n in (CONFIG, CHECKPOINT, METRICS, POLICY, EVAL) if (run_dir / n).exists()]
+        if held:
+            raise ValueError(f"out: {run_dir} already holds a run ({', '.join(held)}); "
+                             f"accepted: a new directory, or resume={str(run_dir)!r} to "
+                             "continue it")
+        try:
+            run_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ValueError(f"out: cannot create {run_dir} ({exc}); accepted: a writable "
+                             "directory path") from None
+        cfg = cfg.resolved(str(run_dir))
         state = None
     if quiet is None:
         quiet = cfg.quiet
@@ -391,6 +409,15 @@ def train(
     trainer = Trainer(cfg, run_dir)
     if state is not None:
         trainer.load_state_dict(state)
+    else:
+        try:  # the env state must pickle, or the first checkpoint would fail mid-run
+            trainer.envs.get_state()
+        except Exception as exc:
+            trainer.envs.close()
+            raise ValueError(f"env_id: the state of {cfg.env_id!r} cannot be saved in a "
+                             f"checkpoint ({type(exc).__name__}: {exc}); accepted: MuJoCo "
+                             "envs, or envs whose attributes pickle") from None
+        atomic_write_text(run_dir / CONFIG, cfg.to_json() + "\n")
     cols = metric_columns(cfg.seeds)
     metrics_path = run_dir / METRICS
     _write_metrics(metrics_path, trainer.rows, cols)  # drops rows after the checkpoint
@@ -439,7 +466,7 @@ def train(
         })
         result = evaluate(trainer.model, trainer.obs_norm, cfg, cfg.eval_episodes)
         atomic_write_json(run_dir / EVAL, result)
-        if not quiet:
+        if not quiet and cfg.eval_episodes > 0:
             print(f"eval ({cfg.eval_episodes} episodes per seed): mean of seed means "
                   f"{result['mean_of_seed_means']:.1f}, std {result['std_of_seed_means']:.1f}"
                   f" -> {run_dir / EVAL}")

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from deep_helpers import register_toy_envs, tiny_config
 
 from kspin.deep import PPOConfig, train
 from kspin.deep.cli import build_parser, config_from_args
@@ -32,8 +33,10 @@ BAD = [
     ({"gamma": 1.5}, r"gamma: got 1.5, accepted: a float in \(0, 1\]"),
     ({"gamma": 0.0}, r"gamma: got 0.0, accepted: a float in \(0, 1\]"),
     ({"gae_lambda": -0.5}, r"gae_lambda: got -0.5, accepted: a float in \[0, 1\]"),
-    ({"minibatch_size": 0}, r"minibatch_size: got 0, accepted: an int in \[1, n_steps \* num_envs = 2048\]"),
-    ({"minibatch_size": 4096}, r"minibatch_size: got 4096, accepted: an int in \[1,"),
+    ({"minibatch_size": 0}, r"minibatch_size: got 0, accepted: an int in \[2, n_steps \* num_envs = 2048\] \(norm_adv"),
+    ({"minibatch_size": 1}, r"minibatch_size: got 1, accepted: an int in \[2, .*norm_adv divides"),
+    ({"minibatch_size": 0, "norm_adv": False}, r"minibatch_size: got 0, accepted: an int in \[1, n_steps"),
+    ({"minibatch_size": 4096}, r"minibatch_size: got 4096, accepted: an int in \[2,"),
     ({"minibatch_size": 30}, r"minibatch_size: got 30, accepted: a divisor of n_steps \* num_envs = 2048"),
     ({"update_epochs": 0}, r"update_epochs: got 0, accepted: an int >= 1"),
     ({"clip_coef": 0.0}, r"clip_coef: got 0.0, accepted: a float > 0"),
@@ -55,7 +58,19 @@ BAD = [
     ({"checkpoint_every": -1}, r"checkpoint_every: got -1, accepted: an int >= 0"),
     ({"torch_threads": 0}, r"torch_threads: got 0, accepted: an int >= 1"),
     ({"device": "tpu:7"}, r"device: got 'tpu:7', accepted: a torch device string"),
+    ({"device": "cuda:999"}, r"device: got 'cuda:999', accepted: a torch device string"),
+    ({"normalize_obs": "no"}, r"normalize_obs: got 'no', accepted: True or False"),
+    ({"anneal_lr": 1}, r"anneal_lr: got 1, accepted: True or False"),
+    ({"quiet": None}, r"quiet: got None, accepted: True or False"),
+    ({"env_id": "kspin-test/Broken-v0"},
+     r"env_id: 'kspin-test/Broken-v0' is registered but could not be created \(ImportError: needs an extra"),
+    ({"env_id": "kspin-test/NoTimeLimit-v0"},
+     r"max_episode_steps: env 'kspin-test/NoTimeLimit-v0' has no time limit"),
+    ({"env_id": "kspin-test/Image-v0"},
+     r"env_id: 'kspin-test/Image-v0' has observation space Box\(.*\(2, 2\).*accepted: .*flat"),
 ]
+
+register_toy_envs()
 
 
 @pytest.mark.parametrize(("overrides", "message"), BAD, ids=[str(b[0]) for b in BAD])
@@ -126,3 +141,60 @@ def test_cli_help_and_bad_input_exit_code(tmp_path: Path) -> None:
     assert not (tmp_path / "r").exists()
     res = _cli("--resume", str(tmp_path / "none"), cwd=tmp_path)
     assert res.returncode == 2 and "resume:" in res.stderr
+    res = _cli("--resume", str(tmp_path / "none"), "--preset", "cleanrl", cwd=tmp_path)
+    assert res.returncode == 2 and "'--preset'" in res.stderr and "with --resume" in res.stderr
+
+
+def test_minibatch_of_one_is_accepted_without_advantage_normalisation() -> None:
+    PPOConfig(minibatch_size=1, norm_adv=False).validate()
+
+
+def test_out_that_is_a_file_or_holds_a_run_is_refused(tmp_path: Path) -> None:
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(ValueError, match=r"out: .*file is a file; accepted: a directory path"):
+        train(tiny_config(out=str(f)))
+    with pytest.raises(ValueError, match=r"out: got '', accepted: None or a non-empty"):
+        PPOConfig(out="").validate()
+    stale = tmp_path / "stale"
+    stale.mkdir()
+    (stale / "eval.json").write_text("{}")  # a leftover would skip the final evaluation
+    with pytest.raises(ValueError, match=r"out: .*stale already holds a run \(eval.json\)"):
+        train(tiny_config(out=str(stale)))
+
+
+def test_env_whose_state_does_not_pickle_is_refused_before_training(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    with pytest.raises(ValueError, match=r"env_id: the state of 'kspin-test/Unpicklable-v0' "
+                                         r"cannot be saved in a checkpoint \(TypeError"):
+        train(tiny_config(env_id="kspin-test/Unpicklable-v0", out=str(out)))
+    assert not (out / "config.json").exists()  # a plain rerun is not refused
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("{not json", r"resume: .*config.json is not a kspin config \(JSONDecodeError"),
+    ('{"seeds": 5}', r"seeds: got 5, accepted: a non-empty tuple"),
+    ('{"normalize_obs": "yes"}', r"normalize_obs: got 'yes', accepted: True or False"),
+])
+def test_resume_with_a_damaged_config_json_is_one_clear_error(
+    text: str, message: str, tmp_path: Path
+) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(text)
+    with pytest.raises(ValueError, match=message):
+        train(resume=run)
+
+
+def test_config_json_holds_the_resolved_config(tmp_path: Path) -> None:
+    import json
+
+    out = tmp_path / "run"
+    cfg = tiny_config(out=str(out), total_steps=64, eval_episodes=0)
+    train(cfg)
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["max_episode_steps"] == 1000 and saved["windows_per_minibatch"] == 8
+    assert saved["h_gamma"] == 0.99 and saved["out"] == str(out)
+    ev = json.loads((out / "eval.json").read_text())  # strict JSON: null, not NaN
+    assert ev["mean_of_seed_means"] is None and ev["seeds"]["0"]["mean"] is None
+    assert train(cfg.validate(), resume=out) == out  # the unresolved config still matches

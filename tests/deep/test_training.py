@@ -99,7 +99,8 @@ def test_run_directory_contents_and_rerun_refused(tmp_path: Path) -> None:
     train(cfg)
     for name in ("config.json", "metrics.csv", "checkpoint.pt", "policy.pt", "eval.json"):
         assert (out / name).exists(), name
-    assert PPOConfig.from_dict(json.loads((out / "config.json").read_text())) == cfg
+    saved = PPOConfig.from_dict(json.loads((out / "config.json").read_text()))
+    assert saved == cfg.validate().resolved(str(out))
     ev = json.loads((out / "eval.json").read_text())
     assert set(ev["seeds"]) == {"0", "4"}
     assert all(len(ev["seeds"][s]["returns"]) == 3 for s in ("0", "4"))
@@ -152,9 +153,11 @@ def _wait_rows(path: Path, n: int, proc: subprocess.Popen, timeout: float = 120.
 
 
 def test_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> None:
+    # checkpoints every 3 updates: the rows logged after the last one are dropped on resume
+    # and computed again
     args = ["--env", "Hopper-v5", "--seeds", "0", "3", "--total-steps", "1920",
             "--n-steps", "64", "--update-epochs", "2", "--hidden-sizes", "16", "16",
-            "--k", "4", "--lam", "0.125", "--eval-episodes", "2", "--checkpoint-every", "1",
+            "--k", "4", "--lam", "0.125", "--eval-episodes", "2", "--checkpoint-every", "3",
             "--quiet"]
     cmd = [sys.executable, "-m", "kspin.deep.train", *args]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
