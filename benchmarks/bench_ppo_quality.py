@@ -97,7 +97,7 @@ def _label(cfg: dict) -> str:
     extra = []
     if cfg.get("h_reward_norm", "none") != "none":
         extra.append(f"{cfg['h_reward_norm']} rewards")
-    if cfg.get("h_gamma") is not None:
+    if cfg.get("h_gamma") not in (None, cfg["gamma"]):
         extra.append(f"h_gamma={cfg['h_gamma']:g}")
     tail = f", {', '.join(extra)}" if extra else ""
     return f"PPO+H (K={cfg['k']}, lam={cfg['lam']:g}{tail})"
