@@ -30,13 +30,14 @@ import argparse
 import csv
 import json
 import math
-import os
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from kspin.deep.checkpoint import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = {"ppo": 0.0, "pph": 0.125}  # run name -> lam
@@ -174,9 +175,7 @@ def report(a: argparse.Namespace) -> None:
         res["comparison"] = comparisons["pph_vs_ppo"]
     res["comparisons"] = comparisons
     a.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = a.out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(res, indent=2) + "\n")
-    os.replace(tmp, a.out)
+    atomic_write_text(a.out, json.dumps(res, indent=2) + "\n")
     print("\n".join(lines))
 
 

@@ -27,6 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from kspin.deep.checkpoint import atomic_write_text
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -175,9 +177,7 @@ def main() -> None:
         "hterm_time_ratio_8_seeds": h8["wall_s"] / k8["wall_s"] if k8 is not None else None,
     }
     a.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = a.out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(out, indent=2) + "\n")
-    os.replace(tmp, a.out)
+    atomic_write_text(a.out, json.dumps(out, indent=2) + "\n")
     print(json.dumps(table, indent=2))
     print("PPO+H / PPO time at 8 seeds:", out["hterm_time_ratio_8_seeds"])
 

@@ -409,7 +409,7 @@ def train(
     trainer = Trainer(cfg, run_dir)
     if state is not None:
         trainer.load_state_dict(state)
-    else:
+    if resume is None:
         try:  # the env state must pickle, or the first checkpoint would fail mid-run
             trainer.envs.get_state()
         except Exception as exc:

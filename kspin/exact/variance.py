@@ -131,7 +131,6 @@ def _sparse_rows(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return order, cdf
 
 
-
 def sample_rollouts(
     mdp: TabularMDP, pi: np.ndarray, n: int, horizon: int, rng: np.random.Generator
 ) -> Rollouts:
