@@ -2,14 +2,18 @@
 
 For each seed count S (default 1, 4, 8, 20) on Hopper-v5 with 3 x 256 tanh networks, both
 sides do the same work: S seeds x ``--steps`` env steps, rollouts of 2048, minibatches of
-32, 10 epochs, observation and reward normalisation, Adam 3e-4, one torch thread per
-process. kspin runs all S seeds in one process (``kspin.deep.trainer.Trainer``); SB3 runs S
-processes at once, sharing the cores. Every worker builds its model and environments, then
+32, 10 epochs, observation and reward normalisation, Adam 3e-4. kspin runs all S seeds in
+one process (``kspin.deep.trainer.Trainer``, ``torch_threads=--kspin-threads``: intra-op
+threads of its update; 2 = both cores here); SB3 runs S processes at once with one torch
+thread each, sharing the cores. Every worker builds its model and environments, then
 waits at a barrier; the clock runs from the barrier to the end of the last worker's
 ``learn()``. Aggregate env steps/s = S * steps / that time. kspin PPO+H (K=16, lam=2^-3)
-at 8 seeds is timed beside it for the PPO+H / PPO time ratio.
+at 8 seeds is timed beside it for the PPO+H / PPO time ratio. ``--repeats N`` measures
+everything N times, interleaved (kspin, SB3, kspin, SB3, ...), and reports each ratio's
+median over the repetitions (a ratio is always taken within one repetition).
 
-    .venv/bin/python benchmarks/bench_ppo_throughput.py --out docs/results/throughput.json
+    .venv/bin/python benchmarks/bench_ppo_throughput.py --repeats 3 \
+        --out docs/results/throughput.json
 
 The numbers depend on the machine and on what else runs on it: compare ratios measured in
 the same run only. Needs ``stable-baselines3`` (the ``bench`` extra).
@@ -21,6 +25,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -39,15 +44,13 @@ def _barrier(ready: Path, go: Path) -> float:
     return time.time()
 
 
-def worker_kspin(seeds: int, steps: int, lam: float, ready: Path, go: Path, result: Path) -> None:
-    import torch
-
+def worker_kspin(seeds: int, steps: int, lam: float, threads: int, ready: Path, go: Path,
+                 result: Path) -> None:
     from kspin.deep.config import PPOConfig
     from kspin.deep.trainer import Trainer
 
-    torch.set_num_threads(1)
     cfg = PPOConfig(env_id="Hopper-v5", seeds=tuple(range(seeds)), total_steps=steps, lam=lam,
-                    k=16, eval_episodes=0, quiet=True, torch_threads=1).validate()
+                    k=16, eval_episodes=0, quiet=True, torch_threads=threads).validate()
     with tempfile.TemporaryDirectory() as tmp:
         tr = Trainer(cfg, Path(tmp))
         t0 = _barrier(ready, go)
@@ -79,7 +82,7 @@ def worker_sb3(seed: int, steps: int, ready: Path, go: Path, result: Path) -> No
     result.write_text(json.dumps({"start": t0, "end": t1, "steps": steps}))
 
 
-def run_group(kind: str, seeds: int, steps: int, lam: float = 0.0) -> dict:
+def run_group(kind: str, seeds: int, steps: int, lam: float = 0.0, threads: int = 1) -> dict:
     """Start the workers of one measurement, release the barrier, return the timing."""
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
@@ -90,8 +93,10 @@ def run_group(kind: str, seeds: int, steps: int, lam: float = 0.0) -> dict:
             ready, res = d / f"ready{i}", d / f"res{i}.json"
             args = [sys.executable, __file__, "--worker", kind, "--seeds", str(seeds),
                     "--steps", str(steps), "--lam", str(lam), "--seed", str(i),
+                    "--kspin-threads", str(threads),
                     "--ready", str(ready), "--go", str(go), "--result", str(res)]
-            env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+            env = {**os.environ, "PYTHONPATH": str(ROOT),
+                   "OMP_NUM_THREADS": str(threads if kind == "kspin" else 1)}
             procs.append(subprocess.Popen(args, env=env))
             results.append((ready, res))
         while not all(r.exists() for r, _ in results):
@@ -106,6 +111,7 @@ def run_group(kind: str, seeds: int, steps: int, lam: float = 0.0) -> dict:
     wall = max(r["end"] for r in rs) - min(r["start"] for r in rs)
     total = sum(r["steps"] for r in rs)
     return {"kind": kind, "seeds": seeds, "lam": lam, "steps_per_seed": steps,
+            "torch_threads": threads if kind == "kspin" else 1,
             "wall_s": wall, "aggregate_sps": total / wall}
 
 
@@ -126,6 +132,9 @@ def main() -> None:
     p.add_argument("--seed-counts", type=int, nargs="+", default=[1, 4, 8, 20])
     p.add_argument("--steps", type=int, default=4096, help="env steps per seed (x2048)")
     p.add_argument("--out", type=Path, default=ROOT / "docs/results/throughput.json")
+    p.add_argument("--repeats", type=int, default=1, help="repetitions (median ratios)")
+    p.add_argument("--kspin-threads", type=int, default=2,
+                   help="kspin's torch_threads (intra-op threads of the update)")
     p.add_argument("--worker", choices=["kspin", "sb3"], help=argparse.SUPPRESS)
     p.add_argument("--seeds", type=int, help=argparse.SUPPRESS)
     p.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
@@ -135,35 +144,52 @@ def main() -> None:
     p.add_argument("--result", type=Path, help=argparse.SUPPRESS)
     a = p.parse_args()
     if a.worker == "kspin":
-        worker_kspin(a.seeds, a.steps, a.lam, a.ready, a.go, a.result)
+        worker_kspin(a.seeds, a.steps, a.lam, a.kspin_threads, a.ready, a.go, a.result)
         return
     if a.worker == "sb3":
         worker_sb3(a.seed, a.steps, a.ready, a.go, a.result)
         return
     if a.steps < 2048 or a.steps % 2048:
         raise SystemExit("--steps: accepted: a multiple of 2048 (one rollout)")
+    if a.repeats < 1:
+        raise SystemExit("--repeats: accepted: an int >= 1")
+    if a.kspin_threads < 1:
+        raise SystemExit("--kspin-threads: accepted: an int >= 1")
 
     import stable_baselines3
     import torch
 
     rows = []
-    for s in a.seed_counts:
-        for kind in ("kspin", "sb3"):
-            r = run_group(kind, s, a.steps)
-            rows.append(r)
-            print(f"{kind:5s} S={s:2d}: {r['wall_s']:7.1f} s, {r['aggregate_sps']:7.0f} steps/s",
-                  flush=True)
-    h8 = run_group("kspin", 8, a.steps, lam=0.125)
-    print(f"kspin PPO+H S=8: {h8['wall_s']:.1f} s", flush=True)
-    rows.append(h8)
+    for rep in range(a.repeats):
+        for s in a.seed_counts:
+            for kind in ("kspin", "sb3"):
+                r = run_group(kind, s, a.steps, threads=a.kspin_threads)
+                r["repeat"] = rep
+                rows.append(r)
+                print(f"[{rep}] {kind:5s} S={s:2d}: {r['wall_s']:7.1f} s, "
+                      f"{r['aggregate_sps']:7.0f} steps/s", flush=True)
+        h8 = run_group("kspin", 8, a.steps, lam=0.125, threads=a.kspin_threads)
+        h8["repeat"] = rep
+        rows.append(h8)
+        print(f"[{rep}] kspin PPO+H S=8: {h8['wall_s']:.1f} s", flush=True)
+
+    def pick(kind: str, s: int, lam: float, rep: int) -> dict | None:
+        return next((r for r in rows if r["kind"] == kind and r["seeds"] == s
+                     and r["lam"] == lam and r["repeat"] == rep), None)
+
     table = []
     for s in a.seed_counts:
-        k = next(r for r in rows if r["kind"] == "kspin" and r["seeds"] == s and r["lam"] == 0)
-        b = next(r for r in rows if r["kind"] == "sb3" and r["seeds"] == s)
-        table.append({"seeds": s, "kspin_sps": k["aggregate_sps"], "sb3_sps": b["aggregate_sps"],
-                      "ratio": k["aggregate_sps"] / b["aggregate_sps"]})
-    k8 = next((r for r in rows if r["kind"] == "kspin" and r["seeds"] == 8 and r["lam"] == 0),
-              None)
+        ratios = [pick("kspin", s, 0.0, i)["aggregate_sps"] / pick("sb3", s, 0.0, i)["aggregate_sps"]
+                  for i in range(a.repeats)]
+        table.append({
+            "seeds": s,
+            "kspin_sps": [pick("kspin", s, 0.0, i)["aggregate_sps"] for i in range(a.repeats)],
+            "sb3_sps": [pick("sb3", s, 0.0, i)["aggregate_sps"] for i in range(a.repeats)],
+            "ratios": ratios, "ratio_median": statistics.median(ratios),
+            "ratio_min": min(ratios),
+        })
+    h_ratios = [pick("kspin", 8, 0.125, i)["wall_s"] / k8["wall_s"]
+                for i in range(a.repeats) if (k8 := pick("kspin", 8, 0.0, i)) is not None]
     out = {
         "command": " ".join([sys.executable, *sys.argv]),
         "machine": machine(),
@@ -171,15 +197,18 @@ def main() -> None:
                      "python": platform.python_version()},
         "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "settings": "Hopper-v5, 3x256 tanh actor and critic, n_steps 2048, minibatch 32, "
-                    "10 epochs, obs+reward normalisation, 1 torch thread per process",
+                    f"10 epochs, obs+reward normalisation; kspin torch_threads "
+                    f"{a.kspin_threads}, SB3 1 torch thread per process",
+        "repeats": a.repeats,
         "runs": rows,
         "table": table,
-        "hterm_time_ratio_8_seeds": h8["wall_s"] / k8["wall_s"] if k8 is not None else None,
+        "hterm_time_ratios_8_seeds": h_ratios,
+        "hterm_time_ratio_8_seeds_median": statistics.median(h_ratios) if h_ratios else None,
     }
     a.out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(a.out, json.dumps(out, indent=2) + "\n")
     print(json.dumps(table, indent=2))
-    print("PPO+H / PPO time at 8 seeds:", out["hterm_time_ratio_8_seeds"])
+    print("PPO+H / PPO time at 8 seeds (median):", out["hterm_time_ratio_8_seeds_median"])
 
 
 if __name__ == "__main__":

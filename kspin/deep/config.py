@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -122,7 +123,11 @@ class PPOConfig:
     device: str = "cpu"
     """Torch device of the networks."""
     torch_threads: int = 1
-    """``torch.set_num_threads``; 1 is fastest here (small matmuls, envs on the main thread)."""
+    """Intra-op threads of the PPO update (``torch.set_num_threads``); the rollout's small
+    forwards always use 1. 0 = the CPUs this process may use (filled in by
+    :meth:`resolved`). 2 threads gave the same parameters as 1 in the tests here, but
+    reductions may round differently with other counts or machines; 1 (the default) is
+    safest where other processes share the cores."""
     out: str | None = None
     """Run directory; ``None`` -> ``runs/<env>-lam<lam>-k<k>``."""
     quiet: bool = False
@@ -150,6 +155,11 @@ class PPOConfig:
     def resolved_h_gamma(self) -> float:
         """Discount used inside the H-term."""
         return self.gamma if self.h_gamma is None else self.h_gamma
+
+    @property
+    def resolved_torch_threads(self) -> int:
+        """``torch_threads``, with 0 replaced by the number of CPUs this process may use."""
+        return self.torch_threads if self.torch_threads > 0 else available_cpus()
 
     def resolved_max_episode_steps(self) -> int:
         """Time limit in steps (from the env spec when not set)."""
@@ -239,8 +249,8 @@ class PPOConfig:
              "an int >= 0")
         need(is_int(self.checkpoint_every) and self.checkpoint_every >= 0, "checkpoint_every",
              "an int >= 0 (0 = only at the end)")
-        need(is_int(self.torch_threads) and self.torch_threads >= 1, "torch_threads",
-             "an int >= 1")
+        need(is_int(self.torch_threads) and self.torch_threads >= 0, "torch_threads",
+             "an int >= 0 (0 = all CPUs this process may use)")
         need(isinstance(self.device, str) and _device_ok(self.device), "device",
              "a torch device string that exists here, e.g. 'cpu', 'cuda' or 'cuda:0'")
 
@@ -308,8 +318,8 @@ class PPOConfig:
     def resolved(self, out: str) -> PPOConfig:
         """A copy with every ``None`` that means "derived" replaced by its value.
 
-        ``max_episode_steps``, ``windows_per_minibatch`` and ``h_gamma`` take the values the
-        run uses, ``out`` the run directory; the run behaves the same. This is what a run
+        ``max_episode_steps``, ``windows_per_minibatch``, ``h_gamma`` and ``torch_threads``
+        take the values the run uses, ``out`` the run directory; the run behaves the same. This is what a run
         writes to ``config.json``. Call on a validated config.
         """
         return dataclasses.replace(
@@ -317,6 +327,7 @@ class PPOConfig:
             max_episode_steps=self.resolved_max_episode_steps(),
             windows_per_minibatch=self.resolved_windows_per_minibatch,
             h_gamma=self.resolved_h_gamma,
+            torch_threads=self.resolved_torch_threads,
             out=out,
         )
 
@@ -329,6 +340,14 @@ class PPOConfig:
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def _device_ok(device: str) -> bool:

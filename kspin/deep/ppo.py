@@ -163,7 +163,7 @@ def ppo_update(
             else:
                 h = torch.zeros_like(pg_loss)
 
-            optimizer.zero_grad(set_to_none=False)
+            optimizer.zero_grad(set_to_none=True)
             loss_s.sum().backward()
             gnorm = clip_grad_norm_per_seed(params, max_grad_norm)
             optimizer.step()

@@ -86,6 +86,9 @@ def _nanmean(x: np.ndarray) -> float:
 class Trainer:
     """All state of one run (``S`` seeds). See the module docstring.
 
+    Sets torch's intra-op thread count, process-wide as ``torch.set_num_threads`` does: 1
+    during rollouts, ``cfg.torch_threads`` (resolved) during updates.
+
     Args:
         cfg: a validated config.
         run_dir: the run directory (created by :func:`train`).
@@ -94,7 +97,8 @@ class Trainer:
     def __init__(self, cfg: PPOConfig, run_dir: Path) -> None:
         self.cfg = cfg
         self.run_dir = run_dir
-        torch.set_num_threads(cfg.torch_threads)
+        self.update_threads = cfg.resolved_torch_threads
+        torch.set_num_threads(1)
         self.device = torch.device(cfg.device)
         seeds = cfg.seeds
         n_s, n_e = len(seeds), cfg.num_envs
@@ -181,17 +185,26 @@ class Trainer:
     def save_checkpoint(self) -> None:
         atomic_torch_save(self.run_dir / CHECKPOINT, self.state_dict())
 
+    def close(self) -> None:
+        """Close the environments."""
+        self.envs.close()
+
     # ------------------------------------------------------------------------------ rollout
     @torch.no_grad()
     def rollout(self) -> tuple[RolloutBatch, list[list[float]], list[list[int]]]:
-        """``n_steps`` steps of every env; returns the batch and finished episodes per seed."""
+        """``n_steps`` steps of every env; returns the batch and finished episodes per seed.
+
+        Only the actor runs at each step; the critic values ``V(o_t)`` of the whole rollout
+        are one batched pass at the end (the critic does not change during a rollout), and
+        the bootstrap values of truncated episodes' final observations one pass per step
+        that has any.
+        """
         cfg, dev = self.cfg, self.device
         n_s, n_e, t_len = len(cfg.seeds), cfg.num_envs, cfg.n_steps
         d, a = self.envs.obs_dim, self.envs.act_dim
         obs_buf = torch.zeros((t_len, n_s, n_e, d), device=dev)
         act_buf = torch.zeros((t_len, n_s, n_e, a), device=dev)
         logp_buf = torch.zeros((t_len, n_s, n_e), device=dev)
-        val_buf = torch.zeros((t_len, n_s, n_e), device=dev)
         rew_buf = np.zeros((t_len, n_s, n_e), dtype=np.float32)
         end_buf = np.zeros((t_len, n_s, n_e), dtype=np.float32)
         ep_returns: list[list[float]] = [[] for _ in range(n_s)]
@@ -201,11 +214,10 @@ class Trainer:
         for t in range(t_len):
             obs_t = torch.as_tensor(self.obs, device=dev)
             mean, logstd = model.mean_logstd(obs_t)
-            value = model.value(obs_t)
             noise = np.stack([r.standard_normal((n_e, a)) for r in self.rngs]).astype(np.float32)
             action = mean + logstd.exp() * torch.as_tensor(noise, device=dev)
             logp = model.log_prob(mean, logstd, action)
-            obs_buf[t], act_buf[t], logp_buf[t], val_buf[t] = obs_t, action, logp, value
+            obs_buf[t], act_buf[t], logp_buf[t] = obs_t, action, logp
             act_np = action.cpu().numpy()
 
             pos = self.envs.ep_len.copy()  # step index within the running episode
@@ -237,6 +249,9 @@ class Trainer:
             self.raw_obs = next_raw
             self.obs = self.obs_norm.normalize(next_raw)
 
+        # V(o_t) for every step in one pass: [T, S, E, d] -> [S, T*E, d] -> [T, S, E]
+        obs_seed_major = obs_buf.transpose(0, 1).reshape(n_s, t_len * n_e, d)
+        val_buf = model.value(obs_seed_major).view(n_s, t_len, n_e).transpose(0, 1)
         last_v = model.value(torch.as_tensor(self.obs, device=dev))
         rew_t = torch.as_tensor(rew_buf, device=dev)
         adv, ret = compute_gae(rew_t, val_buf, torch.as_tensor(end_buf, device=dev), last_v,
@@ -283,7 +298,9 @@ class Trainer:
             lr = (1.0 - (self.update - 1.0) / cfg.num_updates) * cfg.learning_rate
         for g in self.optimizer.param_groups:
             g["lr"] = lr
+        torch.set_num_threads(1)  # the rollout's forwards are too small for threads
         batch, ep_ret, ep_len = self.rollout()
+        torch.set_num_threads(self.update_threads)
         self.global_step += cfg.batch_size
         n = cfg.batch_size
         perms = np.stack([np.stack([r.permutation(n) for r in self.rngs])
@@ -470,5 +487,5 @@ def train(
             print(f"eval ({cfg.eval_episodes} episodes per seed): mean of seed means "
                   f"{result['mean_of_seed_means']:.1f}, std {result['std_of_seed_means']:.1f}"
                   f" -> {run_dir / EVAL}")
-    trainer.envs.close()
+    trainer.close()
     return run_dir

@@ -56,7 +56,7 @@ BAD = [
     ({"h_reward_norm": "zscore"}, r"h_reward_norm: got 'zscore', accepted: 'none' or 'minmax'"),
     ({"eval_episodes": -1}, r"eval_episodes: got -1, accepted: an int >= 0"),
     ({"checkpoint_every": -1}, r"checkpoint_every: got -1, accepted: an int >= 0"),
-    ({"torch_threads": 0}, r"torch_threads: got 0, accepted: an int >= 1"),
+    ({"torch_threads": -1}, r"torch_threads: got -1, accepted: an int >= 0 \(0 = all CPUs"),
     ({"device": "tpu:7"}, r"device: got 'tpu:7', accepted: a torch device string"),
     ({"device": "cuda:999"}, r"device: got 'cuda:999', accepted: a torch device string"),
     ({"normalize_obs": "no"}, r"normalize_obs: got 'no', accepted: True or False"),
@@ -195,6 +195,16 @@ def test_config_json_holds_the_resolved_config(tmp_path: Path) -> None:
     saved = json.loads((out / "config.json").read_text())
     assert saved["max_episode_steps"] == 1000 and saved["windows_per_minibatch"] == 8
     assert saved["h_gamma"] == 0.99 and saved["out"] == str(out)
+    assert saved["torch_threads"] == 1
     ev = json.loads((out / "eval.json").read_text())  # strict JSON: null, not NaN
     assert ev["mean_of_seed_means"] is None and ev["seeds"]["0"]["mean"] is None
     assert train(cfg.validate(), resume=out) == out  # the unresolved config still matches
+
+
+def test_torch_threads_zero_resolves_to_the_usable_cpus() -> None:
+    from kspin.deep.config import available_cpus
+
+    cfg = tiny_config(torch_threads=0).validate()
+    assert cfg.resolved_torch_threads == available_cpus() >= 1
+    assert cfg.resolved("x").torch_threads == available_cpus()
+    assert tiny_config(torch_threads=3).validate().resolved("x").torch_threads == 3

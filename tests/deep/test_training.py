@@ -235,3 +235,27 @@ def test_state_dict_round_trip_continues_exactly(env_id: str, tmp_path: Path) ->
     for (n, pa), pb in zip(a.model.state_dict().items(), b.model.state_dict().values(),
                            strict=True):
         assert torch.equal(pa, pb), n
+
+
+def test_update_threads_do_not_change_the_result(tmp_path: Path) -> None:
+    """torch_threads sets the update's intra-op threads; on this machine 2 threads compute
+    the same parameters as 1 (the batched matmuls split over seeds, not inside a sum)."""
+    common = dict(seeds=(0, 1, 2), hidden_sizes=(256, 256), total_steps=192)
+    one = run_updates(tiny_config(torch_threads=1, **common), tmp_path, 3)
+    two = run_updates(tiny_config(torch_threads=2, **common), tmp_path, 3)
+    assert torch.get_num_threads() == 2  # the update ran with 2 threads
+    for (n, p1), p2 in zip(params(one).items(), params(two).values(), strict=True):
+        torch.testing.assert_close(p1, p2, rtol=1e-6, atol=1e-7, msg=n)
+    torch.set_num_threads(1)
+
+
+def test_rollout_values_equal_the_critic_on_the_rollout_observations(tmp_path: Path) -> None:
+    """The critic values of a rollout are one batched pass after it: they must be V(o_t) of
+    the observations the actor saw, step by step (checked one step at a time here)."""
+    tr = Trainer(tiny_config(seeds=(0, 1), num_envs=2).validate(), tmp_path)
+    batch, _, _ = tr.rollout()
+    with torch.no_grad():
+        per_step = torch.stack([tr.model.value(batch.obs[:, i : i + 1])[:, 0]
+                                for i in range(batch.obs.shape[1])], dim=1)
+    torch.testing.assert_close(batch.values, per_step, rtol=1e-5, atol=1e-6)
+    assert batch.values.shape == (2, 128) and batch.values.std() > 0
