@@ -95,8 +95,10 @@ def run_group(kind: str, seeds: int, steps: int, lam: float = 0.0, threads: int 
                     "--steps", str(steps), "--lam", str(lam), "--seed", str(i),
                     "--kspin-threads", str(threads),
                     "--ready", str(ready), "--go", str(go), "--result", str(res)]
-            env = {**os.environ, "PYTHONPATH": str(ROOT),
-                   "OMP_NUM_THREADS": str(threads if kind == "kspin" else 1)}
+            env = {**os.environ, "PYTHONPATH": str(ROOT)}
+            env.pop("OMP_NUM_THREADS", None)
+            if kind == "sb3" or threads > 0:
+                env["OMP_NUM_THREADS"] = str(threads if kind == "kspin" else 1)
             procs.append(subprocess.Popen(args, env=env))
             results.append((ready, res))
         while not all(r.exists() for r, _ in results):
@@ -134,7 +136,7 @@ def main() -> None:
     p.add_argument("--out", type=Path, default=ROOT / "docs/results/throughput.json")
     p.add_argument("--repeats", type=int, default=1, help="repetitions (median ratios)")
     p.add_argument("--kspin-threads", type=int, default=2,
-                   help="kspin's torch_threads (intra-op threads of the update)")
+                   help="kspin's torch_threads (intra-op threads of the update; 0 = all CPUs)")
     p.add_argument("--worker", choices=["kspin", "sb3"], help=argparse.SUPPRESS)
     p.add_argument("--seeds", type=int, help=argparse.SUPPRESS)
     p.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
@@ -153,8 +155,8 @@ def main() -> None:
         raise SystemExit("--steps: accepted: a multiple of 2048 (one rollout)")
     if a.repeats < 1:
         raise SystemExit("--repeats: accepted: an int >= 1")
-    if a.kspin_threads < 1:
-        raise SystemExit("--kspin-threads: accepted: an int >= 1")
+    if a.kspin_threads < 0:
+        raise SystemExit("--kspin-threads: accepted: an int >= 0 (0 = all CPUs)")
 
     import stable_baselines3
     import torch

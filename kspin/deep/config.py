@@ -125,9 +125,9 @@ class PPOConfig:
     torch_threads: int = 1
     """Intra-op threads of the PPO update (``torch.set_num_threads``); the rollout's small
     forwards always use 1. 0 = the CPUs this process may use (filled in by
-    :meth:`resolved`). 2 threads gave the same parameters as 1 in the tests here, but
-    reductions may round differently with other counts or machines; 1 (the default) is
-    safest where other processes share the cores."""
+    :meth:`resolved`; a resumed run keeps the recorded count). 2 threads gave the same
+    parameters as 1 (within 1e-6) in the tests here, but reductions may round differently
+    with other counts or machines; measure with ``benchmarks/time_update_phases.py``."""
     out: str | None = None
     """Run directory; ``None`` -> ``runs/<env>-lam<lam>-k<k>``."""
     quiet: bool = False
@@ -316,10 +316,12 @@ class PPOConfig:
         return cls(**d)
 
     def resolved(self, out: str) -> PPOConfig:
-        """A copy with every ``None`` that means "derived" replaced by its value.
+        """A copy with every value that means "derived" (``None``, ``torch_threads=0``)
+        replaced by the value the run uses.
 
         ``max_episode_steps``, ``windows_per_minibatch``, ``h_gamma`` and ``torch_threads``
-        take the values the run uses, ``out`` the run directory; the run behaves the same. This is what a run
+        take the values the run uses, ``out`` the run directory; the run behaves the same.
+        A resumed run keeps these values, the thread count included. This is what a run
         writes to ``config.json``. Call on a validated config.
         """
         return dataclasses.replace(

@@ -49,6 +49,9 @@ from kspin.deep.networks import StackedActorCritic
 from kspin.deep.normalize import ObsNormalizer, RewardNormalizer
 from kspin.deep.ppo import STAT_NAMES, HBatch, RolloutBatch, ppo_update
 
+VALUE_PASS_ROWS = 65536
+"""Most observations (all seeds together) in one pass of the rollout's batched critic."""
+
 TIME_COLUMNS = ("time/elapsed_s", "charts/SPS")
 """Wall-clock columns of metrics.csv: the only ones that differ between identical runs."""
 
@@ -249,9 +252,14 @@ class Trainer:
             self.raw_obs = next_raw
             self.obs = self.obs_norm.normalize(next_raw)
 
-        # V(o_t) for every step in one pass: [T, S, E, d] -> [S, T*E, d] -> [T, S, E]
-        obs_seed_major = obs_buf.transpose(0, 1).reshape(n_s, t_len * n_e, d)
-        val_buf = model.value(obs_seed_major).view(n_s, t_len, n_e).transpose(0, 1)
+        # V(o_t) for every step, batched: [T, S, E, d] -> [S, T'*E, d] -> [T', S, E] per chunk
+        # of T' steps (at most VALUE_PASS_ROWS rows per pass, to bound the activations' memory)
+        chunk = max(1, VALUE_PASS_ROWS // (n_s * n_e))
+        val_buf = torch.cat([
+            model.value(obs_buf[t0:t0 + chunk].transpose(0, 1).reshape(n_s, -1, d))
+            .view(n_s, -1, n_e).transpose(0, 1)
+            for t0 in range(0, t_len, chunk)
+        ])
         last_v = model.value(torch.as_tensor(self.obs, device=dev))
         rew_t = torch.as_tensor(rew_buf, device=dev)
         adv, ret = compute_gae(rew_t, val_buf, torch.as_tensor(end_buf, device=dev), last_v,
@@ -360,6 +368,16 @@ def _write_metrics(path: Path, rows: list[dict[str, str]], cols: list[str]) -> N
     atomic_write_text(path, buf.getvalue())
 
 
+def _resolved_like(config: PPOConfig, saved: PPOConfig, run_dir: Path) -> dict[str, Any]:
+    """``config`` resolved as a new run would have been, for comparison with ``saved`` (the
+    run's config.json): ``torch_threads=0`` matches the count recorded there, which may differ
+    from this machine's CPU count."""
+    d = config.resolved(saved.out or str(run_dir)).to_dict()
+    if config.torch_threads == 0:
+        d["torch_threads"] = saved.torch_threads
+    return d
+
+
 def default_run_dir(cfg: PPOConfig) -> Path:
     return Path("runs") / f"{cfg.env_id}-lam{cfg.lam:g}-k{cfg.k}"
 
@@ -392,7 +410,7 @@ def train(
                              f"({type(exc).__name__}: {exc}); accepted: the config.json "
                              "a run wrote") from None
         if config is not None and config.to_dict() != cfg.to_dict() and (
-            config.validate().resolved(cfg.out or str(run_dir)).to_dict() != cfg.to_dict()
+            _resolved_like(config.validate(), cfg, run_dir) != cfg.to_dict()
         ):  # the config.json of a new run holds the resolved config
             raise ValueError("resume: config differs from the run's config.json; "
                              "accepted: no config (or the same one) with resume")
@@ -481,6 +499,7 @@ def train(
             "model": {k: v.detach().cpu().clone() for k, v in trainer.model.state_dict().items()},
             "obs_norm": trainer.obs_norm.rms.state_dict(),
         })
+        torch.set_num_threads(1)  # lockstep test episodes: small forwards, as in a rollout
         result = evaluate(trainer.model, trainer.obs_norm, cfg, cfg.eval_episodes)
         atomic_write_json(run_dir / EVAL, result)
         if not quiet and cfg.eval_episodes > 0:

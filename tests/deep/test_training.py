@@ -19,6 +19,7 @@ import torch
 from deep_helpers import tiny_config
 
 import kspin.deep.ppo as ppo_mod
+import kspin.deep.trainer as trainer_mod
 from kspin.deep import PPOConfig, load_policy, train
 from kspin.deep.d2_buffer import D2Buffer
 from kspin.deep.trainer import TIME_COLUMNS, Trainer
@@ -239,19 +240,49 @@ def test_state_dict_round_trip_continues_exactly(env_id: str, tmp_path: Path) ->
 
 def test_update_threads_do_not_change_the_result(tmp_path: Path) -> None:
     """torch_threads sets the update's intra-op threads; on this machine 2 threads compute
-    the same parameters as 1 (the batched matmuls split over seeds, not inside a sum)."""
+    the same parameters as 1, within 1e-6."""
     common = dict(seeds=(0, 1, 2), hidden_sizes=(256, 256), total_steps=192)
-    one = run_updates(tiny_config(torch_threads=1, **common), tmp_path, 3)
-    two = run_updates(tiny_config(torch_threads=2, **common), tmp_path, 3)
-    assert torch.get_num_threads() == 2  # the update ran with 2 threads
+    try:
+        one = run_updates(tiny_config(torch_threads=1, **common), tmp_path, 3)
+        two = run_updates(tiny_config(torch_threads=2, **common), tmp_path, 3)
+        assert torch.get_num_threads() == 2  # the update ran with 2 threads
+    finally:
+        torch.set_num_threads(1)
     for (n, p1), p2 in zip(params(one).items(), params(two).values(), strict=True):
         torch.testing.assert_close(p1, p2, rtol=1e-6, atol=1e-7, msg=n)
-    torch.set_num_threads(1)
 
 
-def test_rollout_values_equal_the_critic_on_the_rollout_observations(tmp_path: Path) -> None:
-    """The critic values of a rollout are one batched pass after it: they must be V(o_t) of
-    the observations the actor saw, step by step (checked one step at a time here)."""
+def test_torch_threads_zero_is_recorded_and_resume_accepts_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import kspin.deep.config as config_mod
+
+    out = tmp_path / "run"
+    cfg = tiny_config(torch_threads=0, total_steps=64, eval_episodes=0, out=str(out))
+    try:
+        train(cfg)
+        saved = json.loads((out / "config.json").read_text())
+        assert saved["torch_threads"] == config_mod.available_cpus()  # the number, not 0
+        assert torch.get_num_threads() == 1  # evaluation and after: one thread
+        # resumed where the CPU count differs: 0 matches the recorded count, which is kept
+        monkeypatch.setattr(config_mod, "available_cpus", lambda: saved["torch_threads"] + 7)
+        assert train(cfg, resume=out) == out
+        assert json.loads((out / "config.json").read_text()) == saved
+        with pytest.raises(ValueError, match="resume: config differs"):
+            train(tiny_config(torch_threads=saved["torch_threads"] + 1, total_steps=64,
+                              eval_episodes=0, out=str(out)),
+                  resume=out)
+    finally:
+        torch.set_num_threads(1)
+
+
+@pytest.mark.parametrize("rows", [65536, 12])
+def test_rollout_values_equal_the_critic_on_the_rollout_observations(
+    rows: int, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The critic values of a rollout are batched passes after it (one, or chunks of 3 steps
+    with rows=12): they must be V(o_t) of the observations the actor saw, step by step."""
+    monkeypatch.setattr(trainer_mod, "VALUE_PASS_ROWS", rows)
     tr = Trainer(tiny_config(seeds=(0, 1), num_envs=2).validate(), tmp_path)
     batch, _, _ = tr.rollout()
     with torch.no_grad():
