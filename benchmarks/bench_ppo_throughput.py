@@ -181,12 +181,11 @@ def main() -> None:
 
     table = []
     for s in a.seed_counts:
-        ratios = [pick("kspin", s, 0.0, i)["aggregate_sps"] / pick("sb3", s, 0.0, i)["aggregate_sps"]
-                  for i in range(a.repeats)]
+        ks = [pick("kspin", s, 0.0, i)["aggregate_sps"] for i in range(a.repeats)]
+        bs = [pick("sb3", s, 0.0, i)["aggregate_sps"] for i in range(a.repeats)]
+        ratios = [k / b for k, b in zip(ks, bs, strict=True)]
         table.append({
-            "seeds": s,
-            "kspin_sps": [pick("kspin", s, 0.0, i)["aggregate_sps"] for i in range(a.repeats)],
-            "sb3_sps": [pick("sb3", s, 0.0, i)["aggregate_sps"] for i in range(a.repeats)],
+            "seeds": s, "kspin_sps": ks, "sb3_sps": bs,
             "ratios": ratios, "ratio_median": statistics.median(ratios),
             "ratio_min": min(ratios),
         })

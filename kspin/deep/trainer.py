@@ -198,9 +198,9 @@ class Trainer:
         """``n_steps`` steps of every env; returns the batch and finished episodes per seed.
 
         Only the actor runs at each step; the critic values ``V(o_t)`` of the whole rollout
-        are one batched pass at the end (the critic does not change during a rollout), and
-        the bootstrap values of truncated episodes' final observations one pass per step
-        that has any.
+        are batched passes at the end, ``VALUE_PASS_ROWS`` observations at most each (the
+        critic does not change during a rollout), and the bootstrap values of truncated
+        episodes' final observations one pass per step that has any.
         """
         cfg, dev = self.cfg, self.device
         n_s, n_e, t_len = len(cfg.seeds), cfg.num_envs, cfg.n_steps
