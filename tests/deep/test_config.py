@@ -5,10 +5,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from deep_helpers import register_toy_envs, tiny_config
 
 from kspin.deep import PPOConfig, train
 from kspin.deep.cli import build_parser, config_from_args
+
+from .deep_helpers import register_toy_envs, tiny_config
 
 BAD = [
     ({"env_id": "NoSuchEnv-v0"}, r"env_id: got 'NoSuchEnv-v0', accepted: a registered Gymnasium id"),

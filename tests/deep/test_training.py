@@ -16,13 +16,14 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from deep_helpers import tiny_config
 
 import kspin.deep.ppo as ppo_mod
 import kspin.deep.trainer as trainer_mod
 from kspin.deep import PPOConfig, load_policy, train
 from kspin.deep.d2_buffer import D2Buffer
 from kspin.deep.trainer import TIME_COLUMNS, Trainer
+
+from .deep_helpers import tiny_config
 
 ROOT = Path(__file__).resolve().parents[2]
 

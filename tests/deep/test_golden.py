@@ -1,0 +1,45 @@
+"""PPO and PPO+H reproduce the runs stored in ``tests/deep/data`` (see its README)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from kspin.deep.cli import main
+
+from .golden import fingerprint
+
+DATA = Path(__file__).parent / "data"
+TIME_COLUMNS = ("time/elapsed_s", "charts/SPS")
+ARGS = ["--env", "Hopper-v5", "--seeds", "0", "1", "--total-steps", "4096", "--k", "16",
+        "--eval-episodes", "3", "--quiet"]
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path) as f:
+        return [{k: v for k, v in r.items() if k not in TIME_COLUMNS} for r in csv.DictReader(f)]
+
+
+@pytest.mark.parametrize(("name", "lam"), [("golden_ppo", "0"), ("golden_ppo_h", "0.125")])
+def test_ppo_reproduces_the_stored_run(name: str, lam: str, tmp_path: Path) -> None:
+    out = tmp_path / name
+    assert main([*ARGS, "--lam", lam, "--out", str(out)]) == 0
+    ref_rows, rows = _rows(DATA / name / "metrics.csv"), _rows(out / "metrics.csv")
+    ref_eval = json.loads((DATA / name / "eval.json").read_text())
+    ev = json.loads((out / "eval.json").read_text())
+    assert list(rows[0]) == list(ref_rows[0])  # the same columns, in the same order
+    assert len(rows) == len(ref_rows) == 2
+    if fingerprint() == json.loads((DATA / "fingerprint.json").read_text()):
+        assert rows == ref_rows  # bit for bit: every value's repr is the same
+        assert ev == ref_eval
+    else:  # another CPU or library version: float32-level agreement of the first update
+        for col, ref in ref_rows[0].items():
+            assert float(rows[0][col]) == pytest.approx(float(ref), rel=1e-3, abs=1e-5), col
+    saved = json.loads((out / "config.json").read_text())
+    ref_cfg = json.loads((DATA / name / "config.json").read_text())
+    for key, val in ref_cfg.items():  # every field of the stored run, unchanged
+        if key != "out":
+            assert saved[key] == val, key
