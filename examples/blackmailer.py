@@ -144,7 +144,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="value-iteration step limit (default 20000)")
     args = ap.parse_args(argv)
     if not 0 < args.gamma < 1:
-        ap.error(f"--gamma: must be in (0, 1) (gamma = 1 is always shown), got {args.gamma}")
+        ap.error(f"--gamma: got {args.gamma}, accepted: a number in (0, 1) "
+                 "(gamma = 1 is always shown)")
     results = [report(1.0, tuple(args.starts), args.max_iter),
                report(args.gamma, tuple(args.starts), args.max_iter)]
     print("\nWhat this shows: at gamma = 1 every demand a > 0 ends the game with probability 1 "

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Audit every claim of issue 3 and write docs/claims.md and docs/claims.json.
+"""Audit every theoretical claim of the paper; write docs/claims.md and docs/claims.json.
 
     python paper_figs/claims.py            # full run
     python paper_figs/claims.py --quick    # smaller grids, under a minute

@@ -37,7 +37,7 @@ def test_greedy_sets_keep_ties() -> None:
     assert greedy_sets(Q) == ((0, 1), (0, 1), (0, 1, 2))
     pi = tie_policy(((0, 1), (2,)), 3)
     assert np.allclose(pi, [[0.5, 0.5, 0], [0, 0, 1]])
-    with pytest.raises(ValueError, match="Q: must have shape"):
+    with pytest.raises(ValueError, match=r"Q: got shape \(3,\), accepted: shape \(S, A\)"):
         greedy_sets(np.zeros(3))
 
 
@@ -80,7 +80,7 @@ def test_contraction_random_mdp_and_gamma1_nonexpansive() -> None:
     assert contraction_factor(m, rng, n_pairs=300).sup_ratio <= 0.7 + 1e-9
     m1 = shortest_path(gamma=1.0)
     assert contraction_factor(m1, rng, n_pairs=300).sup_ratio == pytest.approx(1.0)
-    with pytest.raises(ValueError, match="n_pairs"):
+    with pytest.raises(ValueError, match="n_pairs: got 1, accepted: an integer >= 2"):
         contraction_factor(m1, rng, n_pairs=1)
 
 
@@ -89,9 +89,9 @@ def test_fixed_points_accepts_array_starts() -> None:
     rows = np.random.default_rng(1).uniform(-3, 3, size=(5, m.n_states))
     fp = fixed_points(m, rows)
     assert fp.n_starts == 5 and sum(p.count for p in fp.points) == 5
-    with pytest.raises(ValueError, match=r"V0_grid\[0\]"):
+    with pytest.raises(ValueError, match=r"V0_grid\[0\]: got shape"):
         fixed_points(m, [np.zeros(3)])
-    with pytest.raises(ValueError, match="at least one"):
+    with pytest.raises(ValueError, match="V0_grid: got no starts, accepted: at least one start"):
         fixed_points(m, [])
 
 
@@ -134,15 +134,15 @@ def test_regularized_cycle_detected() -> None:
 
 def test_regularized_errors_name_parameters() -> None:
     m = shortest_path(gamma=1.0)
-    with pytest.raises(ValueError, match="lam"):
+    with pytest.raises(ValueError, match="lam: got -1.0, accepted: a finite number >= 0"):
         regularized_value_iteration(m, -1.0, 4)
-    with pytest.raises(ValueError, match="h: must be one of"):
+    with pytest.raises(ValueError, match="h: got 'max', accepted: one of"):
         regularized_value_iteration(m, 1.0, 4, h="max")
-    with pytest.raises(ValueError, match="pi_H"):
+    with pytest.raises(ValueError, match="pi_H: got None, accepted: a policy"):
         regularized_value_iteration(m, 1.0, 4, h="fixed")
-    with pytest.raises(ValueError, match="H_given"):
+    with pytest.raises(ValueError, match="H_given: got None, accepted: an array of shape"):
         regularized_value_iteration(m, 1.0, 4, h="given")
-    with pytest.raises(ValueError, match="K"):
+    with pytest.raises(ValueError, match="K: got None, accepted: a finite K"):
         optimal_state_hamiltonian(m, None)
 
 

@@ -34,4 +34,4 @@ def test_demo_help_and_bad_input():
     assert ok.returncode == 0 and "--gamma" in ok.stdout
     bad = subprocess.run([sys.executable, str(ROOT / "examples" / "blackmailer.py"),
                           "--gamma", "1.5"], capture_output=True, text=True, timeout=60)
-    assert bad.returncode == 2 and "--gamma: must be in (0, 1)" in bad.stderr
+    assert bad.returncode == 2 and "--gamma: got 1.5, accepted: a number in (0, 1)" in bad.stderr

@@ -156,7 +156,7 @@ def test_gridworld_env_is_a_valid_gymnasium_env():
     assert term or t == 99
     a = [env.reset(seed=5)[0] for _ in range(2)]
     assert a[0] == a[1]
-    with pytest.raises(ValueError, match="action: must be an integer in"):
+    with pytest.raises(ValueError, match=r"action: got 7, accepted: an integer in \[0, 3\]"):
         env.unwrapped.step(7)
     text = gym.make("kspin/Gridworld-v0", render_mode="ansi")
     text.reset(seed=0)

@@ -113,12 +113,14 @@ def test_gamma1_policy_gradient_undefined_when_never_terminating():
     assert -hamiltonian_limit(m, softmax_policy(theta)) == pytest.approx(1 / p_go, rel=1e-12)
     sure_stay = np.array([[1.0, 0.0], [1.0, 0.0]])
     assert hamiltonian_limit(m, sure_stay) == -np.inf
-    with pytest.raises(ValueError, match=r"non-terminal states \[1\] are visited infinitely"):
+    with pytest.raises(ValueError, match=r"gamma: got 1 with non-terminal states \[1\] visited "
+                                         r"infinitely"):
         policy_gradient(m, np.array([[0.0, 0.0], [800.0, 0.0]]))  # exp(-800) == 0.0
     extreme = np.array([[0.0, 0.0], [50.0, -50.0]])  # leaves w.p. 4e-44: not representable
-    with pytest.raises(ValueError, match=r"states \[1\] are transient but leave"):
+    with pytest.raises(ValueError, match=r"gamma: got 1 with transient states \[1\] that this "
+                                         r"policy leaves"):
         policy_gradient(m, extreme)
-    with pytest.raises(ValueError, match="theta: must have shape"):
+    with pytest.raises(ValueError, match=r"theta: got shape \(2, 3\), accepted: shape \(S, A\)"):
         policy_gradient(m, np.zeros((2, 3)))
 
 

@@ -164,9 +164,10 @@ def _two_cycle(r0: float, r1: float):
 def test_gamma1_oscillating_sum_is_an_error_naming_the_states():
     m = _two_cycle(1.0, -1.0)
     pi = np.ones((3, 1))
-    with pytest.raises(ValueError, match=r"undefined for states \[0, 1\].*oscillate"):
+    with pytest.raises(ValueError, match=r"gamma: got 1 with a policy whose value is undefined for "
+                                         r"states \[0, 1\].*oscillate"):
         hamiltonian_limit(m, pi)
-    with pytest.raises(ValueError, match=r"states \[0, 1\]"):
+    with pytest.raises(ValueError, match=r"gamma: got 1 .*states \[0, 1\].*accepted: gamma < 1"):
         value(m, pi)
 
 
@@ -195,7 +196,7 @@ def test_gamma1_opposite_infinities_is_an_error():
     P[1, 0, 1] = P[2, 0, 2] = P[3, 0, 3] = 1.0
     R = np.array([[0.0], [1.0], [-1.0], [0.0]])
     m = TabularMDP(P, R, np.array([1.0, 0.0, 0.0, 0.0]), 1.0)
-    with pytest.raises(ValueError, match=r"states \[0\].*\+inf and to -inf"):
+    with pytest.raises(ValueError, match=r"gamma: got 1 .*states \[0\].*\+inf and to -inf"):
         hamiltonian_limit(m, np.ones((4, 1)))
 
 

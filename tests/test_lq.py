@@ -322,7 +322,7 @@ def test_delta_zero_is_the_deterministic_gradient():
     ],
 )
 def test_bad_system(kwargs, field):
-    with pytest.raises(ValueError, match=field):
+    with pytest.raises(ValueError, match=rf"LQSystem\.{field}: got .*, accepted: "):
         LQSystem(**kwargs)
 
 
@@ -337,11 +337,11 @@ def test_unstable_theta_rejected_for_infinite_horizon():
     theta = 0.0  # gamma * 1.69 > 1
     assert not sys.is_stable(theta)
     for fn in (lq_return, lq_grad_return, lq_dpg, lq_value_coefficients):
-        with pytest.raises(ValueError, match="stabilising"):
+        with pytest.raises(ValueError, match="theta: got .*, which is not stabilising"):
             fn(sys, theta)
-    with pytest.raises(ValueError, match="stabilising"):
+    with pytest.raises(ValueError, match="theta: got .*, which is not stabilising"):
         lq_hamiltonian(sys, theta, math.inf)
-    with pytest.raises(ValueError, match="stabilising"):
+    with pytest.raises(ValueError, match="theta: got .*, which is not stabilising"):
         lq_truncation_rate(sys, theta)
     # finite K is still fine
     assert lq_hamiltonian(sys, theta, 10) == pytest.approx(_h_by_recursion(sys, theta, 10))
@@ -350,21 +350,22 @@ def test_unstable_theta_rejected_for_infinite_horizon():
 def test_bad_arguments():
     sys = LQSystem()
     for K in (-1, 2.5, "3", True, float("nan")):
-        with pytest.raises(ValueError, match="K must be"):
+        with pytest.raises(ValueError, match="K: got .*, accepted: a non-negative integer or "
+                                             "math.inf"):
             lq_hamiltonian(sys, 0.0, K)
-    with pytest.raises(ValueError, match="theta"):
+    with pytest.raises(ValueError, match="theta: got nan, accepted: a finite number"):
         lq_hamiltonian(sys, float("nan"), 3)
-    with pytest.raises(ValueError, match="state_distribution"):
+    with pytest.raises(ValueError, match="state_distribution: got 'stationary', accepted: one of"):
         lq_dpg(sys, 0.0, "stationary")
-    with pytest.raises(ValueError, match="delta"):
+    with pytest.raises(ValueError, match="LQSystem.delta: got 0.0, accepted: a number > 0"):
         lq_mc_grad_hamiltonian(replace(sys, delta=0.0), 0.0, 3, 10, np.random.default_rng(0))
-    with pytest.raises(ValueError, match="n_traj"):
+    with pytest.raises(ValueError, match="n_traj: got 0, accepted: a positive integer"):
         lq_mc_grad_hamiltonian(sys, 0.0, 3, 0, np.random.default_rng(0))
-    with pytest.raises(ValueError, match="K must be"):
+    with pytest.raises(ValueError, match="K: got inf, accepted: a non-negative integer$"):
         lq_mc_grad_hamiltonian(sys, 0.0, math.inf, 10, np.random.default_rng(0))
-    with pytest.raises(ValueError, match="K must be >= 1"):
+    with pytest.raises(ValueError, match="K: got 0, accepted: an integer >= 1"):
         lq_mc_grad_hamiltonian(sys, 0.0, 0, 10, np.random.default_rng(0))
-    with pytest.raises(ValueError, match="rng"):
+    with pytest.raises(ValueError, match="rng: got 42, accepted: a numpy.random.Generator"):
         lq_mc_grad_hamiltonian(sys, 0.0, 3, 10, 42)
 
 

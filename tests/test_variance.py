@@ -334,23 +334,25 @@ def test_verdict_logic():
 def test_bad_inputs(small):
     mdp, theta = small
     rng = np.random.default_rng(0)
-    with pytest.raises(ValueError, match="K: must be <= horizon"):
+    with pytest.raises(ValueError, match="K: got 20, accepted: an integer <= horizon = 10"):
         variance_study(mdp, theta, 0.1, 20, 10, 2, 10, rng)
-    with pytest.raises(ValueError, match="lam"):
+    with pytest.raises(ValueError, match="lam: got nan, accepted: a finite number"):
         variance_study(mdp, theta, float("nan"), 2, 10, 2, 10, rng)
-    with pytest.raises(ValueError, match="n_rep"):
+    with pytest.raises(ValueError, match="n_rep: got 0, accepted"):
         variance_study(mdp, theta, 0.1, 2, 0, 2, 10, rng)
-    with pytest.raises(ValueError, match="batch_size"):
+    with pytest.raises(ValueError, match="batch_size: got 0, accepted"):
         variance_study(mdp, theta, 0.1, 2, 10, 0, 10, rng)
-    with pytest.raises(ValueError, match="rng"):
+    with pytest.raises(ValueError, match="rng: got 42, accepted: a numpy.random.Generator"):
         variance_study(mdp, theta, 0.1, 2, 10, 2, 10, 42)
-    with pytest.raises(ValueError, match="mdp"):
+    with pytest.raises(ValueError, match="mdp: got 'frozenlake', accepted: a "
+                                         "kspin.exact.TabularMDP"):
         variance_study("frozenlake", theta, 0.1, 2, 10, 2, 10, rng)
-    with pytest.raises(ValueError, match="theta"):
+    with pytest.raises(ValueError, match=r"theta: got shape \(2, 2\)"):
         variance_study(mdp, np.zeros((2, 2)), 0.1, 2, 10, 2, 10, rng)
-    with pytest.raises(ValueError, match="horizon"):
+    with pytest.raises(ValueError, match="horizon: got 0, accepted"):
         sample_rollouts(mdp, softmax_policy(theta), 3, 0, rng)
-    with pytest.raises(ValueError, match="zero variance"):
+    with pytest.raises(ValueError, match="Y: got zero variance"):
         bootstrap_variance_ratio(np.ones((5, 2)), np.ones((5, 2)), rng)
-    with pytest.raises(ValueError, match="rows"):
+    with pytest.raises(ValueError, match=r"X, Y: got shapes \(5, 2\), \(4, 2\), accepted: the same "
+                                         r"number of rows"):
         bootstrap_variance_ratio(np.ones((5, 2)), np.ones((4, 2)), rng)

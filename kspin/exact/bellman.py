@@ -4,7 +4,8 @@
 terminal states are held at ``V = 0`` (the paper's ``V(0) = 0``), which is what makes the
 undiscounted problems of Fig. 1 well posed at the terminal state.
 
-Issue 3 adds the tools to count fixed points without letting tie-breaking decide:
+The audit of the paper's claims adds the tools to count fixed points without letting
+tie-breaking decide:
 
 * :func:`greedy_sets` / :func:`greedy_mask`: the *set* of greedy actions per state (ties
   within ``TIE_TOL`` kept), :func:`tie_policy` the uniform policy over them;
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mdp import TabularMDP, check_positive_int
+from .mdp import TabularMDP, check_positive_int, invalid
 
 __all__ = [
     "bellman_optimality",
@@ -49,10 +50,10 @@ def _check_V(mdp: TabularMDP, V: object, name: str = "V") -> np.ndarray:
     if arr.ndim == 0:
         arr = np.full(mdp.n_states, float(arr))
     if arr.shape != (mdp.n_states,):
-        raise ValueError(f"{name}: must be a number or have shape (S,) = ({mdp.n_states},), "
-                         f"got shape {arr.shape}")
+        raise invalid(name, got=f"shape {arr.shape}",
+                      accepted=f"a number or shape (S,) = ({mdp.n_states},)")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: every entry must be finite")
+        raise invalid(name, got="non-finite entries", accepted="finite numbers")
     return arr
 
 
@@ -115,7 +116,7 @@ def value_iteration(
     """
     V = _check_V(mdp, V0, "V0")
     if not tol > 0:
-        raise ValueError(f"tol: must be > 0, got {tol}")
+        raise invalid("tol", tol, "a number > 0")
     max_iter = check_positive_int("max_iter", max_iter)
     V = np.where(mdp.terminal, 0.0, V)
     hist = [V.copy()] if record else None
@@ -144,7 +145,7 @@ def value_iteration(
 
 
 # ----------------------------------------------------------------------------------------
-# greedy action sets, fixed points, contraction factor (issue 3)
+# greedy action sets, fixed points, contraction factor (audit of the paper's claims)
 # ----------------------------------------------------------------------------------------
 
 #: Two actions whose Q-values differ by at most ``TIE_TOL * max(1, |Q|)`` are both greedy.
@@ -171,9 +172,9 @@ def greedy_mask(Q: np.ndarray, tie_tol: float = TIE_TOL) -> np.ndarray:
     """Boolean ``(S, A)`` mask of :func:`greedy_sets` (vectorised)."""
     Q = np.asarray(Q, dtype=np.float64)
     if Q.ndim != 2:
-        raise ValueError(f"Q: must have shape (S, A), got shape {Q.shape}")
+        raise invalid("Q", got=f"shape {Q.shape}", accepted="shape (S, A)")
     if not tie_tol >= 0:
-        raise ValueError(f"tie_tol: must be >= 0, got {tie_tol}")
+        raise invalid("tie_tol", tie_tol, "a number >= 0")
     best = Q.max(axis=1, keepdims=True)
     fin = np.isfinite(best)
     with np.errstate(invalid="ignore"):
@@ -270,10 +271,11 @@ def _starts(mdp: TabularMDP, V0_grid: object) -> list[np.ndarray]:
         try:
             items = list(V0_grid)  # type: ignore[arg-type]
         except TypeError:
-            raise ValueError("V0_grid: must be a sequence of numbers or of arrays of shape "
-                             f"(S,) = ({mdp.n_states},), or an array (n, S)") from None
+            raise invalid("V0_grid", V0_grid,
+                          accepted="a sequence of numbers or of arrays of shape (S,) = "
+                                   f"({mdp.n_states},), or an array (n, S)") from None
     if not items:
-        raise ValueError("V0_grid: must hold at least one start")
+        raise invalid("V0_grid", got="no starts", accepted="at least one start")
     return [_check_V(mdp, v, f"V0_grid[{i}]") for i, v in enumerate(items)]
 
 
@@ -377,13 +379,13 @@ def contraction_factor(
     shortest path it equals ``gamma`` on pairs where staying is greedy for both.
     """
     if isinstance(n_pairs, bool) or not isinstance(n_pairs, (int, np.integer)) or n_pairs < 2:
-        raise ValueError(f"n_pairs: must be an integer >= 2, got {n_pairs!r}")
+        raise invalid("n_pairs", n_pairs, "an integer >= 2")
     S = mdp.n_states
     if scale is None:
         base = 10.0 * max(1.0, mdp.r_max)
         scale = base / (1.0 - mdp.gamma) if mdp.gamma < 1 else base * S
     if not scale > 0:
-        raise ValueError(f"scale: must be > 0, got {scale}")
+        raise invalid("scale", scale, "a number > 0")
     live = ~mdp.terminal
     ratios = np.empty(n_pairs)
     for i in range(n_pairs):
@@ -417,9 +419,9 @@ def iteration_ratios(history: np.ndarray, floor: float = 1e-8) -> np.ndarray:
     """
     H = np.asarray(history, dtype=np.float64)
     if H.ndim != 2 or len(H) < 3:
-        raise ValueError(f"history: must have shape (n, S) with n >= 3, got {H.shape}")
+        raise invalid("history", got=f"shape {H.shape}", accepted="shape (n, S) with n >= 3")
     if not floor >= 0:
-        raise ValueError(f"floor: must be >= 0, got {floor}")
+        raise invalid("floor", floor, "a number >= 0")
     d = np.max(np.abs(np.diff(H, axis=0)), axis=1)
     thr = floor * max(1.0, float(np.max(np.abs(H))))
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from .mdp import TabularMDP, check_positive_int
+from .mdp import TabularMDP, check_positive_int, invalid
 
 __all__ = ["shortest_path", "blackmailer", "optimal_stopping"]
 
@@ -19,16 +19,23 @@ DISCOUNTED_GAMMA = 0.9
 
 
 def _check_gamma(gamma: float) -> float:
-    if not 0.0 < float(gamma) <= 1.0:
-        raise ValueError(f"gamma: must be in (0, 1], got {gamma!r}")
-    return float(gamma)
+    try:
+        g = float(gamma)
+    except (TypeError, ValueError):
+        raise invalid("gamma", gamma, "a number in (0, 1]") from None
+    if not 0.0 < g <= 1.0:
+        raise invalid("gamma", gamma, "a number in (0, 1]")
+    return g
 
 
 def _check_finite(name: str, x: float) -> float:
-    x = float(x)
-    if not math.isfinite(x):
-        raise ValueError(f"{name}: must be finite, got {x!r}")
-    return x
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise invalid(name, x, "a finite number") from None
+    if not math.isfinite(v):
+        raise invalid(name, v, "a finite number")
+    return v
 
 
 def shortest_path(gamma: float = 1.0, b: float = 1.0, c: float | None = None) -> TabularMDP:
@@ -86,9 +93,9 @@ def blackmailer(gamma: float = 1.0, demands: np.ndarray | None = None) -> Tabula
     gamma = _check_gamma(gamma)
     a = np.linspace(0.05, 1.0, 20) if demands is None else np.asarray(demands, dtype=np.float64)
     if a.ndim != 1 or a.size < 1:
-        raise ValueError(f"demands: must be a non-empty 1-d array, got shape {a.shape}")
+        raise invalid("demands", got=f"shape {a.shape}", accepted="a non-empty 1-d array")
     if not np.all((a > 0) & (a <= 1)):
-        raise ValueError(f"demands: every demand must be in (0, 1], got {a.tolist()}")
+        raise invalid("demands", a.tolist(), "every demand in (0, 1]")
     A = a.size
     P = np.zeros((2, A, 2))
     P[0, :, 0] = 1.0
@@ -147,18 +154,18 @@ def optimal_stopping(
     gamma = _check_gamma(gamma)
     alpha = _check_finite("alpha", alpha)
     if not 0.0 < alpha < 1.0:
-        raise ValueError(f"alpha: must be in (0, 1), got {alpha}")
+        raise invalid("alpha", alpha, "a number in (0, 1)")
     c = _check_finite("c", c)
     if not c > 0:
-        raise ValueError(f"c: must be > 0, got {c}")
+        raise invalid("c", c, "a number > 0")
     n_radii = check_positive_int("n_radii", n_radii)
     n_angles = check_positive_int("n_angles", n_angles)
     r_min = _check_finite("r_min", r_min)
     if not r_min > 0:
-        raise ValueError(f"r_min: must be > 0, got {r_min}")
+        raise invalid("r_min", r_min, "a number > 0")
     cone_halfwidth = _check_finite("cone_halfwidth", cone_halfwidth)
     if not 0.0 <= cone_halfwidth <= math.pi:
-        raise ValueError(f"cone_halfwidth: must be in [0, pi], got {cone_halfwidth}")
+        raise invalid("cone_halfwidth", cone_halfwidth, "a number in [0, pi]")
     radii = r_min * alpha ** (-np.arange(n_radii, dtype=np.float64))
     angles = 2 * np.pi * np.arange(n_angles) / n_angles
     dang = np.angle(np.exp(1j * (angles - cone_direction)))

@@ -16,7 +16,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from .mdp import TabularMDP
+from .mdp import TabularMDP, invalid
 
 __all__ = ["frozenlake", "frozenlake_table"]
 
@@ -51,7 +51,7 @@ def frozenlake(
     ``gamma = 1`` (default) makes ``V(start)`` the success probability.
     """
     if desc is None and map_name not in ("4x4", "8x8"):
-        raise ValueError(f"map_name: must be '4x4' or '8x8' (or pass desc), got {map_name!r}")
+        raise invalid("map_name", map_name, "'4x4' or '8x8' (or pass desc)")
     env = gym.make("FrozenLake-v1", map_name=map_name, is_slippery=bool(is_slippery), desc=desc)
     try:
         P, R, d0 = frozenlake_table(env)

@@ -27,7 +27,7 @@ from .hamiltonian import (
     densities,
 )
 from .hamiltonian import hamiltonian as _hamiltonian
-from .mdp import TabularMDP, softmax_policy, validate_logits
+from .mdp import TabularMDP, invalid, softmax_policy, validate_logits
 from .values import occupancy, q_value
 
 __all__ = ["grad_hamiltonian", "policy_gradient", "corollary1_tail_bound", "GRAD_METHODS"]
@@ -142,9 +142,9 @@ def grad_hamiltonian(
         return _score_enumerate(mdp, theta, K, max_paths)
     if method == "fd":
         if not fd_step > 0:
-            raise ValueError(f"fd_step: must be > 0, got {fd_step}")
+            raise invalid("fd_step", fd_step, "a number > 0")
         return _finite_difference(mdp, theta, K, fd_step)
-    raise ValueError(f"method: must be one of {GRAD_METHODS}, got {method!r}")
+    raise invalid("method", method, f"one of {GRAD_METHODS}")
 
 
 def policy_gradient(mdp: TabularMDP, theta: np.ndarray) -> np.ndarray:
@@ -163,10 +163,11 @@ def policy_gradient(mdp: TabularMDP, theta: np.ndarray) -> np.ndarray:
     live = ~mdp.terminal & (d > 0)
     bad = live & ~(np.isfinite(d) & np.all(np.isfinite(Q), axis=1))
     if np.any(bad):
-        raise ValueError(
-            "gamma = 1: the policy gradient is undefined: non-terminal states "
-            f"{np.flatnonzero(bad).tolist()} are visited infinitely often or have infinite value"
-        )
+        raise invalid("gamma", got=f"1 with non-terminal states {np.flatnonzero(bad).tolist()} "
+                                  "visited infinitely often or of infinite value (the policy "
+                                  "gradient is undefined)",
+                      accepted="gamma < 1, or a policy under which every visited state is "
+                               "visited finitely often with a finite value")
     out = np.zeros_like(theta)
     out[live] = d[live, None] * pi[live] * (Q[live] - V[live, None])
     return out

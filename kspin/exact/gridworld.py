@@ -43,7 +43,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .mdp import TabularMDP
+from .mdp import TabularMDP, invalid
 
 __all__ = ["gridworld", "GridworldEnv", "draw_gridworld", "GRIDWORLD_LAYOUT", "TRANSFERS"]
 
@@ -68,10 +68,13 @@ _PERPENDICULAR = {0: (1, 3), 1: (0, 2), 2: (1, 3), 3: (0, 2)}
 
 
 def _check_slip(slip: float) -> float:
-    slip = float(slip)
-    if not 0.0 <= slip <= 1.0:
-        raise ValueError(f"slip: must be in [0, 1], got {slip}")
-    return slip
+    try:
+        s = float(slip)
+    except (TypeError, ValueError):
+        raise invalid("slip", slip, "a number in [0, 1]") from None
+    if not 0.0 <= s <= 1.0:
+        raise invalid("slip", s, "a number in [0, 1]")
+    return s
 
 
 def _cells(layout: tuple[str, ...]) -> tuple[int, int]:
@@ -145,8 +148,8 @@ class GridworldEnv(gym.Env):
     def __init__(self, slip: float = 0.0, render_mode: str | None = None):
         self.slip = _check_slip(slip)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode: must be None or one of "
-                             f"{self.metadata['render_modes']}, got {render_mode!r}")
+            raise invalid("render_mode", render_mode,
+                          f"None or one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
         self.layout = GRIDWORLD_LAYOUT
         self.nrow, self.ncol = _cells(self.layout)
@@ -165,7 +168,7 @@ class GridworldEnv(gym.Env):
         if self.s is None:
             raise RuntimeError("GridworldEnv.step called before reset()")
         if not self.action_space.contains(action):
-            raise ValueError(f"action: must be an integer in [0, 3], got {action!r}")
+            raise invalid("action", action, "an integer in [0, 3]")
         a = int(action)
         if self.kind[self.s] == "E":
             return self.s, 0.0, True, False, {}

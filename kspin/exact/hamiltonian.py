@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from .mdp import TabularMDP, check_positive_int, validate_policy
+from .mdp import TabularMDP, check_positive_int, invalid, validate_policy
 from .values import _raise_undefined, policy_matrix, undiscounted_value, value
 
 __all__ = [
@@ -58,11 +58,11 @@ def check_path_budget(mdp: TabularMDP, K: int, max_paths: int, what: str, instea
     """Refuse a literal path sum over more than ``max_paths`` paths, naming the count."""
     n = path_count(mdp, K)
     if n > max_paths:
-        raise ValueError(
-            f"{what}: K = {K} means summing over {n:,} paths (sum over k < K of (S*A)^(k+1) "
-            f"with S*A = {mdp.n_states * mdp.n_actions}), more than max_paths = "
-            f"{max_paths:,}; use {instead}"
-        )
+        raise invalid("K", got=f"{K}, for which {what} means summing over {n:,} paths (sum "
+                               f"over k < K of (S*A)^(k+1) with S*A = "
+                               f"{mdp.n_states * mdp.n_actions})",
+                      accepted=f"a K with at most max_paths = {max_paths:,} paths; or use "
+                               f"{instead}")
 
 
 def densities(mdp: TabularMDP, k: int, *, max_paths: int = DEFAULT_MAX_PATHS) -> np.ndarray:
@@ -74,14 +74,14 @@ def densities(mdp: TabularMDP, k: int, *, max_paths: int = DEFAULT_MAX_PATHS) ->
     path count when ``(S A)^(k+1) > max_paths``.
     """
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
-        raise ValueError(f"k: must be an integer >= 0, got {k!r}")
+        raise invalid("k", k, "an integer >= 0")
     S, A = mdp.n_states, mdp.n_actions
     count = (S * A) ** (k + 1)
     if count > max_paths:
-        raise ValueError(
-            f"densities: k = {k} needs all (S*A)^(k+1) = ({S}*{A})^{k + 1} = {count:,} paths, "
-            f"more than max_paths = {max_paths:,}; use hamiltonian(method='dp') instead"
-        )
+        raise invalid("k", got=f"{k}, for which densities needs all (S*A)^(k+1) = "
+                               f"({S}*{A})^{k + 1} = {count:,} paths",
+                      accepted=f"a k with at most max_paths = {max_paths:,} paths; or use "
+                               "hamiltonian(method='dp') instead")
     T = np.broadcast_to(mdp.d0[:, None], (S, A)).copy()
     for _ in range(k):
         # T[..., s_l, a_l] * P[s_l, a_l, s_{l+1}], broadcast over a_{l+1}
@@ -138,7 +138,7 @@ def hamiltonian(
             float(np.sum(densities(mdp, k, max_paths=max_paths) * _policy_product(pi, k)))
             for k in range(K)
         )
-    raise ValueError(f"method: must be 'dp' or 'enumerate', got {method!r}")
+    raise invalid("method", method, "'dp' or 'enumerate'")
 
 
 def state_hamiltonian(mdp: TabularMDP, pi: np.ndarray, K: int | None = None) -> np.ndarray:
@@ -180,11 +180,13 @@ def hamiltonian_limit(mdp: TabularMDP, pi: np.ndarray) -> float:
         _raise_undefined(why, set(np.flatnonzero(support).tolist()))
         vs = V[support]
         if np.any(np.isposinf(vs)) and np.any(np.isneginf(vs)):
-            raise ValueError(
-                "gamma = 1: H is undefined (inf - inf): start states "
-                f"{np.flatnonzero(support & np.isposinf(V)).tolist()} have V = +inf and "
-                f"{np.flatnonzero(support & np.isneginf(V)).tolist()} have V = -inf"
-            )
+            raise invalid("gamma",
+                          got="1 with start states "
+                              f"{np.flatnonzero(support & np.isposinf(V)).tolist()} at V = +inf "
+                              f"and {np.flatnonzero(support & np.isneginf(V)).tolist()} at "
+                              "V = -inf, so H is undefined (inf - inf)",
+                          accepted="gamma < 1, or a policy and d0 whose start values are not "
+                                   "infinite of both signs")
     return -float(np.sum(mdp.d0[support] * V[support]))
 
 
@@ -209,13 +211,14 @@ def horizon_for(mdp: TabularMDP, eps: float, *, absolute: bool = False) -> int:
     try:
         eps = float(eps)
     except (TypeError, ValueError):
-        raise ValueError(f"eps: must be a number, got {eps!r}") from None
+        raise invalid("eps", eps, "a number") from None
     if mdp.gamma >= 1.0:
-        raise ValueError("gamma: horizon_for needs gamma < 1 (with gamma = 1 no finite K "
-                         "bounds the truncation error)")
+        raise invalid("gamma", mdp.gamma,
+                      "gamma < 1 for horizon_for (with gamma = 1 no finite K bounds the "
+                      "truncation error)")
     if absolute:
         if not eps > 0:
-            raise ValueError(f"eps: must be > 0, got {eps}")
+            raise invalid("eps", eps, "a number > 0 (an absolute error)")
         if mdp.r_max == 0.0:
             return 1
         target = eps * (1.0 - mdp.gamma) / mdp.r_max
@@ -223,5 +226,5 @@ def horizon_for(mdp: TabularMDP, eps: float, *, absolute: bool = False) -> int:
             return 1
         return max(1, math.ceil(math.log(target) / math.log(mdp.gamma) - 1e-12))
     if not 0.0 < eps < 1.0:
-        raise ValueError(f"eps: must be in (0, 1) (a relative error), got {eps}")
+        raise invalid("eps", eps, "a number in (0, 1) (a relative error)")
     return max(1, math.ceil(math.log(eps) / math.log(mdp.gamma) - 1e-12))

@@ -69,6 +69,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from .mdp import invalid
+
 __all__ = [
     "LQSystem",
     "lq_second_moment",
@@ -120,16 +122,16 @@ class LQSystem:
         for fld in fields(self):
             val = getattr(self, fld.name)
             if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)):
-                raise ValueError(f"LQSystem.{fld.name} must be a real number, got {val!r}")
+                raise invalid(f"LQSystem.{fld.name}", val, "a real number")
             val = float(val)
             if not math.isfinite(val):
-                raise ValueError(f"LQSystem.{fld.name} must be finite, got {val!r}")
+                raise invalid(f"LQSystem.{fld.name}", val, "a finite number")
             object.__setattr__(self, fld.name, val)
         for name in ("q", "rho", "sigma_w", "delta", "v0"):
             if getattr(self, name) < 0.0:
-                raise ValueError(f"LQSystem.{name} must be >= 0, got {getattr(self, name)!r}")
+                raise invalid(f"LQSystem.{name}", getattr(self, name), "a number >= 0")
         if not 0.0 < self.gamma < 1.0:
-            raise ValueError(f"LQSystem.gamma must be in (0, 1), got {self.gamma!r}")
+            raise invalid("LQSystem.gamma", self.gamma, "a number in (0, 1)")
 
     # derived quantities -----------------------------------------------------------------
     @property
@@ -153,24 +155,24 @@ class LQSystem:
     def require_stable(self, theta: float) -> None:
         x = self.gamma * self.closed_loop(theta) ** 2
         if not x < 1.0:
-            raise ValueError(
-                f"theta={theta!r} is not stabilising: gamma*(A+B*theta)^2 = {x:.6g} >= 1, so "
-                "J, Q, V and the DPG are infinite (finite-K quantities still exist)"
-            )
+            raise invalid("theta", got=f"{theta!r}, which is not stabilising: "
+                                      f"gamma*(A+B*theta)^2 = {x:.6g} >= 1, so J, Q, V and the "
+                                      "DPG are infinite (finite-K quantities still exist)",
+                          accepted="a stabilising theta, gamma*(A+B*theta)^2 < 1")
 
 
 def _check_theta(theta: float) -> float:
     if isinstance(theta, bool) or not isinstance(theta, (int, float, np.integer, np.floating)):
-        raise ValueError(f"theta must be a real number, got {theta!r}")
+        raise invalid("theta", theta, "a real number")
     theta = float(theta)
     if not math.isfinite(theta):
-        raise ValueError(f"theta must be finite, got {theta!r}")
+        raise invalid("theta", theta, "a finite number")
     return theta
 
 
 def _check_K(K: float, allow_inf: bool = True) -> float | int:
     if isinstance(K, bool):
-        raise ValueError(f"K must be a non-negative integer or math.inf, got {K!r}")
+        raise invalid("K", K, "a non-negative integer or math.inf")
     if allow_inf and isinstance(K, float) and K == math.inf:
         return math.inf
     if isinstance(K, (int, np.integer)) and K >= 0:
@@ -178,7 +180,7 @@ def _check_K(K: float, allow_inf: bool = True) -> float | int:
     if isinstance(K, float) and K.is_integer() and K >= 0:
         return int(K)
     rng_txt = "a non-negative integer or math.inf" if allow_inf else "a non-negative integer"
-    raise ValueError(f"K must be {rng_txt}, got {K!r}")
+    raise invalid("K", K, rng_txt)
 
 
 # ----------------------------------------------------------------------------------------
@@ -437,9 +439,7 @@ def lq_dpg(sys: LQSystem, theta: float, state_distribution: str = "discounted") 
 
     With ``sys.delta = 0`` this is the deterministic policy gradient of eta_theta itself."""
     if state_distribution not in _DISTRIBUTIONS:
-        raise ValueError(
-            f"state_distribution must be one of {_DISTRIBUTIONS}, got {state_distribution!r}"
-        )
+        raise invalid("state_distribution", state_distribution, f"one of {_DISTRIBUTIONS}")
     theta = _check_theta(theta)
     P, _ = lq_value_coefficients(sys, theta)
     slope = -2.0 * (sys.rho * theta + sys.gamma * P * sys.B * sys.closed_loop(theta))
@@ -494,8 +494,9 @@ def lq_measured_truncation_rate(
     Ks_a = np.array(Ks[len(Ks) // 2 :], dtype=float)
     ts_a = np.array(ts[len(ts) // 2 :])
     if len(Ks_a) < 2:
-        raise ValueError(f"theta: the tail falls below rtol = {rtol} after {len(Ks)} terms; "
-                         "too few to fit a rate")
+        raise invalid("theta", got=f"{theta!r}, whose tail falls below rtol = {rtol} after "
+                                  f"{len(Ks)} terms, too few to fit a rate",
+                      accepted="a theta whose tail stays above rtol for at least 3 terms")
     slope = np.polyfit(Ks_a, np.log(ts_a) - p * np.log(Ks_a), 1)[0]
     return math.exp(slope), Ks_a
 
@@ -532,9 +533,9 @@ def lq_sample_trajectories(
     theta = _check_theta(theta)
     K = _check_K(K, allow_inf=False)
     if not isinstance(n_traj, (int, np.integer)) or isinstance(n_traj, bool) or n_traj < 1:
-        raise ValueError(f"n_traj must be a positive integer, got {n_traj!r}")
+        raise invalid("n_traj", n_traj, "a positive integer")
     if not isinstance(rng, np.random.Generator):
-        raise ValueError("rng must be a numpy.random.Generator")
+        raise invalid("rng", rng, "a numpy.random.Generator")
     n = int(n_traj)
     S = np.empty((n, K))
     Aa = np.empty((n, K))
@@ -566,14 +567,13 @@ def lq_mc_grad_hamiltonian(
     the standard error being the sample std of the per-trajectory terms / sqrt(N).
     Requires delta > 0 (the score does not exist for a deterministic policy)."""
     if sys.delta <= 0.0:
-        raise ValueError(
-            "LQSystem.delta must be > 0 for the Monte Carlo estimator of eq. (16): "
-            "the score (a - theta s) s / delta^2 is undefined at delta = 0"
-        )
+        raise invalid("LQSystem.delta", sys.delta,
+                      "a number > 0 for the Monte Carlo estimator of eq. (16) (the score "
+                      "(a - theta s) s / delta^2 is undefined at delta = 0)")
     theta = _check_theta(theta)
     K = _check_K(K, allow_inf=False)
     if K < 1:
-        raise ValueError(f"K must be >= 1 for the Monte Carlo estimator, got {K!r}")
+        raise invalid("K", K, "an integer >= 1 for the Monte Carlo estimator")
     S, Aa, R = lq_sample_trajectories(sys, theta, K, n_traj, rng)
     score = (Aa - theta * S) * S / sys.delta**2
     cum_score = np.cumsum(score, axis=1)

@@ -29,26 +29,48 @@ __all__ = [
     "validate_logits",
     "random_mdp",
     "check_positive_int",
+    "invalid",
     "PROB_TOL",
 ]
+
+_NO_VALUE = object()
+
+
+def _shown(value: object) -> str:
+    if isinstance(value, np.generic):  # np.float64(0.5) -> 0.5
+        value = value.item()
+    return repr(value)
+
+
+def invalid(name: str, value: object = _NO_VALUE, accepted: str = "", *,
+            got: str | None = None) -> ValueError:
+    """The one validation message of kspin: ``"<name>: got <value>, accepted: <accepted>"``.
+
+    ``value`` is shown with ``repr`` (a numpy scalar as the Python number); ``got`` replaces
+    that where the value itself is not the point (``got="shape (3, 2)"``, ``got="non-finite
+    entries"``). Returned, not raised: call sites read ``raise invalid(...)``.
+    """
+    assert accepted and (got is not None or value is not _NO_VALUE), "give accepted, value or got"
+    if got is None:
+        got = _shown(value)
+    return ValueError(f"{name}: got {got}, accepted: {accepted}")
 
 
 def _as_float_array(name: str, x: object) -> np.ndarray:
     try:
         arr = np.array(x, dtype=np.float64)  # a copy: the MDP freezes its arrays
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: must be an array of real numbers ({exc})") from None
+        raise invalid(name, got=f"a value of type {type(x).__name__} ({exc})",
+                      accepted="an array of real numbers") from None
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: every entry must be finite (found NaN or inf)")
+        raise invalid(name, got="non-finite entries (NaN or inf)", accepted="finite numbers")
     return arr
 
 
 def check_positive_int(name: str, v: object) -> int:
     """``v`` as an ``int`` if it is an integer >= 1 (bools refused), else a ``ValueError``."""
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-        raise ValueError(f"{name}: must be an integer >= 1, got {v!r}")
-    if v < 1:
-        raise ValueError(f"{name}: must be an integer >= 1, got {int(v)}")
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+        raise invalid(name, v, "an integer >= 1")
     return int(v)
 
 
@@ -95,48 +117,41 @@ class TabularMDP:
     def __post_init__(self) -> None:
         P = _as_float_array("P", self.P)
         if P.ndim != 3 or P.shape[0] != P.shape[2] or P.shape[0] < 1 or P.shape[1] < 1:
-            raise ValueError(
-                f"P: must have shape (S, A, S) with S, A >= 1, got shape {P.shape}"
-            )
+            raise invalid("P", got=f"shape {P.shape}", accepted="shape (S, A, S) with S, A >= 1")
         S, A = P.shape[0], P.shape[1]
         if np.any(P < 0):
             s, a, s2 = np.argwhere(P < 0)[0]
-            raise ValueError(
-                f"P: probabilities must be >= 0, P[{s}, {a}, {s2}] = {P[s, a, s2]:.3g}"
-            )
+            raise invalid("P", got=f"P[{s}, {a}, {s2}] = {P[s, a, s2]:.3g}",
+                          accepted="probabilities >= 0")
         row = P.sum(axis=2)
         bad = np.abs(row - 1.0) > PROB_TOL
         if np.any(bad):
             s, a = np.argwhere(bad)[0]
-            raise ValueError(
-                f"P: every row P[s, a, :] must sum to 1 (tolerance {PROB_TOL:g}); "
-                f"P[{s}, {a}, :] sums to {row[s, a]:.12g}"
-            )
+            raise invalid("P", got=f"row P[{s}, {a}, :] summing to {row[s, a]:.12g}",
+                          accepted=f"every row P[s, a, :] summing to 1 (tolerance {PROB_TOL:g})")
         R = _as_float_array("R", self.R)
         R_sas = None
         if R.shape == (S, A, S):
             R_sas = R
             R = np.einsum("ijk,ijk->ij", P, R)
         elif R.shape != (S, A):
-            raise ValueError(
-                f"R: must have shape (S, A) = {(S, A)} or (S, A, S) = {(S, A, S)}, "
-                f"got shape {R.shape}"
-            )
+            raise invalid("R", got=f"shape {R.shape}",
+                          accepted=f"shape (S, A) = {(S, A)} or (S, A, S) = {(S, A, S)}")
         d0 = _as_float_array("d0", self.d0)
         if d0.shape != (S,):
-            raise ValueError(f"d0: must have shape (S,) = ({S},), got shape {d0.shape}")
+            raise invalid("d0", got=f"shape {d0.shape}", accepted=f"shape (S,) = ({S},)")
         if np.any(d0 < 0):
-            raise ValueError(f"d0: probabilities must be >= 0, d0[{int(np.argmin(d0))}] < 0")
+            s = int(np.argmin(d0))
+            raise invalid("d0", got=f"d0[{s}] = {d0[s]:.3g}", accepted="probabilities >= 0")
         if abs(d0.sum() - 1.0) > PROB_TOL:
-            raise ValueError(
-                f"d0: must sum to 1 (tolerance {PROB_TOL:g}), sums to {d0.sum():.12g}"
-            )
+            raise invalid("d0", got=f"entries summing to {d0.sum():.12g}",
+                          accepted=f"entries summing to 1 (tolerance {PROB_TOL:g})")
         try:
             gamma = float(self.gamma)
         except (TypeError, ValueError):
-            raise ValueError(f"gamma: must be a number in (0, 1], got {self.gamma!r}") from None
+            raise invalid("gamma", self.gamma, "a number in (0, 1]") from None
         if not (0.0 < gamma <= 1.0):
-            raise ValueError(f"gamma: must be in (0, 1], got {gamma!r}")
+            raise invalid("gamma", gamma, "a number in (0, 1]")
 
         absorbing_zero = np.all(np.isclose(P[np.arange(S), :, np.arange(S)], 1.0, atol=PROB_TOL),
                                 axis=1) & np.all(R == 0.0, axis=1)
@@ -146,26 +161,28 @@ class TabularMDP:
             t = np.asarray(self.terminal)
             if t.dtype == bool:
                 if t.shape != (S,):
-                    raise ValueError(
-                        f"terminal: a boolean mask must have shape ({S},), got {t.shape}"
-                    )
+                    raise invalid("terminal", got=f"a boolean mask of shape {t.shape}",
+                                  accepted=f"a boolean mask of shape ({S},)")
                 term = t.copy()
             else:
                 idx = np.atleast_1d(t).astype(np.int64)
                 if np.any((idx < 0) | (idx >= S)):
-                    raise ValueError(f"terminal: state indices must be in [0, {S - 1}], got {idx}")
+                    raise invalid("terminal", got=f"state indices {idx.tolist()}",
+                                  accepted=f"state indices in [0, {S - 1}]")
                 term = np.zeros(S, dtype=bool)
                 term[idx] = True
             not_ok = term & ~absorbing_zero
             if np.any(not_ok):
-                raise ValueError(
-                    "terminal: terminal states must be absorbing (P[t, a, t] = 1 for every a) "
-                    f"with zero reward; states {np.flatnonzero(not_ok).tolist()} are not"
-                )
+                raise invalid("terminal",
+                              got=f"states {np.flatnonzero(not_ok).tolist()}, which are not "
+                                  "absorbing with zero reward",
+                              accepted="terminal states absorbing (P[t, a, t] = 1 for every a) "
+                                       "with zero reward")
         for lab, n, nm in ((self.state_labels, S, "state_labels"),
                            (self.action_labels, A, "action_labels")):
             if lab is not None and len(lab) != n:
-                raise ValueError(f"{nm}: must have {n} entries, got {len(lab)}")
+                raise invalid(nm, got=f"{len(lab)} labels",
+                              accepted=f"{n} labels, one per {nm[:-7]}")
         for arr in (P, R, d0, term):
             arr.setflags(write=False)
         if R_sas is not None:
@@ -220,20 +237,18 @@ def validate_policy(mdp: TabularMDP, pi: object, name: str = "pi") -> np.ndarray
     """Check ``pi[s, a]`` has shape (S, A), entries >= 0, rows summing to 1; return float64."""
     arr = _as_float_array(name, pi)
     if arr.shape != (mdp.n_states, mdp.n_actions):
-        raise ValueError(
-            f"{name}: must have shape (S, A) = {(mdp.n_states, mdp.n_actions)}, got {arr.shape}"
-        )
+        raise invalid(name, got=f"shape {arr.shape}",
+                      accepted=f"shape (S, A) = {(mdp.n_states, mdp.n_actions)}")
     if np.any(arr < 0):
         s, a = np.argwhere(arr < 0)[0]
-        raise ValueError(f"{name}: probabilities must be >= 0, {name}[{s}, {a}] = {arr[s, a]:.3g}")
+        raise invalid(name, got=f"{name}[{s}, {a}] = {arr[s, a]:.3g}",
+                      accepted="probabilities >= 0")
     rs = arr.sum(axis=1)
     bad = np.abs(rs - 1.0) > PROB_TOL
     if np.any(bad):
         s = int(np.flatnonzero(bad)[0])
-        raise ValueError(
-            f"{name}: every row {name}[s, :] must sum to 1 (tolerance {PROB_TOL:g}); "
-            f"row {s} sums to {rs[s]:.12g}"
-        )
+        raise invalid(name, got=f"row {s} summing to {rs[s]:.12g}",
+                      accepted=f"every row {name}[s, :] summing to 1 (tolerance {PROB_TOL:g})")
     return arr
 
 
@@ -241,9 +256,8 @@ def validate_logits(mdp: TabularMDP, theta: object, name: str = "theta") -> np.n
     """Check softmax logits ``theta[s, a]`` have shape (S, A) and are finite."""
     arr = _as_float_array(name, theta)
     if arr.shape != (mdp.n_states, mdp.n_actions):
-        raise ValueError(
-            f"{name}: must have shape (S, A) = {(mdp.n_states, mdp.n_actions)}, got {arr.shape}"
-        )
+        raise invalid(name, got=f"shape {arr.shape}",
+                      accepted=f"shape (S, A) = {(mdp.n_states, mdp.n_actions)}")
     return arr
 
 
@@ -251,7 +265,7 @@ def softmax_policy(theta: object) -> np.ndarray:
     """``pi[s, a] = exp(theta[s, a]) / sum_b exp(theta[s, b])`` for logits of shape (S, A)."""
     th = _as_float_array("theta", theta)
     if th.ndim != 2 or th.shape[1] < 1:
-        raise ValueError(f"theta: must have shape (S, A), got shape {th.shape}")
+        raise invalid("theta", got=f"shape {th.shape}", accepted="shape (S, A) with A >= 1")
     z = th - th.max(axis=1, keepdims=True)
     e = np.exp(z)
     return e / e.sum(axis=1, keepdims=True)
@@ -272,11 +286,12 @@ def random_mdp(
     ``sparsity`` in [0, 1) zeroes that fraction of transition entries (each row keeps one).
     """
     if n_states < 1 or n_actions < 1:
-        raise ValueError(f"n_states, n_actions: must be >= 1, got {n_states}, {n_actions}")
+        raise invalid("n_states, n_actions", got=f"{n_states!r}, {n_actions!r}",
+                      accepted="integers >= 1")
     if not 0 <= n_terminal < n_states:
-        raise ValueError(f"n_terminal: must be in [0, {n_states - 1}], got {n_terminal}")
+        raise invalid("n_terminal", n_terminal, f"an integer in [0, {n_states - 1}]")
     if not 0.0 <= sparsity < 1.0:
-        raise ValueError(f"sparsity: must be in [0, 1), got {sparsity}")
+        raise invalid("sparsity", sparsity, "a number in [0, 1)")
     P = rng.dirichlet(np.ones(n_states), size=(n_states, n_actions))
     if sparsity > 0:
         mask = rng.random(P.shape) >= sparsity

@@ -52,7 +52,7 @@ from .bellman import (
     value_iteration,
 )
 from .hamiltonian import _check_K, state_hamiltonian
-from .mdp import TabularMDP, check_positive_int, validate_policy
+from .mdp import TabularMDP, check_positive_int, invalid, validate_policy
 from .values import _expect_next, value
 
 __all__ = [
@@ -75,7 +75,8 @@ def optimal_state_hamiltonian(mdp: TabularMDP, K: int | None) -> np.ndarray:
     """
     if K is None:
         if mdp.gamma >= 1.0:
-            raise ValueError("K: the 'min' reading with K=None needs gamma < 1; give a finite K")
+            raise invalid("K", None, f"a finite K for the 'min' reading at gamma = {mdp.gamma:g} "
+                                     "(K=None needs gamma < 1)")
         res = value_iteration(mdp, 0.0, tol=1e-13, max_iter=1_000_000)
         return -res.V
     K = _check_K(K)
@@ -122,9 +123,9 @@ def _check_lam(lam: object) -> float:
     try:
         lam = float(lam)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        raise ValueError(f"lam: must be a number >= 0, got {lam!r}") from None
+        raise invalid("lam", lam, "a finite number >= 0") from None
     if not (np.isfinite(lam) and lam >= 0):
-        raise ValueError(f"lam: must be a finite number >= 0, got {lam!r}")
+        raise invalid("lam", lam, "a finite number >= 0")
     return lam
 
 
@@ -178,25 +179,27 @@ def regularized_value_iteration(
     if K is not None:
         K = _check_K(K)
     if h not in H_READINGS:
-        raise ValueError(f"h: must be one of {H_READINGS}, got {h!r}")
+        raise invalid("h", h, f"one of {H_READINGS}")
     if not tol > 0:
-        raise ValueError(f"tol: must be > 0, got {tol}")
+        raise invalid("tol", tol, "a number > 0")
     max_iter = check_positive_int("max_iter", max_iter)
     S = mdp.n_states
     H_const: np.ndarray | None = None
     if h == "fixed":
         if pi_H is None:
-            raise ValueError("pi_H: the 'fixed' reading needs a policy pi_H of shape (S, A)")
+            raise invalid("pi_H", None, "a policy of shape (S, A) for the 'fixed' reading")
         H_const = state_hamiltonian(mdp, validate_policy(mdp, pi_H, "pi_H"), K)
     elif h == "min":
         H_const = optimal_state_hamiltonian(mdp, K)
     elif h == "given":
         if H_given is None:
-            raise ValueError("H_given: the 'given' reading needs an array H_given of shape (S,)")
+            raise invalid("H_given", None, "an array of shape (S,) for the 'given' reading")
         H_const = np.asarray(H_given, dtype=np.float64)
-        if H_const.shape != (S,) or np.any(np.isnan(H_const)):
-            raise ValueError(f"H_given: must have shape (S,) = ({S},) without NaN, "
-                             f"got shape {H_const.shape}")
+        if H_const.shape != (S,):
+            raise invalid("H_given", got=f"shape {H_const.shape}",
+                          accepted=f"shape (S,) = ({S},) without NaN")
+        if np.any(np.isnan(H_const)):
+            raise invalid("H_given", got="NaN entries", accepted=f"shape (S,) = ({S},) without NaN")
     V = np.where(mdp.terminal, 0.0, _check_V(mdp, V0, "V0"))
     mask = greedy_mask(_q_of(mdp, V), tie_tol)
     hist = [V.copy()] if record else None

@@ -33,6 +33,8 @@ from __future__ import annotations
 
 import sympy as sp
 
+from .mdp import invalid
+
 __all__ = [
     "b", "c", "gamma", "a", "alpha", "p", "x", "K", "V",
     "geom",
@@ -116,7 +118,8 @@ def solve_bellman(rhs: sp.Expr, subs: dict) -> sp.Set:
     eq = rhs.subs(subs) - V
     free = eq.free_symbols - {V}
     if free:
-        raise ValueError(f"subs: give a value for every parameter, missing {sorted(map(str, free))}")
+        raise invalid("subs", got=f"no value for {sorted(map(str, free))}",
+                      accepted="a value for every parameter")
     return sp.solveset(eq, V, sp.S.Reals)
 
 
@@ -146,7 +149,7 @@ def shortest_path_solution_formula(b_: object = b, c_: object = c, gamma_: objec
         return sp.FiniteSet(b_)
     if cz.is_positive:
         return sp.S.EmptySet
-    raise ValueError("c: give a number (its sign decides the gamma = 1 case)")
+    raise invalid("c", c_, "a number (its sign decides the gamma = 1 case)")
 
 
 def appendix_a_claimed_solutions(b_: object = b, c_: object = c,
@@ -216,11 +219,12 @@ def stopping_continue_value(j: object, n: object, then: str = "stop",
     """
     j, n = sp.sympify(j), sp.sympify(n)
     if then not in ("stop", "continue"):
-        raise ValueError(f"then: must be 'stop' or 'continue', got {then!r}")
+        raise invalid("then", then, "'stop' or 'continue'")
     cost = c * geom(gamma, j) if in_cone else x * geom(gamma * alpha, j)
     if then == "continue":
         if j != n + 1:
-            raise ValueError("then='continue' (forever) needs j = n + 1 (the limit point)")
+            raise invalid("j", j, f"n + 1 = {n + 1} (the limit point) with then='continue' "
+                                  "(forever)")
         return -cost
     return -cost - gamma**j * c
 
@@ -233,7 +237,8 @@ def stopping_continue_H(j: object, n: object, K_: sp.Expr = K, then: str = "stop
     step = (lambda m: c * geom(gamma, m)) if in_cone else (lambda m: x * geom(gamma * alpha, m))
     if then == "continue":
         if j != n + 1:
-            raise ValueError("then='continue' (forever) needs j = n + 1 (the limit point)")
+            raise invalid("j", j, f"n + 1 = {n + 1} (the limit point) with then='continue' "
+                                  "(forever)")
         return sp.Piecewise((step(K_), K_ <= j), (step(j), True))
     return sp.Piecewise((step(K_), K_ <= j), (step(j) + gamma**j * c, True))
 

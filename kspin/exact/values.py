@@ -27,7 +27,7 @@ from math import gcd
 import numpy as np
 from scipy.sparse.csgraph import connected_components
 
-from .mdp import TabularMDP, validate_policy
+from .mdp import TabularMDP, invalid, validate_policy
 
 __all__ = [
     "policy_matrix",
@@ -106,11 +106,10 @@ def _transient_solve(P_TT: np.ndarray, b: np.ndarray, T: np.ndarray) -> np.ndarr
     except np.linalg.LinAlgError:
         x = None
     if x is None or not np.all(np.isfinite(x)) or np.linalg.cond(M) > 1e14:
-        raise ValueError(
-            f"gamma = 1: states {T.tolist()} are transient but leave with a probability below "
-            "floating-point resolution under this policy; their expected visits are not "
-            "representable (use gamma < 1 or a less extreme policy)"
-        )
+        raise invalid("gamma", got=f"1 with transient states {T.tolist()} that this policy "
+                                  "leaves with a probability below floating-point resolution "
+                                  "(their expected visits are not representable)",
+                      accepted="gamma < 1, or a less extreme policy")
     return x
 
 
@@ -202,7 +201,9 @@ def _raise_undefined(why: dict[str, list[int]], states: set[int] | None = None) 
             parts.append(f"states {ss}: they reach recurrent classes whose sums diverge to "
                          "+inf and to -inf (inf - inf)")
     if parts:
-        raise ValueError("gamma = 1: the value is undefined for " + "; ".join(parts))
+        raise invalid("gamma", got="1 with a policy whose value is undefined for "
+                                  + "; ".join(parts),
+                      accepted="gamma < 1, or a policy under which every value is defined")
 
 
 def value(mdp: TabularMDP, pi: np.ndarray) -> np.ndarray:

@@ -68,7 +68,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .gradients import grad_hamiltonian, policy_gradient
-from .mdp import TabularMDP, check_positive_int, softmax_policy, validate_logits
+from .mdp import TabularMDP, check_positive_int, invalid, softmax_policy, validate_logits
 from .values import value
 
 __all__ = [
@@ -141,7 +141,7 @@ def sample_rollouts(
     n = check_positive_int("n", n)
     T = check_positive_int("horizon", horizon)
     if not isinstance(rng, np.random.Generator):
-        raise ValueError("rng: must be a numpy.random.Generator")
+        raise invalid("rng", rng, "a numpy.random.Generator")
     pi = np.asarray(pi, dtype=np.float64)
     nxt_idx, nxt_cdf = _sparse_rows(mdp.P)
     pi_cdf = np.cumsum(pi, axis=1)
@@ -269,20 +269,20 @@ def reinforce_paper_expectation(mdp: TabularMDP, theta: np.ndarray, horizon: int
 
 def _check_inputs(mdp, theta, lam, K, n_rep, batch_size, horizon, rng):
     if not isinstance(mdp, TabularMDP):
-        raise ValueError("mdp: must be a kspin.exact.TabularMDP")
+        raise invalid("mdp", mdp, "a kspin.exact.TabularMDP")
     theta = validate_logits(mdp, theta)
     if isinstance(lam, bool) or not isinstance(lam, (int, float, np.integer, np.floating)):
-        raise ValueError(f"lam: must be a real number, got {lam!r}")
+        raise invalid("lam", lam, "a real number")
     if not math.isfinite(float(lam)):
-        raise ValueError(f"lam: must be finite, got {lam!r}")
+        raise invalid("lam", lam, "a finite number")
     K = check_positive_int("K", K)
     n_rep = check_positive_int("n_rep", n_rep)
     batch_size = check_positive_int("batch_size", batch_size)
     horizon = check_positive_int("horizon", horizon)
     if K > horizon:
-        raise ValueError(f"K: must be <= horizon = {horizon} (paper: K <= T), got {K}")
+        raise invalid("K", K, f"an integer <= horizon = {horizon} (paper: K <= T)")
     if not isinstance(rng, np.random.Generator):
-        raise ValueError("rng: must be a numpy.random.Generator")
+        raise invalid("rng", rng, "a numpy.random.Generator")
     return theta, float(lam), K, n_rep, batch_size, horizon
 
 
@@ -373,7 +373,7 @@ def _as_2d(name: str, X: object) -> np.ndarray:
     if X.ndim == 1:
         X = X[:, None]
     if X.ndim != 2:
-        raise ValueError(f"{name}: must be an array (n,) or (n, d), got shape {X.shape}")
+        raise invalid(name, got=f"shape {X.shape}", accepted="an array (n,) or (n, d)")
     return X
 
 
@@ -392,17 +392,18 @@ def bootstrap_variance_ratios(
     Y = _as_2d("Y", Y)
     n = Y.shape[0]
     if n < 2:
-        raise ValueError(f"Y: need >= 2 rows, got {n}")
+        raise invalid("Y", got=f"{n} rows", accepted=">= 2 rows")
     Xs = {k: _as_2d(k, v) for k, v in Xs.items()}
     for k, X in Xs.items():
         if X.shape[0] != n:
-            raise ValueError(f"{k}: must have {n} rows like Y, got {X.shape[0]}")
+            raise invalid(k, got=f"{X.shape[0]} rows", accepted=f"{n} rows, like Y")
     if not 0.0 < level < 1.0:
-        raise ValueError(f"level: must be in (0, 1), got {level}")
+        raise invalid("level", level, "a number in (0, 1)")
     n_boot = check_positive_int("n_boot", n_boot)
     vy = _total_variance(Y)
     if vy == 0.0:
-        raise ValueError("Y: zero variance, the ratio is undefined")
+        raise invalid("Y", got="zero variance (the ratio is undefined)",
+                      accepted="rows with non-zero total variance")
     mats = {"__Y__": Y, **Xs}
     sq = {k: np.sum(M * M, axis=1) for k, M in mats.items()}
     boot = {k: np.empty(n_boot) for k in mats}
@@ -438,7 +439,8 @@ def bootstrap_variance_ratio(
     X = _as_2d("X", X)
     Y = _as_2d("Y", Y)
     if X.shape[0] != Y.shape[0]:
-        raise ValueError(f"X, Y: need the same number of rows, got {X.shape}, {Y.shape}")
+        raise invalid("X, Y", got=f"shapes {X.shape}, {Y.shape}",
+                      accepted="the same number of rows")
     return bootstrap_variance_ratios(Y, {"X": X}, rng, n_boot=n_boot, level=level)["X"]
 
 
@@ -710,7 +712,8 @@ def appendix_e_study(
     if cases is not None:
         unknown = sorted(set(cases) - set(all_cases))
         if unknown:
-            raise ValueError(f"cases: unknown {unknown}; choose from {sorted(all_cases)}")
+            raise invalid("cases", got=f"unknown {unknown}",
+                          accepted=f"names from {sorted(all_cases)}")
         all_cases = {k: v for k, v in all_cases.items() if k in cases}
     n_rep = 1000 if quick else 10_000
     n_boot = 300 if quick else 1000
