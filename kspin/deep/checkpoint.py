@@ -50,9 +50,30 @@ def atomic_torch_save(path: Path, obj: Any) -> None:
 
 
 def load_checkpoint(run_dir: Path) -> dict[str, Any]:
-    """The latest checkpoint of ``run_dir`` (a dict; see ``Trainer.state_dict``)."""
+    """The latest checkpoint of ``run_dir`` (a dict; see ``kspin.deep.run.Run.state_dict``).
+
+    A checkpoint pickles env state (``mujoco.MjData``, numpy generator states), so it is
+    read with ``weights_only=False``: trusted files only. Only ``--resume`` reads it.
+    """
     path = Path(run_dir) / CHECKPOINT
     if not path.exists():
         raise ValueError(f"resume: {run_dir} has no {CHECKPOINT}; accepted: a run directory "
                          "with at least one checkpoint")
     return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def load_policy_file(path: Path) -> dict[str, Any]:
+    """A ``policy.pt`` read with ``torch.load(weights_only=True)``.
+
+    A policy file is what users share: it may hold tensors, numbers, strings and plain
+    containers only, so a crafted file cannot run code on the reader's machine; anything
+    else is refused with a ``ValueError`` naming the file.
+    """
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # pickle.UnpicklingError for forbidden globals, EOFError, ...
+        raise ValueError(
+            f"policy: {path} is not a plain policy file ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else ''}); accepted: a policy.pt holding "
+            "tensors, numbers and plain containers only (loaded with weights_only=True)"
+        ) from None

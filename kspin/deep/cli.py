@@ -1,25 +1,31 @@
-"""Command line of ``python -m kspin.deep.train`` (flags mirror :class:`PPOConfig`)."""
+"""Command line of ``python -m kspin.deep.train``: ``--algo`` picks the algorithm, whose
+config fields are the flags (``field_name`` -> ``--field-name``; ``env_id`` is ``--env``).
+
+``--help`` lists every algorithm's flags with that algorithm's defaults; ``--algo NAME
+--help`` only NAME's.
+"""
 
 from __future__ import annotations
 
 import argparse
+import ast
 import dataclasses
 import sys
 import types
 import typing
 from typing import Any
 
-from kspin.deep.config import FIELD_DOCS, PRESETS, PPOConfig
+from kspin.deep.config import RunConfig, field_docs
+from kspin.deep.run import ALGORITHMS, ALIASES, algorithm_for
 
-# flag name (the issue's contract first) -> config field
-_CONTRACT = {"env": "env_id", "lam": "lam", "k": "k", "seeds": "seeds",
-             "total_steps": "total_steps", "eval_episodes": "eval_episodes", "out": "out"}
+# flag name -> config field, where they differ
+_RENAMED = {"env": "env_id"}
 
 
 def _flag(field_name: str) -> str:
-    for flag, name in _CONTRACT.items():
+    for flag, name in _RENAMED.items():
         if name == field_name:
-            return "--" + flag.replace("_", "-")
+            return "--" + flag
     return "--" + field_name.replace("_", "-")
 
 
@@ -40,33 +46,65 @@ def _optional(tp: Any) -> Any:
     return conv
 
 
-def build_parser() -> argparse.ArgumentParser:
+def parse_key_value(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` -> (key, value): the value read as a Python literal (``0.5``, ``True``,
+    ``None``, ``'x'``, ``[1, 2]``), else kept as a string (as the SB3 zoo's ``--env-kwargs``)."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.isidentifier():
+        raise argparse.ArgumentTypeError(
+            f"env_kwargs: got {text!r}, accepted: KEY=VALUE with KEY a keyword name")
+    try:
+        value = ast.literal_eval(raw)
+    except (ValueError, SyntaxError):
+        value = raw
+    return key, value
+
+
+def _names() -> list[str]:
+    algorithm_for("ppo")  # registers the algorithms
+    return sorted([*ALGORITHMS, *ALIASES])
+
+
+def resolve_algo(name: str) -> tuple[type[RunConfig], dict[str, Any]]:
+    """``--algo`` name (or alias) -> (config class, the alias's field overrides)."""
+    if name in ALIASES:
+        base, overrides = ALIASES[name]
+        return algorithm_for(base).config_class, dict(overrides)
+    return algorithm_for(name).config_class, {}
+
+
+def build_parser(algo: str = "ppo") -> argparse.ArgumentParser:
+    """The parser of ``--algo algo``: the shared flags and that algorithm's own."""
+    cfg_cls, overrides = resolve_algo(algo)
+    algo_cls = algorithm_for(cfg_cls.algo)
     p = argparse.ArgumentParser(
         prog="python -m kspin.deep.train",
-        description="PPO and PPO+H (the K-spin Hamiltonian H-term, Alg. 1 of the paper) on a "
-        "Gymnasium env with a Box action space; all seeds train as one batched computation. "
-        "Unset flags take the preset's value (default preset: paper, Table 6).",
+        description=f"--algo {algo}: {(algo_cls.__doc__ or '').strip().splitlines()[0]} "
+        "All seeds train as one batched computation. Unset flags take the preset's value "
+        "(default preset: paper).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     # SUPPRESS: an unset flag leaves no attribute, so --resume can tell it was not given
-    p.add_argument("--algo", choices=["ppo"], default=argparse.SUPPRESS,
-                   help="base algorithm (PPO + GAE); --lam 0 is plain PPO, --lam > 0 PPO+H "
-                   "(default: ppo)")
-    p.add_argument("--preset", choices=sorted(PRESETS), default=argparse.SUPPRESS,
-                   help="base set of hyperparameters: paper (Table 6) or cleanrl "
-                   "(default: paper)")
+    p.add_argument("--algo", choices=_names(), default=argparse.SUPPRESS,
+                   help="the algorithm (default: ppo); `--algo NAME --help` lists its flags")
+    p.add_argument("--preset", choices=sorted(cfg_cls.PRESETS), default=argparse.SUPPRESS,
+                   help=f"base set of hyperparameters of {algo} (default: paper)")
     p.add_argument("--resume", metavar="RUN_DIR", default=None,
                    help="continue the run in RUN_DIR from its last checkpoint "
                    "(takes its config.json; no other config flags allowed)")
-    hints = typing.get_type_hints(PPOConfig)
-    defaults = PPOConfig()
-    for f in dataclasses.fields(PPOConfig):
+    hints = typing.get_type_hints(cfg_cls)
+    defaults = cfg_cls(**overrides)
+    docs = field_docs(cfg_cls)
+    for f in dataclasses.fields(cfg_cls):
         tp, optional = _base_type(hints[f.name])
-        doc = FIELD_DOCS.get(f.name, "")
         default = getattr(defaults, f.name)
-        help_text = f"{doc} [field {f.name}; paper preset: {default!r}]".replace("%", "%%")
+        help_text = (f"{docs.get(f.name, '')} [field {f.name}; paper preset: {default!r}]"
+                     .replace("%", "%%"))
         flag = _flag(f.name)
-        if tp is bool:
+        if f.name == "env_kwargs":
+            p.add_argument(flag, dest=f.name, type=parse_key_value, nargs="+",
+                           metavar="KEY=VALUE", default=argparse.SUPPRESS, help=help_text)
+        elif tp is bool:
             p.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction,
                            default=argparse.SUPPRESS, help=help_text)
         elif typing.get_origin(tp) is tuple:
@@ -80,24 +118,45 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def config_from_args(args: argparse.Namespace) -> tuple[PPOConfig, dict[str, Any]]:
+def config_from_args(args: argparse.Namespace) -> tuple[RunConfig, dict[str, Any]]:
     """(config, the fields the user set explicitly)."""
+    cfg_cls, overrides = resolve_algo(getattr(args, "algo", "ppo"))
     given = {}
-    for f in dataclasses.fields(PPOConfig):
+    for f in dataclasses.fields(cfg_cls):
         if not hasattr(args, f.name):
             continue
         v = getattr(args, f.name)
-        if isinstance(v, list):
+        if f.name == "env_kwargs":
+            v = dict(v)
+        elif isinstance(v, list):
             v = tuple(v)
         given[f.name] = v
-    return PPOConfig.preset(getattr(args, "preset", "paper"), **given), given
+    preset = getattr(args, "preset", "paper")
+    return cfg_cls.preset(preset, **{**overrides, **given}), given
+
+
+def _algo_of(argv: list[str]) -> str | None:
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--algo", default=None)
+    known, _ = pre.parse_known_args(argv)
+    return known.algo
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (2 with a one-line message on bad input)."""
-    from kspin.deep.trainer import train
+    from kspin.deep.run import train
 
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    algo = _algo_of(argv)
+    if algo is not None and algo not in _names():
+        print(f"error: algo: got {algo!r}, accepted: one of {_names()}", file=sys.stderr)
+        return 2
+    if algo is None and any(a in ("-h", "--help") for a in argv):
+        for name in _names():  # every algorithm's flags, with its own defaults
+            print(f"{'=' * 30} --algo {name} {'=' * 30}")
+            print(build_parser(name).format_help())
+        return 0
+    parser = build_parser(algo or "ppo")
     args = parser.parse_args(argv)
     try:
         if args.resume is not None:
@@ -105,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
             extra = sorted(set(given) - {"quiet"})
             extra += [f"--{k}" for k in ("preset", "algo") if hasattr(args, k)]
             if extra:
-                raise ValueError(f"resume: config flags {extra} given with --resume; accepted: "
+                raise ValueError(f"resume: got config flags {extra} with --resume, accepted: "
                                  "only --quiet (the run's config.json is used)")
             run_dir = train(resume=args.resume, quiet=getattr(args, "quiet", None))
         else:

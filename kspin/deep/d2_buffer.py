@@ -20,10 +20,32 @@ Sampling (uniform, with replacement) uses the seed's own ``numpy.random.Generato
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import torch
 from numpy.lib.stride_tricks import sliding_window_view
+
+
+@dataclass
+class HBatch:
+    """D2 windows for every minibatch of one update (``M`` minibatches, ``B'`` windows each).
+
+    Attributes:
+        obs: ``[S, M, B' * K, obs_dim]`` window observations, as the actor takes them.
+        actions: ``[S, M, B' * K, act_dim]`` stored actions.
+        rewards: ``[S, M, B', K]`` window rewards (after the optional min-max scaling).
+        mask: ``[S]`` 1.0 for seeds whose D2 is non-empty, else 0.0 (their H-term is 0).
+        gamma: discount inside the H-term.
+    """
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    rewards: torch.Tensor
+    mask: torch.Tensor
+    gamma: float
 
 
 class D2Buffer:
@@ -108,6 +130,48 @@ class D2Buffer:
         s_idx = np.arange(idx.shape[0])[:, None]
         return self.obs[s_idx, idx], self.act[s_idx, idx], self.rew[s_idx, idx]
 
+    def h_batch(
+        self,
+        rngs: list[np.random.Generator],
+        n_minibatches: int,
+        windows_per_minibatch: int,
+        gamma: float,
+        minmax: bool,
+        prepare_obs: Callable[[np.ndarray], np.ndarray],
+        device: torch.device,
+    ) -> HBatch:
+        """Sample ``B'`` windows per minibatch for every seed (Alg. 1 line 13, Alg. 2 line 13).
+
+        All ``n_minibatches * B'`` draws of a seed are made at once from its generator.
+
+        Args:
+            rngs: the seeds' generators.
+            n_minibatches: ``M``.
+            windows_per_minibatch: ``B'``.
+            gamma: the H-term's discount (carried in the batch).
+            minmax: scale each seed's rewards to [0, 1] by the min and max over its D2.
+            prepare_obs: raw observations ``[S, n, obs_dim]`` (float64) -> the actor's
+                input (float32), e.g. the seed's current observation normalisation.
+            device: torch device of the batch.
+        """
+        bp, k = windows_per_minibatch, self.k
+        n_s = len(self.size)
+        idx = self.sample_indices(rngs, n_minibatches * bp)
+        obs, act, rew = self.gather(idx)  # [S, M*B', K, ...]
+        if minmax:
+            lo, hi = self.reward_minmax()
+            rew = (rew - lo[:, None, None]) / np.maximum(hi - lo, 1e-8)[:, None, None]
+        d, a = obs.shape[-1], act.shape[-1]
+        obs_n = prepare_obs(obs.astype(np.float64).reshape(n_s, -1, d))
+        return HBatch(
+            obs=torch.as_tensor(obs_n.reshape(n_s, n_minibatches, bp * k, d), device=device),
+            actions=torch.as_tensor(act.reshape(n_s, n_minibatches, bp * k, a), device=device),
+            rewards=torch.as_tensor(rew.reshape(n_s, n_minibatches, bp, k).astype(np.float32),
+                                    device=device),
+            mask=torch.as_tensor((self.size > 0).astype(np.float32), device=device),
+            gamma=gamma,
+        )
+
     def reward_minmax(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-seed min and max of the stored per-step rewards, ``[S]`` each (0, 1 if empty)."""
         lo = np.zeros(len(self.size))
@@ -143,4 +207,56 @@ class D2Buffer:
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
         for key in ("obs", "act", "rew", "ptr", "size", "episodes"):
+            getattr(self, key)[...] = d[key]
+
+
+class EpisodeTracker:
+    """The running episode of every env (raw observations, sampled actions, raw rewards):
+    what D2 stores when an episode finishes, and the training-return metrics.
+
+    Args:
+        n_seeds: ``S``.
+        num_envs: envs per seed ``E``.
+        t_max: the time limit (longest episode).
+        obs_dim: observation size.
+        act_dim: action size.
+    """
+
+    def __init__(self, n_seeds: int, num_envs: int, t_max: int, obs_dim: int,
+                 act_dim: int) -> None:
+        self.obs = np.zeros((n_seeds, num_envs, t_max, obs_dim), dtype=np.float32)
+        self.act = np.zeros((n_seeds, num_envs, t_max, act_dim), dtype=np.float32)
+        self.rew = np.zeros((n_seeds, num_envs, t_max), dtype=np.float64)
+        self.ret = np.zeros((n_seeds, num_envs))
+        self._s, self._e = np.meshgrid(np.arange(n_seeds), np.arange(num_envs), indexing="ij")
+
+    def record(self, pos: np.ndarray, raw_obs: np.ndarray, act: np.ndarray,
+               rew: np.ndarray) -> None:
+        """One step of every env: ``pos [S, E]`` its index in the running episode, the raw
+        observation ``[S, E, d]`` the action was taken in, the action ``[S, E, a]``, the
+        reward ``[S, E]``."""
+        self.obs[self._s, self._e, pos] = raw_obs
+        self.act[self._s, self._e, pos] = act
+        self.rew[self._s, self._e, pos] = rew
+        self.ret += rew
+
+    def finish(self, ended: list[tuple[int, int]], pos: np.ndarray, d2: D2Buffer,
+               returns: list[list[float]], lengths: list[list[int]]) -> None:
+        """Close the episodes of envs ``ended`` ((seed index, env) pairs, in order): append
+        their return and length to ``returns[s]`` / ``lengths[s]`` and store their windows
+        in ``d2``."""
+        for s, e in ended:
+            length = int(pos[s, e]) + 1
+            returns[s].append(float(self.ret[s, e]))
+            lengths[s].append(length)
+            d2.add_episode(s, self.obs[s, e, :length], self.act[s, e, :length],
+                           self.rew[s, e, :length])
+            self.ret[s, e] = 0.0
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"obs": self.obs.copy(), "act": self.act.copy(), "rew": self.rew.copy(),
+                "ret": self.ret.copy()}
+
+    def load_state_dict(self, d: dict[str, Any]) -> None:
+        for key in ("obs", "act", "rew", "ret"):
             getattr(self, key)[...] = d[key]

@@ -32,9 +32,10 @@ def derive_seed(seed: int, *keys: int) -> int:
     return int(np.random.SeedSequence([seed, *keys]).generate_state(1, np.uint32)[0])
 
 
-def make_env(env_id: str) -> gym.Env:
-    """The unwrapped environment (time limit and autoreset are handled by :class:`EnvSet`)."""
-    return gym.make(env_id, disable_env_checker=True).unwrapped
+def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> gym.Env:
+    """The unwrapped environment ``gymnasium.make(env_id, **env_kwargs)`` (time limit and
+    autoreset are handled by :class:`EnvSet`)."""
+    return gym.make(env_id, disable_env_checker=True, **(env_kwargs or {})).unwrapped
 
 
 class EnvSet:
@@ -45,13 +46,15 @@ class EnvSet:
         seeds: run seeds (length ``S``).
         num_envs: envs per seed ``E``.
         max_episode_steps: time limit.
+        env_kwargs: keyword arguments of ``gymnasium.make``.
     """
 
-    def __init__(self, env_id: str, seeds: tuple[int, ...], num_envs: int, max_episode_steps: int):
+    def __init__(self, env_id: str, seeds: tuple[int, ...], num_envs: int, max_episode_steps: int,
+                 env_kwargs: dict[str, Any] | None = None):
         self.n_seeds = len(seeds)
         self.num_envs = num_envs
         self.max_episode_steps = max_episode_steps
-        self.envs = [make_env(env_id) for _ in range(self.n_seeds * num_envs)]
+        self.envs = [make_env(env_id, env_kwargs) for _ in range(self.n_seeds * num_envs)]
         space = self.envs[0].action_space
         self.low = np.asarray(space.low, dtype=np.float64)
         self.high = np.asarray(space.high, dtype=np.float64)

@@ -1,38 +1,42 @@
-"""Deterministic evaluation (Gaussian mean action) and ``load_policy``.
+"""Deterministic evaluation of any algorithm's policy, and the :class:`Policy` users call.
 
 Episode ``j`` of run seed ``seed`` starts from ``env.reset(seed=derive_seed(seed, 4, j))``
-(the same test episodes for PPO and PPO+H runs of the same seed). Observations are
-normalised with the run's final statistics, frozen. Up to ``parallel`` episodes per seed run
-side by side (one batched forward for all seeds); each episode's return does not depend on
-which others run beside it.
+(the same test episodes for every algorithm and H-term setting of the same seed). The policy
+is the algorithm's deterministic one (PPO: the Gaussian mean with the run's final
+observation statistics, frozen; DDPG: the actor's output), clipped to the action bounds.
+Up to ``parallel`` episodes per seed run side by side (one batched forward for all seeds);
+each episode's return does not depend on which others run beside it.
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from kspin.deep.checkpoint import CHECKPOINT, CONFIG, POLICY
-from kspin.deep.config import PPOConfig
+from kspin.deep.config import RunConfig
 from kspin.deep.envs import STREAM_EVAL, derive_seed, make_env
-from kspin.deep.networks import StackedActorCritic
-from kspin.deep.normalize import ObsNormalizer
 
 
 @torch.no_grad()
 def evaluate(
-    model: StackedActorCritic,
-    obs_norm: ObsNormalizer,
-    cfg: PPOConfig,
+    act: Callable[[np.ndarray], np.ndarray],
+    cfg: RunConfig,
     n_episodes: int,
     parallel: int = 10,
+    description: str = "deterministic",
 ) -> dict[str, Any]:
     """Run ``n_episodes`` deterministic test episodes per seed.
+
+    Args:
+        act: raw observations ``[S, B, obs_dim]`` -> actions ``[S, B, act_dim]`` (the
+            algorithm's deterministic policy of every seed; clipped here).
+        cfg: the run's config (env, seeds, time limit).
+        n_episodes: test episodes per seed.
+        parallel: episodes of a seed run side by side.
+        description: what the policy is (written into the result's ``policy``).
 
     Returns:
         ``{"seeds": {str(seed): {"returns": [...], "lengths": [...], "reset_seeds": [...],
@@ -45,11 +49,10 @@ def evaluate(
     n_s = len(cfg.seeds)
     t_max = cfg.resolved_max_episode_steps()
     par = max(1, min(parallel, n_episodes))
-    envs = [[make_env(cfg.env_id) for _ in range(par)] for _ in range(n_s)]
+    envs = [[make_env(cfg.env_id, cfg.env_kwargs) for _ in range(par)] for _ in range(n_s)]
     low = np.asarray(envs[0][0].action_space.low, dtype=np.float64)
     high = np.asarray(envs[0][0].action_space.high, dtype=np.float64)
-    obs_dim = obs_norm.rms.mean.shape[1]
-    device = next(model.parameters()).device
+    obs_dim = int(np.prod(envs[0][0].observation_space.shape))
     raw = np.zeros((n_s, par, obs_dim))
     ep_of = np.full((n_s, par), -1, dtype=np.int64)  # episode index a slot runs, -1 = idle
     ret = np.zeros((n_s, par))
@@ -74,14 +77,12 @@ def evaluate(
         for e in range(par):
             start(s, e)
     while (ep_of >= 0).any():
-        obs_t = torch.as_tensor(obs_norm.normalize(raw), device=device)
-        act = model.actor_mean(obs_t).cpu().numpy().astype(np.float64)
-        act = np.clip(act, low, high)
+        a = np.clip(act(raw), low, high)
         for s in range(n_s):
             for e in range(par):
                 if ep_of[s, e] < 0:
                     continue
-                obs, r, term, trunc, _ = envs[s][e].step(act[s, e])
+                obs, r, term, trunc, _ = envs[s][e].step(a[s, e])
                 ret[s, e] += r
                 length[s, e] += 1
                 raw[s, e] = obs
@@ -105,7 +106,7 @@ def evaluate(
     return {
         "env_id": cfg.env_id,
         "episodes_per_seed": n_episodes,
-        "policy": "deterministic (Gaussian mean), clipped to the action bounds",
+        "policy": f"{description}, clipped to the action bounds",
         "seeds": per_seed,
         "mean_of_seed_means": float(means.mean()) if n_episodes else None,
         "std_of_seed_means": float(means.std()) if n_episodes else None,
@@ -113,21 +114,22 @@ def evaluate(
 
 
 class Policy:
-    """Deterministic policy of one seed: raw observation(s) -> action(s), normalisation included.
+    """Deterministic policy of one seed: raw observation(s) -> action(s).
 
     Call with ``obs`` of shape ``[obs_dim]`` or ``[B, obs_dim]``; returns a float64 action of
-    shape ``[act_dim]`` or ``[B, act_dim]`` (Gaussian mean, clipped to the action bounds).
+    shape ``[act_dim]`` or ``[B, act_dim]``, clipped to the action bounds (any observation
+    normalisation of the algorithm is inside ``act``). Built by
+    :func:`kspin.deep.load_policy`.
+
+    Args:
+        act: raw observations ``[1, B, obs_dim]`` -> actions ``[1, B, act_dim]``.
+        low: action lower bounds.
+        high: action upper bounds.
     """
 
-    def __init__(
-        self,
-        model: StackedActorCritic,
-        obs_norm: ObsNormalizer,
-        low: np.ndarray,
-        high: np.ndarray,
-    ) -> None:
-        self.model = model
-        self.obs_norm = obs_norm
+    def __init__(self, act: Callable[[np.ndarray], np.ndarray], low: np.ndarray,
+                 high: np.ndarray) -> None:
+        self.act = act
         self.low = low
         self.high = high
 
@@ -136,41 +138,5 @@ class Policy:
         x = np.asarray(obs, dtype=np.float64)
         single = x.ndim == 1
         xb = x[None, None, :] if single else x[None, :, :]
-        z = torch.as_tensor(self.obs_norm.normalize(xb))
-        a = self.model.actor_mean(z)[0].numpy().astype(np.float64)
-        a = np.clip(a, self.low, self.high)
+        a = np.clip(self.act(xb)[0], self.low, self.high)
         return a[0] if single else a
-
-
-def load_policy(run_dir: str | Path, seed: int) -> Callable[[np.ndarray], np.ndarray]:
-    """The trained deterministic policy of run seed ``seed`` in ``run_dir``.
-
-    Reads ``policy.pt`` (written at the end of a run) or, for an unfinished run, the latest
-    ``checkpoint.pt``. Returns a :class:`Policy`.
-    """
-    run_dir = Path(run_dir)
-    cfg_path = run_dir / CONFIG
-    if not cfg_path.exists():
-        raise ValueError(f"run_dir: {run_dir} has no {CONFIG}; accepted: a kspin.deep run dir")
-    cfg = PPOConfig.from_dict(json.loads(cfg_path.read_text()))
-    if seed not in cfg.seeds:
-        raise ValueError(f"seed: got {seed}, accepted: one of the run's seeds {list(cfg.seeds)}")
-    path = run_dir / POLICY if (run_dir / POLICY).exists() else run_dir / CHECKPOINT
-    if not path.exists():
-        raise ValueError(f"run_dir: {run_dir} has neither {POLICY} nor {CHECKPOINT}")
-    state = torch.load(path, map_location="cpu", weights_only=False)
-    s = cfg.seeds.index(seed)
-    env = make_env(cfg.env_id)
-    obs_dim = int(np.prod(env.observation_space.shape))
-    act_dim = int(np.prod(env.action_space.shape))
-    low = np.asarray(env.action_space.low, dtype=np.float64)
-    high = np.asarray(env.action_space.high, dtype=np.float64)
-    env.close()
-    model = StackedActorCritic(1, obs_dim, act_dim, cfg.hidden_sizes, cfg.activation, [0])
-    model.load_state_dict({k: v[s : s + 1].clone() for k, v in state["model"].items()})
-    model.eval()
-    norm = ObsNormalizer(1, obs_dim, cfg.clip_obs, enabled=cfg.normalize_obs)
-    full = ObsNormalizer(len(cfg.seeds), obs_dim, cfg.clip_obs)
-    full.rms.load_state_dict(state["obs_norm"])
-    norm.rms = full.rms.select(s)
-    return Policy(model, norm, low, high)

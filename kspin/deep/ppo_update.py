@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from kspin.deep.d2_buffer import HBatch
 from kspin.deep.hterm import hterm_objective
 from kspin.deep.networks import StackedActorCritic, clip_grad_norm_per_seed
 
@@ -44,25 +45,6 @@ class RolloutBatch:
     values: torch.Tensor
     advantages: torch.Tensor
     returns: torch.Tensor
-
-
-@dataclass
-class HBatch:
-    """D2 windows for every minibatch of one update (``M`` minibatches, ``B'`` windows each).
-
-    Attributes:
-        obs: ``[S, M, B' * K, obs_dim]`` normalised window observations.
-        actions: ``[S, M, B' * K, act_dim]`` stored actions.
-        rewards: ``[S, M, B', K]`` window rewards (after the optional min-max scaling).
-        mask: ``[S]`` 1.0 for seeds whose D2 is non-empty, else 0.0 (their H-term is 0).
-        gamma: discount inside the H-term.
-    """
-
-    obs: torch.Tensor
-    actions: torch.Tensor
-    rewards: torch.Tensor
-    mask: torch.Tensor
-    gamma: float
 
 
 STAT_NAMES = (

@@ -1,7 +1,7 @@
 """``python -m kspin.deep.train``: train PPO / PPO+H (see ``--help`` and docs/deep.md).
 
 The Python API is the function ``kspin.deep.train(config)`` (defined in
-``kspin.deep.trainer``); this module is the command-line entry point. Importing this module
+``kspin.deep.run``); this module is the command-line entry point. Importing this module
 makes Python bind ``kspin.deep.train`` to it, shadowing the function; the module is
 therefore made callable, so ``kspin.deep.train(config)`` trains either way.
 """
@@ -12,7 +12,7 @@ import sys
 import types
 
 from kspin.deep.cli import main
-from kspin.deep.trainer import train as _train
+from kspin.deep.run import train as _train
 
 
 class _CallableModule(types.ModuleType):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from kspin.deep.config import PPOConfig
+from kspin.deep import PPOConfig
 
 
 def tiny_config(**overrides: Any) -> PPOConfig:

@@ -106,7 +106,7 @@ def test_preset_cleanrl_and_unknown_preset() -> None:
 def test_round_trip_dict() -> None:
     cfg = PPOConfig(seeds=(3, 4), hidden_sizes=(8,), h_gamma=0.8)
     assert PPOConfig.from_dict(cfg.to_dict()) == cfg
-    with pytest.raises(ValueError, match="config: unknown fields"):
+    with pytest.raises(ValueError, match=r"config: got unknown fields \[.bogus.\], accepted:"):
         PPOConfig.from_dict({"bogus": 1})
 
 

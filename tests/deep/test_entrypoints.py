@@ -9,10 +9,10 @@ import pytest
 
 def test_train_is_callable_after_importing_the_cli_module(monkeypatch):
     import kspin.deep
-    import kspin.deep.trainer
+    import kspin.deep.run
 
     mod = importlib.import_module("kspin.deep.train")
-    assert kspin.deep.train is mod or kspin.deep.train is kspin.deep.trainer.train
+    assert kspin.deep.train is mod or kspin.deep.train is kspin.deep.run.train
     calls = []
     monkeypatch.setattr("kspin.deep.train._train", lambda *a, **k: calls.append((a, k)) or "ran")
     assert mod("cfg", resume=None) == "ran"

@@ -17,26 +17,26 @@ import numpy as np
 import pytest
 import torch
 
-import kspin.deep.ppo as ppo_mod
-import kspin.deep.trainer as trainer_mod
+import kspin.deep.algos.ppo as ppo_algo_mod
+import kspin.deep.ppo_update as ppo_mod
 from kspin.deep import PPOConfig, load_policy, train
 from kspin.deep.d2_buffer import D2Buffer
-from kspin.deep.trainer import TIME_COLUMNS, Trainer
+from kspin.deep.run import TIME_COLUMNS, Run
 
 from .deep_helpers import tiny_config
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def run_updates(cfg: PPOConfig, tmp: Path, updates: int) -> Trainer:
-    tr = Trainer(cfg.validate(), tmp)
+def run_updates(cfg: PPOConfig, tmp: Path, updates: int) -> Run:
+    tr = Run(cfg.validate(), tmp)
     for _ in range(updates):
-        tr.step_update()
+        tr.step()
     return tr
 
 
-def params(tr: Trainer) -> dict[str, torch.Tensor]:
-    return {k: v.detach().clone() for k, v in tr.model.state_dict().items()}
+def params(tr: Run) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in tr.algo.model.state_dict().items()}
 
 
 def read_metrics(run_dir: Path) -> list[dict[str, str]]:
@@ -47,7 +47,7 @@ def read_metrics(run_dir: Path) -> list[dict[str, str]]:
 def test_lam_zero_is_plain_ppo(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     ref = run_updates(tiny_config(lam=0.0, k=4, seeds=(0, 1)), tmp_path, 3)
     with_h = run_updates(tiny_config(lam=0.125, k=4, seeds=(0, 1)), tmp_path, 3)
-    assert with_h.d2.size.min() > 0
+    assert with_h.algo.d2.size.min() > 0
     # plain PPO: the H-term machinery removed altogether (D2 never filled, sampled or used)
     monkeypatch.setattr(D2Buffer, "add_episode", lambda self, *a, **k: 0)
 
@@ -63,7 +63,7 @@ def test_lam_zero_is_plain_ppo(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     p_ref, p_plain, p_h = params(ref), params(plain), params(with_h)
     for name in p_ref:
         assert torch.equal(p_ref[name], p_plain[name]), name
-    assert [r.bit_generator.state for r in ref.rngs] == [r.bit_generator.state for r in plain.rngs]
+    assert [r.bit_generator.state for r in ref.algo.rngs] == [r.bit_generator.state for r in plain.algo.rngs]
     # ... and the H-term does change the result when lam > 0 (the test can fail)
     assert any(not torch.equal(p_ref[n], p_h[n]) for n in p_ref)
 
@@ -72,11 +72,11 @@ def test_seed_alone_equals_seed_in_batch_of_8(tmp_path: Path) -> None:
     common = dict(hidden_sizes=(256, 256, 256), lam=0.125, k=4, total_steps=128)
     alone = run_updates(tiny_config(seeds=(3,), **common), tmp_path, 2)
     batch = run_updates(tiny_config(seeds=tuple(range(8)), **common), tmp_path, 2)
-    assert batch.d2.size[3] > 0
+    assert batch.algo.d2.size[3] > 0
     pa, pb = params(alone), params(batch)
     for name in pa:
         torch.testing.assert_close(pa[name][0], pb[name][3], rtol=1e-4, atol=1e-5, msg=name)
-    np.testing.assert_allclose(alone.d2.obs[0], batch.d2.obs[3], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(alone.algo.d2.obs[0], batch.algo.d2.obs[3], rtol=1e-5, atol=1e-5)
     cols = [c for c in alone.rows[0] if c.endswith("/seed_3")]
     assert len(cols) >= 10
     for ra, rb in zip(alone.rows, batch.rows, strict=True):
@@ -220,7 +220,7 @@ def test_paper_tasks_run(env_id: str, tmp_path: Path, monkeypatch: pytest.Monkey
 
 def test_num_envs_per_seed(tmp_path: Path) -> None:
     tr = run_updates(tiny_config(seeds=(0, 1), num_envs=2, total_steps=256), tmp_path, 1)
-    assert tr.global_step == 128 and tr.envs.ep_len.shape == (2, 2)
+    assert tr.global_step == 128 and tr.algo.envs.ep_len.shape == (2, 2)
 
 
 @pytest.mark.parametrize("env_id", ["Hopper-v5", "Pendulum-v1"])
@@ -228,13 +228,13 @@ def test_state_dict_round_trip_continues_exactly(env_id: str, tmp_path: Path) ->
     cfg = tiny_config(env_id=env_id, seeds=(0, 2), total_steps=320, k=4)
     a = run_updates(cfg, tmp_path, 2)
     state = a.state_dict()
-    b = Trainer(cfg, tmp_path)  # fresh envs, networks, generators ...
+    b = Run(cfg, tmp_path)  # fresh envs, networks, generators ...
     b.load_state_dict(state)  # ... replaced by the checkpointed ones
     for _ in range(2):
-        ra, rb = a.step_update(), b.step_update()
+        ra, rb = a.step(), b.step()
         assert {k: v for k, v in ra.items() if k not in TIME_COLUMNS} == {
             k: v for k, v in rb.items() if k not in TIME_COLUMNS}
-    for (n, pa), pb in zip(a.model.state_dict().items(), b.model.state_dict().values(),
+    for (n, pa), pb in zip(a.algo.model.state_dict().items(), b.algo.model.state_dict().values(),
                            strict=True):
         assert torch.equal(pa, pb), n
 
@@ -283,11 +283,11 @@ def test_rollout_values_equal_the_critic_on_the_rollout_observations(
 ) -> None:
     """The critic values of a rollout are batched passes after it (one, or chunks of 3 steps
     with rows=12): they must be V(o_t) of the observations the actor saw, step by step."""
-    monkeypatch.setattr(trainer_mod, "VALUE_PASS_ROWS", rows)
-    tr = Trainer(tiny_config(seeds=(0, 1), num_envs=2).validate(), tmp_path)
-    batch, _, _ = tr.rollout()
+    monkeypatch.setattr(ppo_algo_mod, "VALUE_PASS_ROWS", rows)
+    tr = Run(tiny_config(seeds=(0, 1), num_envs=2).validate(), tmp_path)
+    batch, _, _ = tr.algo.rollout()
     with torch.no_grad():
-        per_step = torch.stack([tr.model.value(batch.obs[:, i : i + 1])[:, 0]
+        per_step = torch.stack([tr.algo.model.value(batch.obs[:, i : i + 1])[:, 0]
                                 for i in range(batch.obs.shape[1])], dim=1)
     torch.testing.assert_close(batch.values, per_step, rtol=1e-5, atol=1e-6)
     assert batch.values.shape == (2, 128) and batch.values.std() > 0

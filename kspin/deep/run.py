@@ -1,0 +1,442 @@
+"""The run machinery every kspin.deep algorithm shares: the loop ``iterate -> log -> checkpoint``,
+the run directory, resume, the final evaluation and ``load_policy``.
+
+An algorithm is a subclass of :class:`Algorithm` in ``kspin/deep/algos/`` that supplies only
+its own part: its config class, one iteration (collect data, update), the state it alone
+holds, its deterministic action and its policy file. :func:`train` never branches on the
+algorithm's name.
+
+Randomness per run seed ``seed`` (nothing is shared between seeds): env ``e`` is first reset
+with ``derive_seed(seed, 1, e)`` and then continues its own ``np_random``; the algorithm's
+``numpy.random.Generator`` is seeded ``derive_seed(seed, 2)``; network init uses a
+``torch.Generator`` seeded ``derive_seed(seed, 3)``; test episode ``j`` starts from
+``reset(seed=derive_seed(seed, 4, j))`` (``kspin/deep/envs.py``).
+
+Checkpoints are taken between iterations and hold every piece of state the rest of the run
+depends on, so a resumed run reproduces the uninterrupted one exactly (except the
+wall-clock columns ``charts/SPS`` and ``time/elapsed_s``).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from kspin.deep.checkpoint import (
+    CHECKPOINT,
+    CONFIG,
+    EVAL,
+    METRICS,
+    POLICY,
+    atomic_torch_save,
+    atomic_write_json,
+    atomic_write_text,
+    load_checkpoint,
+    load_policy_file,
+)
+from kspin.deep.config import RunConfig
+from kspin.deep.envs import EnvSet, make_env
+from kspin.deep.evaluate import Policy, evaluate
+
+TIME_COLUMNS = ("time/elapsed_s", "charts/SPS")
+"""Wall-clock columns of metrics.csv: the only ones that differ between identical runs."""
+
+CHECKPOINT_FORMAT = 2
+
+ActFn = Callable[[np.ndarray], np.ndarray]
+"""Deterministic action of ``S`` seeds: raw observations ``[S, B, obs_dim]`` -> actions
+``[S, B, act_dim]`` (float64, before clipping to the action bounds)."""
+
+
+class Algorithm(ABC):
+    """One algorithm's own part of a run of ``S`` seeds.
+
+    The base builds the environments (``self.envs``, ``S x num_envs``, checkpointed by the
+    run machinery). A subclass sets :attr:`config_class`, the metric names, and implements
+    :meth:`iterate`, :meth:`state_dict` / :meth:`load_state_dict` (what it alone holds:
+    networks, optimisers, generators, buffers, running episodes), :meth:`act`,
+    :meth:`policy_state` and :meth:`policy_act`.
+
+    Args:
+        cfg: a validated, resolved config of :attr:`config_class`.
+        run_dir: the run directory (an algorithm may keep large arrays there).
+    """
+
+    config_class: ClassVar[type[RunConfig]]
+    scalar_metrics: ClassVar[tuple[str, ...]] = ()
+    """Columns of metrics.csv with one value per iteration (after the shared ones)."""
+    per_seed_metrics: ClassVar[tuple[str, ...]] = ()
+    """Columns with a value per seed: each gets a mean-over-seeds column and ``/seed_<s>``."""
+    policy_description: ClassVar[str] = "deterministic"
+    """What :meth:`act` is, for eval.json (e.g. ``deterministic (Gaussian mean)``)."""
+
+    def __init__(self, cfg: RunConfig, run_dir: Path) -> None:
+        self.cfg = cfg
+        self.run_dir = run_dir
+        self.t_max = cfg.resolved_max_episode_steps()
+        self.envs = EnvSet(cfg.env_id, cfg.seeds, cfg.num_envs, self.t_max, cfg.env_kwargs)
+
+    @abstractmethod
+    def iterate(self, iteration: int) -> tuple[dict[str, float], dict[str, np.ndarray]]:
+        """Run iteration ``iteration`` (1-based): ``cfg.iteration_steps`` env steps per seed
+        and the updates that go with them. Returns the scalar metrics and the per-seed
+        metrics (arrays ``[S]``) named in :attr:`scalar_metrics` / :attr:`per_seed_metrics`."""
+
+    @abstractmethod
+    def state_dict(self) -> dict[str, Any]:
+        """Everything of the algorithm's that the rest of the run depends on (not the envs)."""
+
+    @abstractmethod
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
+
+    def before_checkpoint(self, final: bool) -> None:  # noqa: B027 (optional hook)
+        """Called before each checkpoint is written (e.g. to flush arrays kept on disk)."""
+
+    @abstractmethod
+    def act(self, raw_obs: np.ndarray) -> np.ndarray:
+        """The deterministic policy of every seed (an :data:`ActFn`)."""
+
+    @abstractmethod
+    def policy_state(self) -> dict[str, Any]:
+        """What ``policy.pt`` holds besides the config: tensors, numbers and plain containers
+        only, so that it loads with ``torch.load(weights_only=True)``."""
+
+    @classmethod
+    @abstractmethod
+    def policy_act(cls, cfg: RunConfig, state: dict[str, Any], seed_index: int,
+                   obs_dim: int, act_dim: int) -> ActFn:
+        """The deterministic policy of one seed (``S = 1``) from a ``policy.pt`` state."""
+
+    def close(self) -> None:
+        """Close the environments."""
+        self.envs.close()
+
+
+# ---------------------------------------------------------------------------------- registry
+ALGORITHMS: dict[str, type[Algorithm]] = {}
+"""``--algo`` name -> algorithm class (filled by ``kspin.deep.algos``)."""
+ALIASES: dict[str, tuple[str, dict[str, Any]]] = {}
+"""``--algo`` alias -> (algorithm name, field overrides), e.g. ``ddpg-per``."""
+
+
+def register(cls: type[Algorithm], aliases: dict[str, dict[str, Any]] | None = None
+             ) -> type[Algorithm]:
+    """Make ``cls`` available as ``--algo <cls.config_class.algo>`` (and its aliases)."""
+    ALGORITHMS[cls.config_class.algo] = cls
+    for alias, overrides in (aliases or {}).items():
+        ALIASES[alias] = (cls.config_class.algo, overrides)
+    return cls
+
+
+def algorithm_for(algo: str) -> type[Algorithm]:
+    """The algorithm class named ``algo``."""
+    import kspin.deep.algos  # noqa: F401 (registers the algorithms)
+
+    if algo not in ALGORITHMS:
+        raise ValueError(f"algo: got {algo!r}, accepted: one of {sorted(ALGORITHMS)}")
+    return ALGORITHMS[algo]
+
+
+def config_from_dict(d: dict[str, Any]) -> RunConfig:
+    """A config from a ``config.json`` dict (its ``algo`` picks the class; PPO if absent)."""
+    if not isinstance(d, dict):
+        raise ValueError(f"config: got {type(d).__name__}, accepted: a JSON object")
+    return algorithm_for(d.get("algo", "ppo")).config_class.from_dict(d)
+
+
+def read_config(run_dir: Path, what: str = "run_dir") -> RunConfig:
+    """The config of the run in ``run_dir``, or a ``ValueError`` naming ``what``."""
+    cfg_path = Path(run_dir) / CONFIG
+    if not cfg_path.exists():
+        raise ValueError(f"{what}: {run_dir} has no {CONFIG}; accepted: a kspin.deep run "
+                         "directory")
+    try:
+        return config_from_dict(json.loads(cfg_path.read_text()))
+    except (json.JSONDecodeError, UnicodeDecodeError, TypeError) as exc:
+        raise ValueError(f"{what}: {cfg_path} is not a kspin config "
+                         f"({type(exc).__name__}: {exc}); accepted: the config.json "
+                         "a run wrote") from None
+
+
+# ---------------------------------------------------------------------------------- metrics
+def metric_columns(algo: type[Algorithm], seeds: tuple[int, ...]) -> list[str]:
+    """The columns of metrics.csv, in order."""
+    cols = ["update", "global_step", "env_steps_total", *TIME_COLUMNS, *algo.scalar_metrics]
+    for name in algo.per_seed_metrics:
+        cols.append(name)
+        cols.extend(f"{name}/seed_{s}" for s in seeds)
+    return cols
+
+
+def _fmt(x: Any) -> str:
+    if isinstance(x, (float, np.floating)):
+        return repr(float(x))
+    return str(x)
+
+
+def _nanmean(x: np.ndarray) -> float:
+    x = np.asarray(x, dtype=np.float64)
+    ok = ~np.isnan(x)
+    return float(x[ok].mean()) if ok.any() else float("nan")
+
+
+def _write_metrics(path: Path, rows: list[dict[str, str]], cols: list[str]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
+
+
+class Run:
+    """An algorithm plus the shared bookkeeping: counters, metrics rows, checkpoints.
+
+    Args:
+        cfg: a validated, resolved config.
+        run_dir: the run directory.
+    """
+
+    def __init__(self, cfg: RunConfig, run_dir: Path) -> None:
+        self.cfg = cfg
+        self.run_dir = run_dir
+        torch.set_num_threads(1)  # the algorithm raises it for its updates
+        self.algo_cls = algorithm_for(cfg.algo)
+        self.algo = self.algo_cls(cfg, run_dir)
+        self.update = 0  # iterations done
+        self.global_step = 0  # env steps per seed
+        self.elapsed = 0.0
+        self.rows: list[dict[str, str]] = []
+        self.finished = False
+        self.columns = metric_columns(self.algo_cls, cfg.seeds)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "config": self.cfg.to_dict(),
+            "update": self.update,
+            "global_step": self.global_step,
+            "elapsed": self.elapsed,
+            "finished": self.finished,
+            "rows": list(self.rows),
+            "torch_rng": torch.get_rng_state(),
+            "envs": self.algo.envs.get_state(),
+            "algo": self.algo.state_dict(),
+        }
+
+    def load_state_dict(self, st: dict[str, Any]) -> None:
+        if st.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"resume: checkpoint format {st.get('format')!r}, accepted: "
+                             f"{CHECKPOINT_FORMAT} (written by this version of kspin)")
+        self.update = int(st["update"])
+        self.global_step = int(st["global_step"])
+        self.elapsed = float(st["elapsed"])
+        self.finished = bool(st["finished"])
+        self.rows = list(st["rows"])
+        torch.set_rng_state(st["torch_rng"])
+        self.algo.envs.set_state(st["envs"])
+        self.algo.load_state_dict(st["algo"])
+
+    def save_checkpoint(self) -> None:
+        self.algo.before_checkpoint(self.finished)
+        atomic_torch_save(self.run_dir / CHECKPOINT, self.state_dict())
+
+    def step(self) -> dict[str, str]:
+        """One iteration of the algorithm; returns (and keeps) its metrics row."""
+        cfg = self.cfg
+        t0 = time.perf_counter()
+        self.update += 1
+        scalars, per_seed = self.algo.iterate(self.update)
+        self.global_step += cfg.iteration_steps
+        dt = time.perf_counter() - t0
+        self.elapsed += dt
+        row: dict[str, Any] = {
+            "update": self.update,
+            "global_step": self.global_step,
+            "env_steps_total": self.global_step * len(cfg.seeds),
+            "time/elapsed_s": self.elapsed,
+            "charts/SPS": cfg.iteration_steps * len(cfg.seeds) / dt,
+            **scalars,
+        }
+        for name, vals in per_seed.items():
+            row[name] = _nanmean(vals)
+            for s, v in zip(cfg.seeds, vals, strict=True):
+                row[f"{name}/seed_{s}"] = float(v)
+        out = {c: _fmt(row[c]) for c in self.columns}
+        self.rows.append(out)
+        return out
+
+    def close(self) -> None:
+        self.algo.close()
+
+
+# ---------------------------------------------------------------------------------- driver
+def _resolved_like(config: RunConfig, saved: RunConfig, run_dir: Path) -> dict[str, Any]:
+    """``config`` resolved as a new run would have been, for comparison with ``saved`` (the
+    run's config.json): ``torch_threads=0`` matches the count recorded there, which may differ
+    from this machine's CPU count."""
+    d = config.resolved(saved.out or str(run_dir)).to_dict()
+    if config.torch_threads == 0:
+        d["torch_threads"] = saved.torch_threads
+    return d
+
+
+def train(
+    config: RunConfig | None = None,
+    *,
+    resume: str | Path | None = None,
+    quiet: bool | None = None,
+) -> Path:
+    """Train (or, with ``resume=RUN_DIR``, continue) a run; returns the run directory.
+
+    ``config`` is any algorithm's config (``PPOConfig``, ``DDPGConfig``, ...). A new run's
+    directory (``config.out``) must not hold a run already (none of ``config.json``,
+    ``checkpoint.pt``, ``metrics.csv``, ``policy.pt``, ``eval.json``). Writes
+    ``config.json`` (the config with its derived values filled in,
+    :meth:`RunConfig.resolved`, written once the run is set up), ``metrics.csv`` (one row
+    per iteration, appended and flushed), ``checkpoint.pt`` (atomically every
+    ``checkpoint_every`` iterations and at the end), ``policy.pt`` and ``eval.json``;
+    TensorBoard logs under ``tb/`` if asked.
+    """
+    if resume is not None:
+        run_dir = Path(resume)
+        cfg = read_config(run_dir, "resume")
+        if config is not None and config.to_dict() != cfg.to_dict() and (
+            type(config) is not type(cfg)
+            or _resolved_like(config.validate(), cfg, run_dir) != cfg.to_dict()
+        ):  # the config.json of a new run holds the resolved config
+            raise ValueError("resume: config differs from the run's config.json; "
+                             "accepted: no config (or the same one) with resume")
+        cfg.validate()
+        state = load_checkpoint(run_dir) if (run_dir / CHECKPOINT).exists() else None
+        if state is not None and state.get("config") != cfg.to_dict():
+            raise ValueError(f"resume: {run_dir / CHECKPOINT} was written with another config "
+                             f"than {run_dir / CONFIG}; accepted: an unmodified run directory")
+    else:
+        if config is None:
+            raise ValueError("config: got None, accepted: an algorithm's config such as "
+                             "PPOConfig (or resume=RUN_DIR)")
+        if not isinstance(config, RunConfig):
+            raise ValueError(f"config: got {type(config).__name__}, accepted: an algorithm's "
+                             "config such as PPOConfig or DDPGConfig")
+        cfg = config.validate()
+        run_dir = Path(cfg.out if cfg.out is not None else cfg.default_out())
+        if run_dir.exists() and not run_dir.is_dir():
+            raise ValueError(f"out: {run_dir} is a file; accepted: a directory path")
+        held = [n for n in (CONFIG, CHECKPOINT, METRICS, POLICY, EVAL) if (run_dir / n).exists()]
+        if held:
+            raise ValueError(f"out: {run_dir} already holds a run ({', '.join(held)}); "
+                             f"accepted: a new directory, or resume={str(run_dir)!r} to "
+                             "continue it")
+        try:
+            run_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ValueError(f"out: cannot create {run_dir} ({exc}); accepted: a writable "
+                             "directory path") from None
+        cfg = cfg.resolved(str(run_dir))
+        state = None
+    if quiet is None:
+        quiet = cfg.quiet
+
+    run = Run(cfg, run_dir)
+    if state is not None:
+        run.load_state_dict(state)
+    if resume is None:
+        try:  # the env state must pickle, or the first checkpoint would fail mid-run
+            run.algo.envs.get_state()
+        except Exception as exc:
+            run.close()
+            raise ValueError(f"env_id: the state of {cfg.env_id!r} cannot be saved in a "
+                             f"checkpoint ({type(exc).__name__}: {exc}); accepted: MuJoCo "
+                             "envs, or envs whose attributes pickle") from None
+        atomic_write_text(run_dir / CONFIG, cfg.to_json() + "\n")
+    cols = run.columns
+    metrics_path = run_dir / METRICS
+    _write_metrics(metrics_path, run.rows, cols)  # drops rows after the checkpoint
+
+    writer = None
+    if cfg.tensorboard:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(run_dir / "tb"), purge_step=run.global_step + 1)
+
+    from tqdm import tqdm
+
+    n_iter, it_steps = cfg.num_iterations, cfg.iteration_steps
+    bar = tqdm(total=n_iter * it_steps, initial=run.global_step, unit="step", disable=quiet,
+               desc=f"{cfg.env_id} {cfg.algo} x{len(cfg.seeds)} seeds", dynamic_ncols=True)
+    try:
+        with open(metrics_path, "a", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=cols, lineterminator="\n")
+            while run.update < n_iter:
+                row = run.step()
+                w.writerow(row)
+                fh.flush()
+                if writer is not None:
+                    for c in cols[3:]:
+                        v = float(row[c])
+                        if not math.isnan(v):
+                            writer.add_scalar(c, v, run.global_step)
+                    writer.flush()
+                last = run.update == n_iter
+                if last or (cfg.checkpoint_every and run.update % cfg.checkpoint_every == 0):
+                    run.finished = last
+                    run.save_checkpoint()
+                bar.update(it_steps)
+                bar.set_postfix(SPS=f"{float(row['charts/SPS']):.0f}",
+                                ret=f"{float(row['charts/episodic_return']):.1f}")
+    finally:
+        bar.close()
+        if writer is not None:
+            writer.close()
+
+    if not (run_dir / POLICY).exists() or not (run_dir / EVAL).exists():
+        atomic_torch_save(run_dir / POLICY, {"config": cfg.to_dict(),
+                                             **run.algo.policy_state()})
+        torch.set_num_threads(1)  # lockstep test episodes: small forwards, as in a rollout
+        result = evaluate(run.algo.act, cfg, cfg.eval_episodes,
+                          description=run.algo.policy_description)
+        atomic_write_json(run_dir / EVAL, result)
+        if not quiet and cfg.eval_episodes > 0:
+            print(f"eval ({cfg.eval_episodes} episodes per seed): mean of seed means "
+                  f"{result['mean_of_seed_means']:.1f}, std {result['std_of_seed_means']:.1f}"
+                  f" -> {run_dir / EVAL}")
+    run.close()
+    return run_dir
+
+
+def load_policy(run_dir: str | Path, seed: int) -> Policy:
+    """The trained deterministic policy of run seed ``seed`` in ``run_dir``, any algorithm.
+
+    Reads ``policy.pt`` (written at the end of a run) with ``torch.load(weights_only=True)``:
+    a policy file holds tensors, numbers and plain containers only, so loading one from
+    someone else cannot run code. An unfinished run has no policy file; its checkpoint
+    (trusted-only, it pickles env state) is read only by ``--resume``.
+    """
+    run_dir = Path(run_dir)
+    cfg = read_config(run_dir)
+    if seed not in cfg.seeds:
+        raise ValueError(f"seed: got {seed}, accepted: one of the run's seeds {list(cfg.seeds)}")
+    path = run_dir / POLICY
+    if not path.exists():
+        raise ValueError(f"run_dir: {run_dir} has no {POLICY} (the run has not finished); "
+                         "accepted: a finished run directory (resume an unfinished one with "
+                         f"--resume {run_dir})")
+    state = load_policy_file(path)
+    env = make_env(cfg.env_id, cfg.env_kwargs)
+    obs_dim = int(np.prod(env.observation_space.shape))
+    act_dim = int(np.prod(env.action_space.shape))
+    low = np.asarray(env.action_space.low, dtype=np.float64)
+    high = np.asarray(env.action_space.high, dtype=np.float64)
+    env.close()
+    act = algorithm_for(cfg.algo).policy_act(cfg, state, cfg.seeds.index(seed), obs_dim, act_dim)
+    return Policy(act, low, high)

@@ -1,0 +1,464 @@
+"""Across-seed statistics of RL results: mean, std, IQM and bootstrap CIs over seeds.
+
+The unit of observation is one *seed* (one independent training run); its value is the
+mean return of its test episodes (:func:`seed_means` reads it from an ``eval.json``, the
+dict :func:`kspin.deep.evaluate.evaluate` writes). Returns are in the environment's reward
+units (undiscounted sum of rewards per episode). Typical use::
+
+    ev_a = json.loads(Path("runs/q/hopper-ppo/eval.json").read_text())
+    ev_b = json.loads(Path("runs/q/hopper-pph/eval.json").read_text())
+    _, a = seed_means(ev_a)
+    _, b = seed_means(ev_b)
+    summarize(a, rng=0).to_dict()   # mean, std, IQM over seeds, each with a 95% CI
+    compare(a, b, rng=0).to_dict()  # std(b)/std(a), 100 * (1 - that), mean(b) - mean(a)
+
+Conventions
+-----------
+* **std over seeds uses ddof = 1** (the sample std, :data:`STD_DDOF`). The seeds are a
+  sample from the distribution of training outcomes and the question is that
+  distribution's spread; ``benchmarks/bench_ppo_quality.py report`` and every
+  "mean ± std over seeds" in ``docs/results.md`` use ddof = 1 too (as does the paper's
+  "± over 20 seeds"). Note that ``eval.json``'s own ``std_of_seed_means`` (and each seed's
+  ``std`` over its episodes) use ddof = 0: for n seeds it is ``sqrt((n - 1) / n)`` times
+  the value here.
+* **IQM** is rliable's interquartile mean, ``scipy.stats.trim_mean(x, 0.25)``: the mean
+  after cutting ``floor(n / 4)`` values from each end (for n < 4 nothing is cut).
+* **Confidence intervals** are two-sided bootstrap intervals over seeds from
+  :func:`scipy.stats.bootstrap`, BCa (bias-corrected and accelerated) by default, with
+  ``n_resamples`` resamples (default 9999, scipy's). Two configurations are resampled as two
+  *independent* samples (``paired=False``): their runs are separate trainings, and the two
+  samples may have different sizes. ``scipy.stats.bootstrap`` is used rather than a
+  hand-written bootstrap (as in ``bench_ppo_quality.py``'s percentile bootstrap, which this
+  module supersedes for new analyses; its published numbers are left as they are) or
+  rliable because scipy is already a dependency, it gives BCa intervals (second-order
+  accurate, unlike the percentile interval, and correcting for the skew of the bootstrap
+  distribution of a std or a ratio of stds), and it handles statistics of two independent
+  samples (resampling each separately, with the BCa acceleration from a jackknife over
+  both). Its numbers therefore differ from the percentile intervals in ``docs/results.md``.
+* **Reproducibility**: every function that resamples takes a required ``rng`` (an int seed
+  or a :class:`numpy.random.Generator`); an int gives the same result on every call (a
+  Generator passed in is advanced). The CIs of one call are drawn one after another from
+  that generator, in field order. Nothing else is read or changed: the functions are pure.
+* **Degenerate cases**, all without warnings (numpy's and scipy's are silenced inside):
+
+  - n == 1 (one seed): ``mean`` and ``iqm`` are that value, ``std`` is NaN (undefined with
+    ddof = 1) and every CI is NaN (method ``None``): one value gives no spread to resample.
+  - a bootstrap distribution for which BCa is undefined (for example all seeds equal, so
+    every resample gives the same value; or n == 2, whose jackknife samples of one value
+    have no std): the interval falls back to the percentile interval of the same
+    resamples (method ``"percentile"``); for a constant distribution that is the
+    zero-width interval at its value.
+  - ratio of stds: ``std(b) / std(a)`` is ``inf`` when ``std(a) == 0 < std(b)`` and NaN when
+    both are 0, and then its CI is NaN (every resample of ``a`` has std 0 as well).
+    Resamples in which both resampled stds are 0 (0 / 0, possible for few seeds) carry no
+    information on the ratio and are dropped before the interval is formed; resamples in
+    which only ``std(a*)`` is 0 give ``inf`` and are kept, so an upper bound can be
+    ``inf`` (the data do not bound the ratio).
+  - a std of a sample whose values are all equal is exactly 0 (not round-off).
+
+* :meth:`to_dict` gives JSON-ready dicts (``json.dumps(d, allow_nan=False)`` works):
+  Python floats, with every non-finite value (NaN, ``inf``) as ``None``; the dataclass
+  fields keep the distinction.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, fields
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+__all__ = [
+    "STD_DDOF",
+    "Comparison",
+    "Interval",
+    "Summary",
+    "compare",
+    "iqm",
+    "seed_means",
+    "summarize",
+]
+
+STD_DDOF = 1
+"""ddof of every std over seeds in this module (the sample std; see the module docstring)."""
+
+IQM_CUT = 0.25
+"""Fraction cut from each end for the interquartile mean (rliable's IQM)."""
+
+DEFAULT_RESAMPLES = 9999
+"""Default number of bootstrap resamples (scipy's default)."""
+
+_BATCH_CELLS = 2**22  # resampled values held at once (32 MiB of float64); bounds memory only
+
+# scipy >= 1.15 names the random source ``rng``; older versions (pyproject allows >= 1.10)
+# call it ``random_state``. Both accept a numpy Generator.
+_RNG_KW = "rng" if "rng" in inspect.signature(stats.bootstrap).parameters else "random_state"
+
+Rng = int | np.integer | np.random.Generator
+
+
+# ---------------------------------------------------------------------------------------
+# result types
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, Interval):
+        return v.to_dict()
+    if isinstance(v, bool | str) or v is None:
+        return v
+    if isinstance(v, int | np.integer):
+        return int(v)
+    if isinstance(v, float | np.floating):
+        f = float(v)
+        return f if math.isfinite(f) else None
+    if isinstance(v, Sequence):
+        return [_jsonable(x) for x in v]
+    raise TypeError(f"not JSON-ready: {v!r}")
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A two-sided confidence interval ``[low, high]`` in the units of its statistic.
+
+    ``method`` is ``"BCa"``, ``"percentile"`` (BCa undefined for these resamples, see the
+    module docstring) or ``None`` (no interval: ``low`` and ``high`` are NaN).
+    """
+
+    low: float
+    high: float
+    method: str | None
+
+    def contains(self, value: float) -> bool:
+        """``low <= value <= high`` (False for an undefined interval)."""
+        return bool(self.low <= value <= self.high)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"low": ..., "high": ..., "method": ...}``, non-finite bounds as ``None``."""
+        return {"low": _jsonable(self.low), "high": _jsonable(self.high), "method": self.method}
+
+
+_UNDEFINED = Interval(math.nan, math.nan, None)
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Across-seed summary of one configuration (returns in reward units).
+
+    Attributes:
+        n: number of seeds.
+        mean: mean over seeds of the per-seed values.
+        std: std over seeds, ddof = 1 (NaN for n == 1).
+        iqm: interquartile mean over seeds (``trim_mean(x, 0.25)``).
+        mean_ci, std_ci, iqm_ci: bootstrap CIs over seeds of the three.
+        confidence: the CIs' confidence level, e.g. 0.95.
+        n_resamples: bootstrap resamples per CI.
+    """
+
+    n: int
+    mean: float
+    std: float
+    iqm: float
+    mean_ci: Interval
+    std_ci: Interval
+    iqm_ci: Interval
+    confidence: float
+    n_resamples: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict of the fields (CIs as dicts), plus ``"std_ddof": 1``."""
+        d = {f.name: _jsonable(getattr(self, f.name)) for f in fields(self)}
+        d["std_ddof"] = STD_DDOF
+        return d
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Configuration ``b`` (e.g. PPO+H) against configuration ``a`` (e.g. PPO), over seeds.
+
+    Attributes:
+        n_a, n_b: numbers of seeds.
+        mean_a, mean_b, std_a, std_b: means and stds (ddof = 1) over seeds, reward units.
+        std_ratio: ``std_b / std_a`` (dimensionless; ``inf`` if ``std_a == 0 < std_b``,
+            NaN if both are 0 or either is undefined).
+        std_ratio_ci: its bootstrap CI (the two samples resampled independently).
+        std_reduction_pct: ``100 * (1 - std_ratio)``, percent (positive: ``b`` spreads less).
+        std_reduction_pct_ci: ``[100 * (1 - high), 100 * (1 - low)]`` of ``std_ratio_ci``.
+        mean_diff: ``mean_b - mean_a``, reward units.
+        mean_diff_ci: its bootstrap CI.
+        confidence, n_resamples: as in :class:`Summary`.
+    """
+
+    n_a: int
+    n_b: int
+    mean_a: float
+    mean_b: float
+    std_a: float
+    std_b: float
+    std_ratio: float
+    std_ratio_ci: Interval
+    std_reduction_pct: float
+    std_reduction_pct_ci: Interval
+    mean_diff: float
+    mean_diff_ci: Interval
+    confidence: float
+    n_resamples: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict of the fields (CIs as dicts), plus ``"std_ddof": 1``."""
+        d = {f.name: _jsonable(getattr(self, f.name)) for f in fields(self)}
+        d["std_ddof"] = STD_DDOF
+        return d
+
+
+# ---------------------------------------------------------------------------------------
+# input
+
+
+def seed_means(eval_result: Mapping[str, Any]) -> tuple[list[int], np.ndarray]:
+    """The seeds of an ``eval.json`` dict and each seed's mean test return.
+
+    Args:
+        eval_result: the dict :func:`kspin.deep.evaluate.evaluate` returns (and a run
+            writes to ``eval.json``): ``{"seeds": {"<seed>": {"returns": [...], ...}}, ...}``.
+
+    Returns:
+        ``(seeds, means)``: the seeds as ints in the dict's order, and a float64 array of
+        shape ``[len(seeds)]`` with each seed's mean over its episodes' ``returns`` (reward
+        units; recomputed from the returns, not read from ``"mean"``).
+
+    Raises:
+        ValueError: ``"eval_result: got ..., accepted: ..."`` when it is not such a dict, has
+            no seeds, a seed key is not an int, or a seed has no (finite) episode returns.
+    """
+    accepted = 'an eval.json dict {"seeds": {"<int seed>": {"returns": [float, ...]}}}'
+    if not isinstance(eval_result, Mapping):
+        raise ValueError(f"eval_result: got {type(eval_result).__name__}, accepted: {accepted}")
+    per_seed = eval_result.get("seeds")
+    if not isinstance(per_seed, Mapping) or not per_seed:
+        raise ValueError(f"eval_result: got seeds={per_seed!r}, accepted: {accepted} "
+                         "with at least one seed")
+    seeds: list[int] = []
+    means: list[float] = []
+    for key, rec in per_seed.items():
+        try:
+            seed = int(key)
+        except (TypeError, ValueError):
+            raise ValueError(f"eval_result: got seed key {key!r}, accepted: {accepted}") from None
+        returns = rec.get("returns") if isinstance(rec, Mapping) else None
+        if returns is None:
+            raise ValueError(f"eval_result: got seed {key!r} without 'returns', "
+                             f"accepted: {accepted}")
+        r = np.asarray(returns, dtype=np.float64)
+        if r.ndim != 1 or r.size == 0:
+            raise ValueError(f"eval_result: got seed {key!r} with no episodes "
+                             f"(returns={returns!r}), accepted: at least one episode per seed")
+        if not np.isfinite(r).all():
+            raise ValueError(f"eval_result: got non-finite returns for seed {key!r}, "
+                             "accepted: finite returns")
+        seeds.append(seed)
+        means.append(float(r.mean()))
+    return seeds, np.asarray(means, dtype=np.float64)
+
+
+def _sample(x: Any, name: str) -> np.ndarray:
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: got {x!r}, accepted: a 1-D array of per-seed values") from None
+    if arr.ndim != 1 or arr.size == 0:
+        raise ValueError(f"{name}: got shape {arr.shape}, accepted: a non-empty 1-D array "
+                         "of per-seed values")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name}: got non-finite values {arr.tolist()}, accepted: finite values")
+    return arr
+
+
+def _options(confidence: float, n_resamples: int, rng: Rng) -> np.random.Generator:
+    if isinstance(confidence, bool) or not isinstance(confidence, int | float | np.floating) \
+            or not 0.0 < float(confidence) < 1.0:
+        raise ValueError(f"confidence: got {confidence!r}, accepted: a float in (0, 1)")
+    if isinstance(n_resamples, bool) or not isinstance(n_resamples, int | np.integer) \
+            or n_resamples < 1:
+        raise ValueError(f"n_resamples: got {n_resamples!r}, accepted: an int >= 1")
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if isinstance(rng, int | np.integer) and not isinstance(rng, bool) and rng >= 0:
+        return np.random.default_rng(int(rng))
+    raise ValueError(f"rng: got {rng!r}, accepted: an int seed >= 0 or a numpy.random.Generator")
+
+
+# ---------------------------------------------------------------------------------------
+# statistics (vectorised along ``axis``, as scipy.stats.bootstrap calls them)
+
+
+def _std(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Sample std (ddof = 1) along ``axis``; NaN for fewer than 2 values, 0 when all equal."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.shape[axis] <= STD_DDOF:
+        return np.full(np.delete(x.shape, axis if axis >= 0 else x.ndim + axis), np.nan)
+    s = np.std(x, axis=axis, ddof=STD_DDOF)
+    return np.where(np.ptp(x, axis=axis) == 0, 0.0, s)
+
+
+def _mean(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    return np.mean(x, axis=axis)
+
+
+def _iqm(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    return stats.trim_mean(x, IQM_CUT, axis=axis)
+
+
+def _std_ratio(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _std(b, axis) / _std(a, axis)
+
+
+def _mean_diff(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
+    return np.mean(b, axis=axis) - np.mean(a, axis=axis)
+
+
+def iqm(x: Any) -> float:
+    """Interquartile mean of a 1-D sample (rliable's IQM): ``scipy.stats.trim_mean(x, 0.25)``.
+
+    The mean after cutting ``floor(n / 4)`` values from each end; in the units of ``x``.
+    Raises ValueError (``"x: got ..."``) for an empty, non-1-D or non-finite ``x``.
+    """
+    return float(_iqm(_sample(x, "x")))
+
+
+def _ci(
+    data: tuple[np.ndarray, ...],
+    statistic: Callable[..., np.ndarray],
+    point: float,
+    confidence: float,
+    n_resamples: int,
+    gen: np.random.Generator,
+) -> Interval:
+    """BCa interval of ``statistic`` over ``data`` (independent samples), see module doc."""
+    if not math.isfinite(point) or any(x.size < 2 for x in data):
+        return _UNDEFINED
+    batch = max(1, _BATCH_CELLS // sum(x.size for x in data))
+    common = dict(paired=False, vectorized=True, confidence_level=confidence, batch=batch)
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        # draw the resamples once (the percentile CI of this call is not used) ...
+        res = stats.bootstrap(data, statistic, n_resamples=n_resamples, method="percentile",
+                              **common, **{_RNG_KW: gen})
+        dist = np.asarray(res.bootstrap_distribution, dtype=np.float64)
+        dist = dist[~np.isnan(dist)]  # 0 / 0 resamples of a ratio
+        if dist.size == 0:
+            return _UNDEFINED
+        prev = SimpleNamespace(bootstrap_distribution=dist)
+        # ... then form BCa (or, where BCa is undefined, percentile) from the kept ones
+        for method in ("BCa", "percentile"):
+            r = stats.bootstrap(data, statistic, n_resamples=0, bootstrap_result=prev,
+                                method=method, **common, **{_RNG_KW: gen})
+            lo, hi = float(r.confidence_interval.low), float(r.confidence_interval.high)
+            if not (math.isnan(lo) or math.isnan(hi)):
+                return Interval(lo, hi, method)
+    return _UNDEFINED
+
+
+# ---------------------------------------------------------------------------------------
+# API
+
+
+def summarize(
+    per_seed: Any,
+    confidence: float = 0.95,
+    n_resamples: int = DEFAULT_RESAMPLES,
+    *,
+    rng: Rng,
+) -> Summary:
+    """Mean, std (ddof = 1) and IQM over seeds, each with a bootstrap CI over seeds.
+
+    Args:
+        per_seed: 1-D array of shape ``[n_seeds]``, one value per seed (e.g. the mean test
+            return from :func:`seed_means`); finite, at least one.
+        confidence: confidence level of the two-sided CIs, in (0, 1).
+        n_resamples: bootstrap resamples per CI.
+        rng: int seed or numpy Generator (the three CIs are drawn from it in turn).
+
+    Returns:
+        :class:`Summary`. With one seed, ``std`` and every CI are NaN (module docstring).
+
+    Raises:
+        ValueError: naming ``per_seed``, ``confidence``, ``n_resamples`` or ``rng``.
+    """
+    x = _sample(per_seed, "per_seed")
+    gen = _options(confidence, n_resamples, rng)
+    conf, nres = float(confidence), int(n_resamples)
+    mean, std, q = float(_mean(x)), float(_std(x)), float(_iqm(x))
+    return Summary(
+        n=int(x.size),
+        mean=mean,
+        std=std,
+        iqm=q,
+        mean_ci=_ci((x,), _mean, mean, conf, nres, gen),
+        std_ci=_ci((x,), _std, std, conf, nres, gen),
+        iqm_ci=_ci((x,), _iqm, q, conf, nres, gen),
+        confidence=conf,
+        n_resamples=nres,
+    )
+
+
+def compare(
+    a: Any,
+    b: Any,
+    confidence: float = 0.95,
+    n_resamples: int = DEFAULT_RESAMPLES,
+    *,
+    rng: Rng,
+) -> Comparison:
+    """Configuration ``b`` against baseline ``a``: ratio and reduction of the std, mean shift.
+
+    ``std_ratio = std(b) / std(a)``, ``std_reduction_pct = 100 * (1 - std_ratio)`` (the
+    paper's "reduces the across-seed std by X%") and ``mean_diff = mean(b) - mean(a)``, with
+    bootstrap CIs in which ``a`` and ``b`` are resampled independently (``paired=False``).
+
+    Args:
+        a: 1-D array ``[n_a]`` of per-seed values of the baseline (e.g. PPO), finite.
+        b: 1-D array ``[n_b]`` of per-seed values of the other configuration (e.g. PPO+H).
+        confidence: confidence level of the two-sided CIs, in (0, 1).
+        n_resamples: bootstrap resamples per CI.
+        rng: int seed or numpy Generator (the ratio's CI is drawn first, then the mean's).
+
+    Returns:
+        :class:`Comparison`. ``std_a == 0`` gives ``std_ratio`` ``inf`` (or NaN if
+        ``std_b == 0`` too) with NaN CIs; one seed on either side gives a NaN ratio and NaN
+        CIs (module docstring).
+
+    Raises:
+        ValueError: naming ``a``, ``b``, ``confidence``, ``n_resamples`` or ``rng``.
+    """
+    xa, xb = _sample(a, "a"), _sample(b, "b")
+    gen = _options(confidence, n_resamples, rng)
+    conf, nres = float(confidence), int(n_resamples)
+    ratio = float(_std_ratio(xa, xb))
+    ratio_ci = _ci((xa, xb), _std_ratio, ratio, conf, nres, gen)
+    red_ci = (_UNDEFINED if ratio_ci.method is None
+              else Interval(100.0 * (1.0 - ratio_ci.high), 100.0 * (1.0 - ratio_ci.low),
+                            ratio_ci.method))
+    diff = float(_mean_diff(xa, xb))
+    return Comparison(
+        n_a=int(xa.size),
+        n_b=int(xb.size),
+        mean_a=float(_mean(xa)),
+        mean_b=float(_mean(xb)),
+        std_a=float(_std(xa)),
+        std_b=float(_std(xb)),
+        std_ratio=ratio,
+        std_ratio_ci=ratio_ci,
+        std_reduction_pct=100.0 * (1.0 - ratio),
+        std_reduction_pct_ci=red_ci,
+        mean_diff=diff,
+        mean_diff_ci=_ci((xa, xb), _mean_diff, diff, conf, nres, gen),
+        confidence=conf,
+        n_resamples=nres,
+    )

@@ -1,0 +1,269 @@
+"""kspin.deep.stats: across-seed statistics against hand-computed answers."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from kspin.deep.stats import (
+    STD_DDOF,
+    Comparison,
+    Interval,
+    Summary,
+    compare,
+    iqm,
+    seed_means,
+    summarize,
+)
+
+R = 999  # modest resample count: the whole file runs in about a second
+
+
+# --- iqm, std, mean: known answers ----------------------------------------------------
+
+
+def test_iqm_known_answers() -> None:
+    assert iqm(np.arange(1, 9)) == 4.5  # middle 50% of 1..8: 3, 4, 5, 6
+    assert iqm([1, 2, 3, 4, 100]) == 3.0  # floor(5/4) = 1 cut each end: 2, 3, 4
+    assert iqm([1, 2, 3]) == 2.0  # n < 4: nothing cut, plain mean
+    assert iqm([7.5]) == 7.5
+    # order does not matter; outliers on both sides are cut
+    assert iqm([100, -50, 3, 4, 5, 6, 1000, -1000]) == 4.5
+
+
+def test_summarize_known_answers() -> None:
+    x = [2, 4, 4, 4, 5, 5, 7, 9]  # sum of squared deviations from 5 = 32
+    s = summarize(x, n_resamples=R, rng=0)
+    assert isinstance(s, Summary)
+    assert s.n == 8
+    assert s.mean == 5.0
+    assert STD_DDOF == 1
+    assert s.std == pytest.approx(math.sqrt(32 / 7), rel=1e-15)  # ddof = 1, not 2.0
+    assert s.iqm == 4.5  # 4, 4, 5, 5
+    assert s.confidence == 0.95 and s.n_resamples == R
+
+
+# --- bootstrap CIs ----------------------------------------------------------------------
+
+
+def test_cis_contain_point_estimates_and_are_deterministic() -> None:
+    x = np.random.default_rng(7).normal(1000.0, 300.0, size=10)
+    s1 = summarize(x, n_resamples=R, rng=3)
+    s2 = summarize(x, n_resamples=R, rng=3)
+    s3 = summarize(x, n_resamples=R, rng=np.random.default_rng(3))
+    assert s1 == s2 == s3  # an int seed and the Generator it seeds give the same result
+    for ci, point in ((s1.mean_ci, s1.mean), (s1.std_ci, s1.std), (s1.iqm_ci, s1.iqm)):
+        assert ci.method == "BCa"
+        assert ci.low < point < ci.high
+    assert summarize(x, n_resamples=R, rng=4).mean_ci != s1.mean_ci  # the seed matters
+    # a lower level gives a narrower interval from the same resamples
+    s50 = summarize(x, confidence=0.5, n_resamples=R, rng=3)
+    assert s1.mean_ci.low < s50.mean_ci.low < s50.mean_ci.high < s1.mean_ci.high
+
+
+def test_mean_ci_of_large_normal_sample_covers_true_mean() -> None:
+    mu, sigma, n = 3.0, 2.0, 2000
+    x = np.random.default_rng(1).normal(mu, sigma, size=n)
+    s = summarize(x, n_resamples=R, rng=0)
+    assert s.mean_ci.contains(mu)
+    # width close to the normal-theory 2 * 1.96 * sigma / sqrt(n) = 0.175
+    width = s.mean_ci.high - s.mean_ci.low
+    assert 0.15 < width < 0.20
+    assert s.std_ci.contains(sigma)
+
+
+def test_std_ratio_of_half_spread_is_exactly_half() -> None:
+    a = np.array([2871.0, 3551.0, 3445.0, 3506.0, 3460.0, 3000.0, 3300.0, 3100.0])
+    b = a.mean() + (a - a.mean()) / 2  # same mean, half the spread about it
+    c = compare(a, b, n_resamples=R, rng=0)
+    assert isinstance(c, Comparison)
+    assert c.n_a == c.n_b == 8
+    assert c.std_ratio == pytest.approx(0.5, rel=1e-13)
+    assert c.std_b == pytest.approx(c.std_a / 2, rel=1e-13)
+    assert c.std_ratio_ci.method == "BCa"
+    assert c.std_ratio_ci.low < 0.5 < c.std_ratio_ci.high
+    assert c.std_reduction_pct == pytest.approx(50.0, rel=1e-12)
+    lo, hi = c.std_ratio_ci.low, c.std_ratio_ci.high
+    assert c.std_reduction_pct_ci == Interval(100 * (1 - hi), 100 * (1 - lo), "BCa")
+    assert c.std_reduction_pct_ci.contains(50.0)
+    assert c.mean_diff == pytest.approx(0.0, abs=1e-9)
+    assert c.mean_diff_ci.contains(0.0)
+    assert c == compare(a, b, n_resamples=R, rng=0)
+
+
+def test_compare_independent_samples_of_different_sizes() -> None:
+    rng = np.random.default_rng(5)
+    a = rng.normal(0.0, 4.0, size=30)
+    b = rng.normal(10.0, 1.0, size=20)
+    c = compare(a, b, n_resamples=R, rng=1)
+    assert (c.n_a, c.n_b) == (30, 20)
+    assert c.mean_diff == pytest.approx(b.mean() - a.mean())
+    assert c.mean_diff_ci.low < c.mean_diff < c.mean_diff_ci.high
+    assert c.mean_diff_ci.low > 5.0  # a clear shift is resolved
+    assert c.std_ratio_ci.low < c.std_ratio < c.std_ratio_ci.high < 0.5  # so is the ratio
+    assert c.std_reduction_pct_ci.low > 50.0
+
+
+# --- degenerate cases: defined values, no warnings ---------------------------------------
+
+
+@pytest.mark.filterwarnings("error")
+def test_one_seed_gives_nan_std_and_cis() -> None:
+    s = summarize([5.0], rng=0)
+    c = compare([5.0], [1.0, 2.0], n_resamples=R, rng=0)
+    assert (s.n, s.mean, s.iqm) == (1, 5.0, 5.0)
+    assert math.isnan(s.std)
+    for ci in (s.mean_ci, s.std_ci, s.iqm_ci):
+        assert ci.method is None and math.isnan(ci.low) and math.isnan(ci.high)
+    assert math.isnan(c.std_ratio) and c.std_ratio_ci.method is None
+    assert c.mean_diff == -3.5 and c.mean_diff_ci.method is None
+
+
+@pytest.mark.filterwarnings("error")
+def test_constant_sample_gives_zero_width_percentile_intervals() -> None:
+    s = summarize([3.3, 3.3, 3.3, 3.3], n_resamples=R, rng=0)
+    assert s.std == 0.0  # exactly, not round-off
+    assert s.mean == pytest.approx(3.3)
+    assert s.std_ci == Interval(0.0, 0.0, "percentile")
+    assert s.mean_ci.method == "percentile"
+    assert s.mean_ci.low == s.mean_ci.high == pytest.approx(3.3)
+
+
+def test_two_seeds_std_ci_falls_back_to_percentile() -> None:
+    s = summarize([1.0, 2.0], n_resamples=R, rng=0)
+    assert s.std == pytest.approx(math.sqrt(0.5))
+    assert s.std_ci.method == "percentile"  # jackknife samples of one value have no std
+    assert s.std_ci.low == 0.0 and s.std_ci.high == pytest.approx(math.sqrt(0.5))
+
+
+@pytest.mark.filterwarnings("error")
+def test_zero_baseline_std() -> None:
+    c = compare([1.0, 1.0, 1.0], [1.0, 2.0, 3.0], n_resamples=R, rng=0)
+    c0 = compare([1.0, 1.0, 1.0], [2.0, 2.0, 2.0], n_resamples=R, rng=0)
+    assert c.std_a == 0.0 and c.std_ratio == math.inf and c.std_reduction_pct == -math.inf
+    assert c.std_ratio_ci.method is None and c.std_reduction_pct_ci.method is None
+    assert c.mean_diff == 1.0 and c.mean_diff_ci.contains(1.0)
+    assert math.isnan(c0.std_ratio) and math.isnan(c0.std_reduction_pct)
+    assert c0.mean_diff_ci == Interval(1.0, 1.0, "percentile")
+
+
+@pytest.mark.filterwarnings("error")
+def test_few_seeds_with_constant_resamples_do_not_crash() -> None:
+    # with 3 seeds 1 resample in 9 of each side is constant: ratios 0, inf and 0/0 occur
+    c = compare([1.0, 2.0, 3.0], [1.0, 5.0, 3.0], n_resamples=R, rng=0)
+    assert c.std_ratio == 2.0
+    assert c.std_ratio_ci.low <= 2.0 <= c.std_ratio_ci.high
+    assert c.std_ratio_ci.high == math.inf  # the data do not bound the ratio
+    assert c.std_reduction_pct_ci.low == -math.inf
+    json.dumps(c.to_dict(), allow_nan=False)
+
+
+# --- to_dict --------------------------------------------------------------------------
+
+
+def test_to_dict_is_json_ready() -> None:
+    s = summarize([5.0], rng=0).to_dict()
+    assert json.loads(json.dumps(s, allow_nan=False)) == s
+    assert s["std"] is None and s["mean"] == 5.0 and s["n"] == 1 and s["std_ddof"] == 1
+    assert s["std_ci"] == {"low": None, "high": None, "method": None}
+    c = compare([1.0, 2.0, 4.0, 8.0], [1.0, 2.0, 3.0, 4.0], n_resamples=R, rng=0).to_dict()
+    json.dumps(c, allow_nan=False)
+    assert set(c) == {
+        "n_a", "n_b", "mean_a", "mean_b", "std_a", "std_b", "std_ratio", "std_ratio_ci",
+        "std_reduction_pct", "std_reduction_pct_ci", "mean_diff", "mean_diff_ci",
+        "confidence", "n_resamples", "std_ddof",
+    }
+    assert type(c["std_ratio"]) is float and type(c["n_a"]) is int
+    assert c["mean_diff_ci"]["method"] == "BCa"
+
+
+# --- eval.json --------------------------------------------------------------------------
+
+
+EVAL = {
+    "env_id": "Hopper-v5",
+    "episodes_per_seed": 3,
+    "policy": "deterministic (Gaussian mean), clipped to the action bounds",
+    "seeds": {
+        "3": {"returns": [10.0, 20.0, 30.0], "lengths": [5, 5, 5], "reset_seeds": [1, 2, 3],
+              "mean": 20.0, "std": 8.16},
+        "0": {"returns": [1.0, 2.0, 6.0], "lengths": [5, 5, 5], "reset_seeds": [4, 5, 6],
+              "mean": 3.0, "std": 2.16},
+        "10": {"returns": [-4.0, 0.0, 1.0], "lengths": [5, 5, 5], "reset_seeds": [7, 8, 9],
+               "mean": -1.0, "std": 2.16},
+    },
+    "mean_of_seed_means": 22.0 / 3,
+    "std_of_seed_means": 9.03,
+}
+
+
+def test_seed_means_reads_eval_json() -> None:
+    seeds, means = seed_means(json.loads(json.dumps(EVAL)))  # as read from a file
+    assert seeds == [3, 0, 10]  # ints, in the file's order
+    assert all(type(s) is int for s in seeds)
+    np.testing.assert_array_equal(means, [20.0, 3.0, -1.0])
+    assert means.dtype == np.float64
+    s = summarize(means, n_resamples=R, rng=0)
+    assert s.mean == pytest.approx(EVAL["mean_of_seed_means"])
+    # eval.json's std_of_seed_means uses ddof = 0: sqrt((n - 1) / n) times this std
+    assert s.std * math.sqrt(2 / 3) == pytest.approx(float(np.std(means)))
+
+
+@pytest.mark.parametrize(
+    ("bad", "fragment"),
+    [
+        ([1.0, 2.0], "got list"),
+        ({}, "got seeds=None"),
+        ({"seeds": {}}, "at least one seed"),
+        ({"seeds": {"a": {"returns": [1.0]}}}, "seed key 'a'"),
+        ({"seeds": {"0": {"mean": 1.0}}}, "without 'returns'"),
+        ({"seeds": {"0": {"returns": [], "mean": None}}}, "no episodes"),
+        ({"seeds": {"0": {"returns": [1.0, float("nan")]}}}, "non-finite"),
+    ],
+)
+def test_seed_means_rejects_bad_input(bad: object, fragment: str) -> None:
+    with pytest.raises(ValueError, match="^eval_result: got ") as e:
+        seed_means(bad)  # type: ignore[arg-type]
+    assert fragment in str(e.value)
+    assert "accepted: " in str(e.value)
+
+
+# --- bad input errors name the parameter ---------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"per_seed": []}, "per_seed"),
+        ({"per_seed": [[1.0, 2.0], [3.0, 4.0]]}, "per_seed"),
+        ({"per_seed": [1.0, float("nan")]}, "per_seed"),
+        ({"per_seed": [1.0, math.inf]}, "per_seed"),
+        ({"per_seed": ["x", "y"]}, "per_seed"),
+        ({"per_seed": [1.0, 2.0], "confidence": 1.5}, "confidence"),
+        ({"per_seed": [1.0, 2.0], "confidence": 0.0}, "confidence"),
+        ({"per_seed": [1.0, 2.0], "n_resamples": 0}, "n_resamples"),
+        ({"per_seed": [1.0, 2.0], "n_resamples": 10.5}, "n_resamples"),
+        ({"per_seed": [1.0, 2.0], "rng": None}, "rng"),
+        ({"per_seed": [1.0, 2.0], "rng": -1}, "rng"),
+    ],
+)
+def test_summarize_errors_name_the_parameter(kwargs: dict, name: str) -> None:
+    kwargs = {"rng": 0, **kwargs}
+    with pytest.raises(ValueError, match=f"^{name}: got .*accepted: "):
+        summarize(**kwargs)
+
+
+def test_compare_and_iqm_errors_name_the_parameter() -> None:
+    with pytest.raises(ValueError, match="^a: got "):
+        compare([], [1.0, 2.0], rng=0)
+    with pytest.raises(ValueError, match="^b: got "):
+        compare([1.0, 2.0], [1.0, float("nan")], rng=0)
+    with pytest.raises(ValueError, match="^rng: got "):
+        compare([1.0, 2.0], [1.0, 3.0], rng="0")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="^x: got "):
+        iqm([])
+    with pytest.raises(TypeError):
+        summarize([1.0, 2.0])  # type: ignore[call-arg]  # rng is required
