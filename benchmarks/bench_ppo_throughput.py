@@ -3,7 +3,7 @@
 For each seed count S (default 1, 4, 8, 20) on Hopper-v5 with 3 x 256 tanh networks, both
 sides do the same work: S seeds x ``--steps`` env steps, rollouts of 2048, minibatches of
 32, 10 epochs, observation and reward normalisation, Adam 3e-4. kspin runs all S seeds in
-one process (``kspin.deep.trainer.Trainer``, ``torch_threads=--kspin-threads``: intra-op
+one process (``kspin.deep.run.Run``, ``torch_threads=--kspin-threads``: intra-op
 threads of its update; 2 = both cores here); SB3 runs S processes at once with one torch
 thread each, sharing the cores. Every worker builds its model and environments, then
 waits at a barrier; the clock runs from the barrier to the end of the last worker's
@@ -23,39 +23,33 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from harness import barrier as _barrier
+from harness import machine, run_workers
 
 from kspin.deep.checkpoint import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _barrier(ready: Path, go: Path) -> float:
-    ready.write_text("ready")
-    while not go.exists():
-        time.sleep(0.005)
-    return time.time()
-
-
 def worker_kspin(seeds: int, steps: int, lam: float, threads: int, ready: Path, go: Path,
                  result: Path) -> None:
-    from kspin.deep.config import PPOConfig
-    from kspin.deep.trainer import Trainer
+    from kspin.deep import PPOConfig
+    from kspin.deep.run import Run
 
     cfg = PPOConfig(env_id="Hopper-v5", seeds=tuple(range(seeds)), total_steps=steps, lam=lam,
                     k=16, eval_episodes=0, quiet=True, torch_threads=threads).validate()
     with tempfile.TemporaryDirectory() as tmp:
-        tr = Trainer(cfg, Path(tmp))
+        tr = Run(cfg.resolved(tmp), Path(tmp))
         t0 = _barrier(ready, go)
         while tr.update < cfg.num_updates:
-            tr.step_update()
+            tr.step()
         t1 = time.time()
     result.write_text(json.dumps({"start": t0, "end": t1, "steps": steps * seeds}))
 
@@ -83,50 +77,8 @@ def worker_sb3(seed: int, steps: int, ready: Path, go: Path, result: Path) -> No
 
 
 def run_group(kind: str, seeds: int, steps: int, lam: float = 0.0, threads: int = 1) -> dict:
-    """Start the workers of one measurement, release the barrier, return the timing."""
-    with tempfile.TemporaryDirectory() as tmp:
-        d = Path(tmp)
-        go = d / "go"
-        procs, results = [], []
-        n_workers = 1 if kind == "kspin" else seeds
-        for i in range(n_workers):
-            ready, res = d / f"ready{i}", d / f"res{i}.json"
-            args = [sys.executable, __file__, "--worker", kind, "--seeds", str(seeds),
-                    "--steps", str(steps), "--lam", str(lam), "--seed", str(i),
-                    "--kspin-threads", str(threads),
-                    "--ready", str(ready), "--go", str(go), "--result", str(res)]
-            env = {**os.environ, "PYTHONPATH": str(ROOT)}
-            env.pop("OMP_NUM_THREADS", None)
-            if kind == "sb3" or threads > 0:
-                env["OMP_NUM_THREADS"] = str(threads if kind == "kspin" else 1)
-            procs.append(subprocess.Popen(args, env=env))
-            results.append((ready, res))
-        while not all(r.exists() for r, _ in results):
-            if any(p.poll() not in (None, 0) for p in procs):
-                raise RuntimeError(f"{kind} worker failed")
-            time.sleep(0.05)
-        go.write_text("go")
-        for p in procs:
-            if p.wait() != 0:
-                raise RuntimeError(f"{kind} worker failed")
-        rs = [json.loads(res.read_text()) for _, res in results]
-    wall = max(r["end"] for r in rs) - min(r["start"] for r in rs)
-    total = sum(r["steps"] for r in rs)
-    return {"kind": kind, "seeds": seeds, "lam": lam, "steps_per_seed": steps,
-            "torch_threads": threads if kind == "kspin" else 1,
-            "wall_s": wall, "aggregate_sps": total / wall}
-
-
-def machine() -> str:
-    model = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{model}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}"
+    """One measurement: kspin in one process, or SB3 in one process per seed."""
+    return run_workers(__file__, kind, seeds, steps, lam, threads)
 
 
 def main() -> None:

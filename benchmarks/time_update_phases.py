@@ -1,6 +1,6 @@
 """Where one kspin PPO update goes: rollout vs PPO update, for each ``torch_threads``.
 
-Builds a ``Trainer`` (paper preset, Hopper-v5, 3 x 256 networks, 2048-step rollouts,
+Builds a PPO run (``kspin.deep.run.Run``; paper preset, Hopper-v5, 3 x 256 networks, 2048-step rollouts,
 minibatches of 32) with ``--seeds`` seeds, runs ``--updates`` updates per thread count and
 prints the median time of the rollout and of ``ppo_update`` (the first update is included;
 run it on an otherwise idle machine).
@@ -16,9 +16,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import kspin.deep.trainer as trainer_mod
-from kspin.deep.config import PPOConfig
-from kspin.deep.trainer import Trainer
+import kspin.deep.algos.ppo as trainer_mod
+from kspin.deep import PPOConfig
+from kspin.deep.run import Run
 
 
 def main() -> None:
@@ -36,8 +36,8 @@ def main() -> None:
                         torch_threads=threads).validate()
         times: dict[str, list[float]] = {"rollout": [], "update": []}
         with tempfile.TemporaryDirectory() as tmp:
-            tr = Trainer(cfg, Path(tmp))
-            plain_rollout = tr.rollout
+            tr = Run(cfg.resolved(tmp), Path(tmp))
+            plain_rollout = tr.algo.rollout
 
             def rollout(plain_rollout=plain_rollout, times=times):  # noqa: ANN001, ANN202
                 t0 = time.perf_counter()
@@ -51,11 +51,11 @@ def main() -> None:
                 times["update"].append(time.perf_counter() - t0)
                 return out
 
-            tr.rollout = rollout
+            tr.algo.rollout = rollout
             trainer_mod.ppo_update = update
             try:
                 for _ in range(a.updates):
-                    tr.step_update()
+                    tr.step()
             finally:
                 trainer_mod.ppo_update = plain_update
                 tr.close()

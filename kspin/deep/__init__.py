@@ -3,12 +3,13 @@
 All seeds of a run train in one process as one batched computation. Entry points:
 
 - ``python -m kspin.deep.train --env Hopper-v5 --algo ppo --lam 0.125 --k 16 --seeds 0 1 ...``
-- :func:`train` (``train(PPOConfig(...))``), :func:`load_policy`, the configs
-  :class:`PPOConfig`, :func:`hterm_objective`.
+  (``--algo ppo | ddpg | ddpg-per``);
+- :func:`train` (``train(PPOConfig(...))``, ``train(DDPGConfig(...))``), :func:`load_policy`,
+  the configs :class:`PPOConfig` and :class:`DDPGConfig`, :func:`hterm_objective`.
 """
 
-from kspin.deep.algos import PPOConfig
+from kspin.deep.algos import DDPGConfig, PPOConfig
 from kspin.deep.hterm import hterm_objective
 from kspin.deep.run import load_policy, train
 
-__all__ = ["PPOConfig", "hterm_objective", "load_policy", "train"]
+__all__ = ["DDPGConfig", "PPOConfig", "hterm_objective", "load_policy", "train"]

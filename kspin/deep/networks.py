@@ -1,4 +1,5 @@
-"""Actor-critic MLPs stacked on a leading seed axis.
+"""Actor and critic MLPs stacked on a leading seed axis (PPO's actor-critic, DDPG's
+deterministic actor and Q critic).
 
 Every parameter has shape ``[S, ...]``: seed ``i`` owns slice ``i`` and nothing else, so a
 batched forward ``x [S, B, in] -> [S, B, out]`` (``torch.baddbmm``) is ``S`` independent
@@ -45,6 +46,14 @@ class StackedLinear(nn.Module):
         self.weight[s].copy_(w.T)
         self.bias[s].zero_()
 
+    @torch.no_grad()
+    def init_seed_uniform(self, s: int, bound: float, generator: torch.Generator) -> None:
+        """Weights and biases of slice ``s`` uniform in ``[-bound, bound]`` (DDPG paper)."""
+        w = torch.rand(self.weight.shape[1:], generator=generator) * (2 * bound) - bound
+        b = torch.rand(self.bias.shape[1:], generator=generator) * (2 * bound) - bound
+        self.weight[s].copy_(w)
+        self.bias[s].copy_(b)
+
 
 class StackedMLP(nn.Module):
     """``in -> hidden... -> out`` with tanh/relu between layers, stacked over seeds."""
@@ -75,6 +84,13 @@ class StackedMLP(nn.Module):
     def init_seed(self, s: int, generator: torch.Generator) -> None:
         for layer, gain in zip(self.layers, self.gains, strict=True):
             layer.init_seed(s, gain, generator)
+
+    def init_seed_fan_in(self, s: int, generator: torch.Generator, final_bound: float) -> None:
+        """DDPG paper (Lillicrap et al. 2016, Sec. 7): hidden layers uniform in
+        ``+-1/sqrt(fan_in)``, the output layer in ``+-final_bound`` (3e-3)."""
+        for layer in self.layers[:-1]:
+            layer.init_seed_uniform(s, 1.0 / math.sqrt(layer.weight.shape[1]), generator)
+        self.layers[-1].init_seed_uniform(s, final_bound, generator)
 
 
 class StackedActorCritic(nn.Module):
@@ -119,13 +135,91 @@ class StackedActorCritic(nn.Module):
     @staticmethod
     def log_prob(mean: torch.Tensor, logstd: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Diagonal Gaussian log-density summed over the action axis: ``[S, B]``."""
-        z = (action - mean) * torch.exp(-logstd)
-        return (-0.5 * z.pow(2) - logstd - 0.5 * LOG_2PI).sum(-1)
+        return gaussian_log_prob(mean, logstd, action)
 
     @staticmethod
     def entropy(logstd: torch.Tensor) -> torch.Tensor:
         """Entropy per seed of the (state-independent) Gaussian: ``[S]``."""
         return (0.5 + 0.5 * LOG_2PI + logstd).sum(-1).squeeze(-1)
+
+
+def gaussian_log_prob(mean: torch.Tensor, logstd: torch.Tensor,
+                      action: torch.Tensor) -> torch.Tensor:
+    """``log N(action; mean, diag(exp(logstd))^2)`` summed over the last (action) axis.
+
+    Args:
+        mean: ``[S, B, act_dim]``.
+        logstd: broadcastable to ``mean`` (``[S, 1, act_dim]`` or ``[act_dim]``).
+        action: ``[S, B, act_dim]``.
+
+    Returns:
+        ``[S, B]``.
+    """
+    z = (action - mean) * torch.exp(-logstd)
+    return (-0.5 * z.pow(2) - logstd - 0.5 * LOG_2PI).sum(-1)
+
+
+class StackedDeterministicActor(nn.Module):
+    """DDPG's actor ``eta_theta(s) = bias + scale * tanh(MLP(s))``, in the env's action
+    space (``scale = (high - low) / 2``, ``bias = (high + low) / 2``; CleanRL), stacked over
+    seeds, initialised as in the DDPG paper (:meth:`StackedMLP.init_seed_fan_in`).
+
+    Args:
+        n_seeds: ``S``.
+        obs_dim: observation size.
+        act_dim: action size.
+        hidden: hidden layer sizes (Table 7: (256, 256, 256)).
+        activation: ``relu`` (DDPG) or ``tanh``.
+        low: finite action lower bounds ``[act_dim]``.
+        high: finite action upper bounds ``[act_dim]``.
+        init_seeds: one integer per seed for the init generator.
+    """
+
+    def __init__(self, n_seeds: int, obs_dim: int, act_dim: int, hidden: tuple[int, ...],
+                 activation: str, low: torch.Tensor, high: torch.Tensor,
+                 init_seeds: list[int]) -> None:
+        super().__init__()
+        self.net = StackedMLP(n_seeds, obs_dim, hidden, act_dim, activation, out_gain=1.0)
+        self.register_buffer("action_scale", ((high - low) / 2).to(torch.float32))
+        self.register_buffer("action_bias", ((high + low) / 2).to(torch.float32))
+        for s, init_seed in enumerate(init_seeds):
+            self.net.init_seed_fan_in(s, torch.Generator().manual_seed(int(init_seed)), 3e-3)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """``obs [S, B, obs_dim] -> eta(obs) [S, B, act_dim]``."""
+        return self.action_bias + self.action_scale * torch.tanh(self.net(obs))
+
+
+class StackedQCritic(nn.Module):
+    """DDPG's critic ``Q_phi(s, a)``: an MLP on ``[s, a]`` (CleanRL, SB3; the DDPG paper
+    feeds ``a`` into the second layer), stacked over seeds, DDPG-paper initialisation.
+
+    Args:
+        n_seeds: ``S``.
+        obs_dim: observation size.
+        act_dim: action size.
+        hidden: hidden layer sizes.
+        activation: ``relu`` or ``tanh``.
+        init_seeds: one integer per seed for the init generator.
+    """
+
+    def __init__(self, n_seeds: int, obs_dim: int, act_dim: int, hidden: tuple[int, ...],
+                 activation: str, init_seeds: list[int]) -> None:
+        super().__init__()
+        self.net = StackedMLP(n_seeds, obs_dim + act_dim, hidden, 1, activation, out_gain=1.0)
+        for s, init_seed in enumerate(init_seeds):
+            self.net.init_seed_fan_in(s, torch.Generator().manual_seed(int(init_seed)), 3e-3)
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """``obs [S, B, obs_dim], act [S, B, act_dim] -> Q [S, B]``."""
+        return self.net(torch.cat([obs, act], dim=-1)).squeeze(-1)
+
+
+@torch.no_grad()
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """Polyak averaging of every parameter: ``target <- (1 - tau) target + tau source``
+    (DDPG's target networks; computed as ``target + tau (source - target)``)."""
+    torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
 
 
 def clip_grad_norm_per_seed(params: list[nn.Parameter], max_norm: float) -> torch.Tensor:

@@ -3,8 +3,11 @@
 policy. Importing this package registers them for ``--algo``.
 
 - ``ppo`` (``kspin/deep/algos/ppo.py``): PPO and PPO+H, Algorithm 1, Table 6.
+- ``ddpg`` and its alias ``ddpg-per`` (``kspin/deep/algos/ddpg.py``): DDPG, DDPG+PER and
+  DDPG+H, Algorithm 2, Table 7.
 """
 
+from kspin.deep.algos.ddpg import DDPG, DDPGConfig
 from kspin.deep.algos.ppo import PPO, PPOConfig
 
-__all__ = ["PPO", "PPOConfig"]
+__all__ = ["DDPG", "PPO", "DDPGConfig", "PPOConfig"]

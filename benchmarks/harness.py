@@ -1,0 +1,80 @@
+"""What the throughput benchmarks share: worker processes released together by a barrier,
+timed from the barrier to the end of the last worker, and a description of the machine.
+
+A benchmark script runs itself as its workers: ``<script> --worker KIND --seeds S --steps N
+--lam L --seed I --kspin-threads T --ready F --go F --result F``; a worker builds its model
+and environments, calls :func:`barrier`, trains, and writes ``{"start", "end", "steps"}`` to
+its result file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def barrier(ready: Path, go: Path) -> float:
+    """Say ready, wait for the go file; returns the start time."""
+    ready.write_text("ready")
+    while not go.exists():
+        time.sleep(0.005)
+    return time.time()
+
+
+def run_workers(script: str, kind: str, seeds: int, steps: int, lam: float = 0.0,
+                threads: int = 1) -> dict:
+    """Start the workers of one measurement (kspin: one process for all seeds; any other
+    kind: one process per seed with one torch thread), release the barrier, return the
+    timing: wall time and aggregate env steps/s."""
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        go = d / "go"
+        procs, results = [], []
+        n_workers = 1 if kind == "kspin" else seeds
+        for i in range(n_workers):
+            ready, res = d / f"ready{i}", d / f"res{i}.json"
+            args = [sys.executable, script, "--worker", kind, "--seeds", str(seeds),
+                    "--steps", str(steps), "--lam", str(lam), "--seed", str(i),
+                    "--kspin-threads", str(threads),
+                    "--ready", str(ready), "--go", str(go), "--result", str(res)]
+            env = {**os.environ, "PYTHONPATH": str(ROOT)}
+            env.pop("OMP_NUM_THREADS", None)
+            if kind != "kspin" or threads > 0:
+                env["OMP_NUM_THREADS"] = str(threads if kind == "kspin" else 1)
+            procs.append(subprocess.Popen(args, env=env))
+            results.append((ready, res))
+        while not all(r.exists() for r, _ in results):
+            if any(p.poll() not in (None, 0) for p in procs):
+                raise RuntimeError(f"{kind} worker failed")
+            time.sleep(0.05)
+        go.write_text("go")
+        for p in procs:
+            if p.wait() != 0:
+                raise RuntimeError(f"{kind} worker failed")
+        rs = [json.loads(res.read_text()) for _, res in results]
+    wall = max(r["end"] for r in rs) - min(r["start"] for r in rs)
+    total = sum(r["steps"] for r in rs)
+    return {"kind": kind, "seeds": seeds, "lam": lam, "steps_per_seed": steps,
+            "torch_threads": threads if kind == "kspin" else 1,
+            "wall_s": wall, "aggregate_sps": total / wall}
+
+
+def machine() -> str:
+    """CPU model, logical CPU count, OS."""
+    model = platform.processor() or "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}"
