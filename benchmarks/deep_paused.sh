@@ -1,19 +1,24 @@
 #!/usr/bin/env bash
 # Run a command with this project's own background training runs stopped (SIGSTOP) and
 # continue them afterwards (SIGCONT), so that a throughput benchmark does not compete with
-# them for the CPU. Only pids listed in runs/*/*.pid whose command line is a
-# `kspin.deep.train` process are touched. Usage: benchmarks/deep_paused.sh CMD ARGS...
+# them for the CPU. Touches the pids listed in runs/*/*.pid whose command line is a
+# `kspin.deep.train` process or a launcher of them (benchmarks/bench_*_quality.py chains),
+# and every descendant of those. Usage: benchmarks/deep_paused.sh CMD ARGS...
 set -u
+descendants() {
+  local c
+  for c in $(pgrep -P "$1" 2>/dev/null); do echo "$c"; descendants "$c"; done
+}
 pids=""
 for f in runs/*/*.pid; do
   [ -f "$f" ] || continue
   p=$(cat "$f")
   [ -r "/proc/$p/cmdline" ] || continue  # stale pid file: that run has ended
-  if tr '\0' ' ' < "/proc/$p/cmdline" 2>/dev/null | grep -q "kspin.deep.train"; then
-    pids="$pids $p"
+  if tr '\0' ' ' < "/proc/$p/cmdline" 2>/dev/null | grep -qE "kspin.deep.train|_quality.py"; then
+    pids="$pids $p $(descendants "$p" | tr '\n' ' ')"
   fi
 done
-for p in $pids; do kill -STOP "$p"; done
+for p in $pids; do kill -STOP "$p" 2>/dev/null; done
 "$@"; rc=$?
-for p in $pids; do kill -CONT "$p"; done
+for p in $pids; do kill -CONT "$p" 2>/dev/null; done
 exit $rc

@@ -26,6 +26,8 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 
+from kspin.validation import invalid
+
 
 # ---------------------------------------------------------------------------- value checks
 def is_int(x: Any) -> bool:
@@ -36,11 +38,6 @@ def is_int(x: Any) -> bool:
 def is_num(x: Any) -> bool:
     """A finite int or float that is not a bool."""
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
-def bad_value(name: str, value: Any, accepted: str) -> ValueError:
-    """The one format of validation errors in kspin: ``"<name>: got <value!r>, accepted: ..."``."""
-    return ValueError(f"{name}: got {value!r}, accepted: {accepted}")
 
 
 @dataclass
@@ -131,9 +128,9 @@ class RunConfig:
 
     # ------------------------------------------------------------------------------ checks
     def need(self, cond: bool, name: str, accepted: str) -> None:
-        """Raise :func:`bad_value` for field ``name`` unless ``cond``."""
+        """Raise :func:`kspin.validation.invalid` for field ``name`` unless ``cond``."""
         if not cond:
-            raise bad_value(name, getattr(self, name), accepted)
+            raise invalid(name, getattr(self, name), accepted)
 
     def validate(self) -> RunConfig:
         """Check every field; raise ``ValueError`` naming the field and its accepted range.
@@ -177,12 +174,12 @@ class RunConfig:
         try:
             gym.spec(self.env_id)
         except gym.error.Error as exc:
-            raise bad_value("env_id", self.env_id,
+            raise invalid("env_id", self.env_id,
                             f"a registered Gymnasium id such as 'Hopper-v5' ({exc})") from None
         try:
             env = gym.make(self.env_id, disable_env_checker=True, **self.env_kwargs)
         except TypeError as exc:  # an unknown keyword of the env's constructor
-            raise bad_value("env_kwargs", self.env_kwargs,
+            raise invalid("env_kwargs", self.env_kwargs,
                             f"keywords that {self.env_id!r} takes ({exc})") from None
         except Exception as exc:  # missing extras (Box2D, Atari ...), bad kwarg values, ...
             raise ValueError(
@@ -229,7 +226,7 @@ class RunConfig:
         d = dict(d)
         algo = d.pop("algo", cls.algo)
         if algo != cls.algo:
-            raise bad_value("algo", algo, f"{cls.algo!r} for {cls.__name__}")
+            raise invalid("algo", algo, f"{cls.algo!r} for {cls.__name__}")
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - names
         if unknown:
@@ -260,7 +257,7 @@ class RunConfig:
     def preset(cls, name: str, **overrides: Any) -> RunConfig:
         """A config from one of the class's named presets plus overrides."""
         if name not in cls.PRESETS:
-            raise bad_value("preset", name, f"one of {sorted(cls.PRESETS)}")
+            raise invalid("preset", name, f"one of {sorted(cls.PRESETS)}")
         return cls(**{**cls.PRESETS[name], **overrides})
 
     def to_json(self) -> str:

@@ -15,7 +15,7 @@ log-prob terms per window (the paper's complexity remark). Reordering the double
     sum_k gamma^k r_k sum_{j<=k} logp_j = sum_j logp_j * (sum_{k>=j} gamma^k r_k),
 
 the weights are a reversed discounted cumulative sum of the rewards: O(K), same value,
-same gradient (see ``../shared/paper/READING.md``).
+same gradient (``docs/deep.md``, "Readings of the paper").
 """
 
 from __future__ import annotations

@@ -31,10 +31,12 @@ from typing import Any
 
 import numpy as np
 
+from kspin.validation import invalid
+
 
 def _check_int(name: str, value: Any, lo: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
-        raise ValueError(f"{name}: got {value!r}, accepted: an int >= {lo}")
+        raise invalid(name, value, f"an int >= {lo}")
     return int(value)
 
 
@@ -46,7 +48,7 @@ def _check_float(name: str, value: Any, lo: float, hi: float, lo_open: bool = Fa
     if not ok:
         left = "(" if lo_open else "["
         accepted = f"a float > {lo:g}" if hi == math.inf else f"a float in {left}{lo:g}, {hi:g}]"
-        raise ValueError(f"{name}: got {value!r}, accepted: {accepted}")
+        raise invalid(name, value, accepted)
     return float(value)
 
 
@@ -61,9 +63,9 @@ def _as_index(name: str, idx: Any, n_seeds: int, capacity: int) -> np.ndarray:
     """``idx`` as int64 ``[S, B]`` with entries in ``[0, capacity)``."""
     arr = np.asarray(idx)
     if arr.ndim != 2 or arr.shape[0] != n_seeds:
-        raise ValueError(f"{name}: got shape {arr.shape}, accepted: shape [S={n_seeds}, B]")
+        raise invalid(name, got=f"shape {arr.shape}", accepted=f"shape [S={n_seeds}, B]")
     if arr.size and not np.issubdtype(arr.dtype, np.integer):
-        raise ValueError(f"{name}: got dtype {arr.dtype}, accepted: integers")
+        raise invalid(name, got=f"dtype {arr.dtype}", accepted="integers")
     arr = arr.astype(np.int64, copy=False)
     bad = (arr < 0) | (arr >= capacity)
     if bad.any():
@@ -77,7 +79,7 @@ def _as_values(name: str, x: Any, shape: tuple[int, ...]) -> np.ndarray:
     """``x`` as float64 of ``shape``, finite and >= 0."""
     arr = np.asarray(x, dtype=np.float64)
     if arr.shape != shape:
-        raise ValueError(f"{name}: got shape {arr.shape}, accepted: shape {list(shape)}")
+        raise invalid(name, got=f"shape {arr.shape}", accepted=f"shape {list(shape)}")
     _check_values(name, arr)
     return arr
 
@@ -132,7 +134,7 @@ class SumTree:
             or not isinstance(n, (int, np.integer))
             or not (0 <= n <= self.capacity)
         ):
-            raise ValueError(f"n: got {n!r}, accepted: an int in [0, {self.capacity}]")
+            raise invalid("n", n, f"an int in [0, {self.capacity}]")
         return self.tree[:, self.pow2 : self.pow2 + n].copy()
 
     def find(self, mass: np.ndarray) -> np.ndarray:
@@ -256,7 +258,7 @@ class PrioritizedSampler:
             or not isinstance(size, (int, np.integer))
             or not (1 <= size <= self.capacity)
         ):
-            raise ValueError(f"size: got {size!r}, accepted: an int in [1, {self.capacity}]")
+            raise invalid("size", size, f"an int in [1, {self.capacity}]")
         beta = _check_float("beta", beta, 0.0, 1.0)
         total = self.tree.total()
         if not (total > 0).all():

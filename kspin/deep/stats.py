@@ -74,6 +74,8 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from kspin.validation import invalid
+
 __all__ = [
     "STD_DDOF",
     "Comparison",
@@ -270,7 +272,7 @@ def _sample(x: Any, name: str) -> np.ndarray:
     try:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: got {x!r}, accepted: a 1-D array of per-seed values") from None
+        raise invalid(name, x, "a 1-D array of per-seed values") from None
     if arr.ndim != 1 or arr.size == 0:
         raise ValueError(f"{name}: got shape {arr.shape}, accepted: a non-empty 1-D array "
                          "of per-seed values")
@@ -282,15 +284,15 @@ def _sample(x: Any, name: str) -> np.ndarray:
 def _options(confidence: float, n_resamples: int, rng: Rng) -> np.random.Generator:
     if isinstance(confidence, bool) or not isinstance(confidence, int | float | np.floating) \
             or not 0.0 < float(confidence) < 1.0:
-        raise ValueError(f"confidence: got {confidence!r}, accepted: a float in (0, 1)")
+        raise invalid("confidence", confidence, "a float in (0, 1)")
     if isinstance(n_resamples, bool) or not isinstance(n_resamples, int | np.integer) \
             or n_resamples < 1:
-        raise ValueError(f"n_resamples: got {n_resamples!r}, accepted: an int >= 1")
+        raise invalid("n_resamples", n_resamples, "an int >= 1")
     if isinstance(rng, np.random.Generator):
         return rng
     if isinstance(rng, int | np.integer) and not isinstance(rng, bool) and rng >= 0:
         return np.random.default_rng(int(rng))
-    raise ValueError(f"rng: got {rng!r}, accepted: an int seed >= 0 or a numpy.random.Generator")
+    raise invalid("rng", rng, "an int seed >= 0 or a numpy.random.Generator")
 
 
 # ---------------------------------------------------------------------------------------

@@ -209,3 +209,74 @@ def test_torch_threads_zero_resolves_to_the_usable_cpus() -> None:
     assert cfg.resolved_torch_threads == available_cpus() >= 1
     assert cfg.resolved("x").torch_threads == available_cpus()
     assert tiny_config(torch_threads=3).validate().resolved("x").torch_threads == 3
+
+
+def test_help_lists_every_algorithm_and_algo_help_its_own_flags(tmp_path: Path) -> None:
+    res = _cli("--help", cwd=tmp_path)
+    assert res.returncode == 0
+    for section in ("--algo ppo", "--algo ddpg", "--algo ddpg-per"):
+        assert f"= {section} =" in res.stdout
+    assert "--tau" in res.stdout and "--clip-coef" in res.stdout
+    res = _cli("--algo", "ddpg", "--help", cwd=tmp_path)
+    assert res.returncode == 0
+    assert "--tau" in res.stdout and "--buffer-size" in res.stdout
+    assert "--clip-coef" not in res.stdout  # PPO's own flag
+    assert "paper preset: 0.995" in res.stdout  # Table 7's gamma, not Table 6's
+    res = _cli("--algo", "ppo", "--tau", "0.1", cwd=tmp_path)
+    assert res.returncode == 2 and "unrecognized arguments: --tau" in res.stderr
+    res = _cli("--algo", "sac", cwd=tmp_path)
+    assert res.returncode == 2 and "error: algo: got 'sac', accepted: one of" in res.stderr
+
+
+def test_env_kwargs_reach_gymnasium_make_and_config_json(tmp_path: Path) -> None:
+    import json
+
+    from kspin.deep.cli import config_from_args
+
+    args = build_parser("ppo").parse_args(
+        ["--env", "Pendulum-v1", "--env-kwargs", "g=9.0", "render_mode=None", "tag=abc"])
+    cfg, _ = config_from_args(args)
+    assert cfg.env_kwargs == {"g": 9.0, "render_mode": None, "tag": "abc"}
+    out = tmp_path / "run"
+    train(tiny_config(env_id="Pendulum-v1", env_kwargs={"g": 3.0}, total_steps=64,
+                      eval_episodes=0, out=str(out)))
+    assert json.loads((out / "config.json").read_text())["env_kwargs"] == {"g": 3.0}
+    from kspin.deep.envs import make_env
+
+    assert make_env("Pendulum-v1", {"g": 3.0}).g == 3.0
+    with pytest.raises(ValueError, match=r"env_kwargs: got \{'nope': 1\}, accepted: keywords "
+                                         r"that 'Pendulum-v1' takes"):
+        tiny_config(env_id="Pendulum-v1", env_kwargs={"nope": 1}).validate()
+    with pytest.raises(ValueError, match=r"env_kwargs: got .*, accepted: a dict of keyword"):
+        tiny_config(env_kwargs={"x": object()}).validate()
+    res = _cli("--env-kwargs", "novalue", cwd=tmp_path)
+    assert res.returncode == 2 and "env_kwargs: got 'novalue', accepted: KEY=VALUE" in res.stderr
+
+
+def test_a_crafted_policy_file_is_refused_without_running_it(tmp_path: Path) -> None:
+    import json
+
+    import torch
+
+    from kspin.deep import load_policy
+
+    out = tmp_path / "run"
+    train(tiny_config(seeds=(0,), total_steps=64, eval_episodes=0, out=str(out)))
+    load_policy(out, 0)  # the real file loads
+    marker = tmp_path / "ran"
+
+    class Exploit:
+        def __reduce__(self):  # noqa: ANN204 - what a malicious pickle does
+            return (marker.write_text, ("pwned",))
+
+    with open(out / "policy.pt", "wb") as f:
+        torch.save({"config": json.loads((out / "config.json").read_text()),
+                    "model": Exploit()}, f)
+    with pytest.raises(ValueError, match=r"policy: .*policy.pt is not a plain policy file "
+                                         r"\(UnpicklingError.*weights_only=True"):
+        load_policy(out, 0)
+    assert not marker.exists()
+    (out / "policy.pt").unlink()
+    with pytest.raises(ValueError, match=r"run_dir: .* has no policy.pt \(the run has not "
+                                         r"finished\)"):
+        load_policy(out, 0)
