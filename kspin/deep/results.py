@@ -1,0 +1,495 @@
+"""Readers of kspin.deep run directories, for the paper's Table 2 / Table 8 and Figs. 4, 6, 7.
+
+Pure readers (no plotting, nothing written): ``paper_figs/table2.py``,
+``paper_figs/fig4_returns.py``, ``paper_figs/fig6_hvalues.py`` and
+``paper_figs/fig7_k_ablation.py`` are built on them. A *run directory* is what
+``python -m kspin.deep.train`` writes (``docs/deep.md``, "Run directory"): ``config.json``
+(the resolved config), ``metrics.csv`` (one row per iteration) and, once the run has finished,
+``eval.json``. Typical use::
+
+    from kspin.deep.results import arm_label, curves, find_runs
+    for rec in find_runs(["runs/quality_ddpg"]):          # runs, sweeps, folders of runs
+        steps, values = curves(rec, "charts/episodic_return")  # [T], [S, T]
+        print(rec.config["env_id"], arm_label(rec.config), values.shape, rec.finished)
+
+* :func:`load_run` reads one run directory into a :class:`RunRecord`.
+* :func:`find_runs` accepts run directories, sweep directories (``index.json`` written by
+  ``kspin/deep/sweep.py``) and folders holding run directories one level down.
+* :func:`arm_label` names the algorithm variant of a config (``PPO``, ``PPO+H (K=16,
+  lam=2^-3)``, ``DDPG+PER``, ...); :func:`comparison_key` is the part of a config that two runs
+  must share to be pooled as one arm; :func:`group_arms` pools runs into arms per task.
+* :func:`curves` gives a per-seed metrics.csv column family against ``global_step``;
+  :func:`curve_band` its mean and std (ddof = 1, :data:`kspin.deep.stats.STD_DDOF`) over
+  seeds at each step; :func:`pooled_curves` stacks the seeds of several runs of one arm.
+
+Bad input raises ``ValueError("<param>: got <value>, accepted: <range>")``
+(:func:`kspin.validation.invalid`).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kspin.deep.stats import STD_DDOF
+from kspin.validation import invalid
+
+__all__ = [
+    "BOOKKEEPING_KEYS",
+    "HTERM_KEYS",
+    "RunRecord",
+    "arm_label",
+    "arm_sort_key",
+    "comparison_key",
+    "curve_band",
+    "curves",
+    "find_runs",
+    "format_lam",
+    "group_arms",
+    "is_baseline",
+    "load_run",
+    "pooled_curves",
+    "resolve_algo",
+]
+
+_RUN_ACCEPTED = "a kspin.deep run directory (config.json)"
+_PATHS_ACCEPTED = ("run directories (config.json), sweep directories (index.json) or "
+                   "directories holding run directories one level down")
+
+#: Config keys that do not change what a run computes (where it writes, how it reports, which
+#: seeds it ran): ignored when runs are pooled into one arm.
+BOOKKEEPING_KEYS: frozenset[str] = frozenset(
+    {"out", "quiet", "seeds", "device", "torch_threads", "tensorboard", "checkpoint_every"})
+
+#: Config keys of the H-term and D2 (``HTermConfig``): irrelevant when ``lam == 0``.
+HTERM_KEYS: frozenset[str] = frozenset(
+    {"lam", "k", "d2_capacity", "keep_fraction", "windows_per_minibatch", "h_gamma",
+     "h_reward_norm"})
+
+#: Default D2 capacity (Sec. 5.5: 1000); another value is named in the arm label.
+_D2_DEFAULT = 1000
+
+
+# ---------------------------------------------------------------------------------------
+# one run
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One run directory, read.
+
+    Attributes:
+        path: the run directory (as given, resolved to an absolute path).
+        config: ``config.json`` as a dict (the resolved config of the run).
+        metrics: ``metrics.csv`` column-wise: column name -> float64 array of shape
+            ``[n_rows]`` (one entry per iteration, in file order; empty cells and ``nan`` are
+            NaN). Arrays are read-only. Empty (``{}``) when the run has no metrics.csv yet.
+        eval: ``eval.json`` as a dict, or ``None`` while the run is unfinished.
+    """
+
+    path: Path
+    config: dict[str, Any]
+    metrics: dict[str, np.ndarray]
+    eval: dict[str, Any] | None
+
+    @property
+    def finished(self) -> bool:
+        """Whether the run has its ``eval.json`` (the final evaluation is written last)."""
+        return self.eval is not None
+
+    @property
+    def seeds(self) -> list[int]:
+        """``config["seeds"]`` as ints, in the config's order."""
+        return [int(s) for s in self.config.get("seeds", [])]
+
+    @property
+    def env_id(self) -> str:
+        """``config["env_id"]``."""
+        return str(self.config.get("env_id"))
+
+    @property
+    def last_step(self) -> int:
+        """``global_step`` of the last metrics row (env steps per seed done; 0 if none)."""
+        gs = self.metrics.get("global_step")
+        return int(gs[-1]) if gs is not None and gs.size else 0
+
+
+def _read_json(path: Path, name: str, what: str) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise invalid(name, str(path), what, got=f"{str(path)!r} ({type(e).__name__}: {e})") \
+            from None
+
+
+def _read_metrics(path: Path) -> dict[str, np.ndarray]:
+    if not path.is_file():
+        return {}
+    with path.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        return {}
+    header, body = rows[0], rows[1:]
+    # a run appends one row per iteration; a row being written may be cut short: drop it
+    if body and len(body[-1]) != len(header):
+        body = body[:-1]
+    values = np.full((len(body), len(header)), np.nan)
+    for i, row in enumerate(body):
+        if len(row) != len(header):
+            raise invalid("metrics", str(path), "a metrics.csv whose rows have the header's "
+                          f"{len(header)} fields", got=f"{str(path)!r} row {i + 2} with "
+                          f"{len(row)} fields")
+        for j, cell in enumerate(row):
+            if cell.strip():
+                try:
+                    values[i, j] = float(cell)
+                except ValueError:
+                    raise invalid("metrics", str(path), "numbers (or empty cells)",
+                                  got=f"{str(path)!r} row {i + 2}, {header[j]}={cell!r}") \
+                        from None
+    out: dict[str, np.ndarray] = {}
+    for j, name in enumerate(header):
+        col = values[:, j].copy()
+        col.setflags(write=False)
+        out[name] = col
+    return out
+
+
+def load_run(run_dir: str | os.PathLike[str]) -> RunRecord:
+    """Read a run directory: ``config.json``, ``metrics.csv`` (if any), ``eval.json`` (if any).
+
+    Args:
+        run_dir: a directory written by ``python -m kspin.deep.train`` / ``kspin.deep.train``.
+
+    Returns:
+        :class:`RunRecord` (``eval`` is ``None`` for an unfinished run).
+
+    Raises:
+        ValueError: ``"run_dir: got ..., accepted: a kspin.deep run directory (config.json)"``
+            when it is not a directory with a ``config.json`` holding a JSON object with
+            ``env_id`` and a list of ``seeds``; ``"metrics: ..."`` / ``"eval: ..."`` for a
+            damaged ``metrics.csv`` / ``eval.json``.
+    """
+    if not isinstance(run_dir, str | os.PathLike):
+        raise invalid("run_dir", run_dir, _RUN_ACCEPTED)
+    path = Path(run_dir)
+    if not path.is_dir() or not (path / "config.json").is_file():
+        raise invalid("run_dir", str(path), _RUN_ACCEPTED)
+    path = path.resolve()
+    config = _read_json(path / "config.json", "run_dir", _RUN_ACCEPTED)
+    if not isinstance(config, dict) or "env_id" not in config \
+            or not isinstance(config.get("seeds"), list) or not config["seeds"]:
+        raise invalid("run_dir", str(path), _RUN_ACCEPTED + " holding an object with "
+                      "'env_id' and a non-empty list 'seeds'",
+                      got=f"{str(path)!r} (config.json: {type(config).__name__} without "
+                          "env_id/seeds)")
+    ev = None
+    if (path / "eval.json").is_file():
+        ev = _read_json(path / "eval.json", "eval", "an eval.json holding a JSON object")
+        if not isinstance(ev, dict):
+            raise invalid("eval", str(path / "eval.json"), "an eval.json holding a JSON object")
+    return RunRecord(path=path, config=config, metrics=_read_metrics(path / "metrics.csv"),
+                     eval=ev)
+
+
+# ---------------------------------------------------------------------------------------
+# many runs
+
+
+def _sweep_runs(sweep_dir: Path) -> list[Path]:
+    index = _read_json(sweep_dir / "index.json", "paths",
+                       'a sweep directory whose index.json is {"points": [...]}')
+    points = index.get("points") if isinstance(index, dict) else None
+    if not isinstance(points, list):
+        raise invalid("paths", str(sweep_dir), 'a sweep directory whose index.json is '
+                      '{"spec": ..., "points": [{"dir": ...}, ...]}',
+                      got=f"{str(sweep_dir)!r} (index.json without a 'points' list)")
+    dirs = []
+    for p in points:
+        d = p.get("dir") if isinstance(p, dict) else None
+        if not isinstance(d, str) or not d:
+            raise invalid("paths", str(sweep_dir), "index.json points each with a 'dir' string",
+                          got=f"{str(sweep_dir)!r} (point {p!r})")
+        run = Path(d) if Path(d).is_absolute() else sweep_dir / d
+        if (run / "config.json").is_file():  # pending points have no run directory yet
+            dirs.append(run)
+    return dirs
+
+
+def find_runs(paths: Iterable[str | os.PathLike[str]]) -> list[RunRecord]:
+    """Every run under ``paths``, read, sorted by path (duplicates read once).
+
+    Each path is a run directory (has ``config.json``), a sweep directory (has
+    ``index.json``: every point whose directory has a ``config.json`` is taken, whatever its
+    status; a point's ``dir`` is absolute or relative to the sweep directory), or a directory
+    whose subdirectories (one level down) include run or sweep directories.
+
+    Raises:
+        ValueError: ``"paths: got ..., accepted: ..."`` for a path that is none of these (or
+            a plain string instead of a list of paths), or a directory without any run.
+    """
+    if isinstance(paths, str | os.PathLike) or not isinstance(paths, Iterable):
+        raise invalid("paths", paths, "a list of " + _PATHS_ACCEPTED)
+    found: set[Path] = set()
+    for p in paths:
+        if not isinstance(p, str | os.PathLike):
+            raise invalid("paths", p, "a list of " + _PATHS_ACCEPTED)
+        path = Path(p)
+        if (path / "config.json").is_file():
+            found.add(path.resolve())
+        elif (path / "index.json").is_file():
+            found.update(d.resolve() for d in _sweep_runs(path))
+        elif path.is_dir():
+            below: list[Path] = []
+            for sub in sorted(path.iterdir()):
+                if (sub / "config.json").is_file():
+                    below.append(sub)
+                elif (sub / "index.json").is_file():
+                    below.extend(_sweep_runs(sub))
+            if not below:
+                raise invalid("paths", str(path), _PATHS_ACCEPTED,
+                              got=f"{str(path)!r} (a directory with no run directory in it "
+                                  "or one level down)")
+            found.update(d.resolve() for d in below)
+        else:
+            raise invalid("paths", str(path), _PATHS_ACCEPTED,
+                          got=f"{str(path)!r} (not a directory)")
+    return [load_run(d) for d in sorted(found)]
+
+
+# ---------------------------------------------------------------------------------------
+# naming the algorithm variant
+
+
+def resolve_algo(config: Mapping[str, Any]) -> str:
+    """``config["algo"]`` (``ppo``, ``ddpg``, ...), lower case.
+
+    Run directories written before ``algo`` was recorded (e.g. ``tests/deep/data/golden_*``)
+    are recognised by their fields: ``gae_lambda`` -> ``ppo``, ``tau`` -> ``ddpg``.
+    """
+    if not isinstance(config, Mapping):
+        raise invalid("config", config, "a kspin.deep config dict (config.json)")
+    algo = config.get("algo")
+    if algo is None:
+        if "gae_lambda" in config:
+            return "ppo"
+        if "tau" in config:
+            return "ddpg"
+        raise invalid("config", sorted(config)[:8], "a kspin.deep config with 'algo'",
+                      got="a config without 'algo' (keys " + repr(sorted(config)[:8]) + "...)")
+    if not isinstance(algo, str) or not algo:
+        raise invalid("config['algo']", algo, "an algorithm name such as 'ppo' or 'ddpg'")
+    return algo.lower()
+
+
+def format_lam(lam: float) -> str:
+    """``lam`` as a power of two when it is one (``0.125`` -> ``2^-3``), else ``%g``."""
+    lam = float(lam)
+    if lam > 0 and math.isfinite(lam):
+        e = math.log2(lam)
+        if e == round(e) and 2.0 ** round(e) == lam:
+            return f"2^{int(round(e))}"
+    return f"{lam:g}"
+
+
+def _lam(config: Mapping[str, Any]) -> float:
+    lam = config.get("lam", 0.0)
+    if isinstance(lam, bool) or not isinstance(lam, int | float) or not math.isfinite(lam):
+        raise invalid("config['lam']", lam, "a finite number >= 0")
+    return float(lam)
+
+
+def is_baseline(config: Mapping[str, Any]) -> bool:
+    """Whether the config is a baseline arm: ``lam == 0`` and no prioritized replay (plain PPO,
+    plain DDPG: the arms that Table 2's std reductions are taken against)."""
+    return _lam(config) == 0.0 and not config.get("prioritized_replay", False)
+
+
+def arm_label(config: Mapping[str, Any]) -> str:
+    """A short name of the algorithm variant of a config (a ``config.json`` dict).
+
+    ``PPO``; ``PPO+H (K=16, lam=2^-3)`` (the paper's H-term); ``PPO+H authors' variant (K=16,
+    lam=2^-6, minmax, h_gamma 0.8)`` (the authors' code: min-max rewards and H discount 0.8);
+    other departures are appended as ``, <h_reward_norm>``, ``, h_gamma <g>``, ``, D2 <n>``
+    (a D2 capacity other than 1000); ``DDPG``, ``DDPG+PER``, ``DDPG+H (K=16, lam=2^-3)``,
+    ``DDPG+PER+H (...)``. Another algorithm is named in upper case (``SAC``, ``SAC+H (...)``).
+    With ``lam == 0`` the H-term fields are ignored (they do nothing). Pure.
+
+    Raises:
+        ValueError: naming ``config`` when it has no ``algo`` (and cannot be recognised, see
+            :func:`resolve_algo`) or a non-numeric ``lam``.
+    """
+    algo = resolve_algo(config)
+    name = algo.upper()
+    if algo == "ddpg-per":  # the CLI alias; config.json records ddpg + prioritized_replay
+        name = "DDPG"
+    if config.get("prioritized_replay", False) or algo == "ddpg-per":
+        name += "+PER"
+    lam = _lam(config)
+    if lam == 0.0:
+        return name
+    parts = [f"K={config.get('k', '?')}", f"lam={format_lam(lam)}"]
+    norm = config.get("h_reward_norm", "none")
+    gamma, h_gamma = config.get("gamma"), config.get("h_gamma")
+    own_gamma = (h_gamma is not None and isinstance(h_gamma, int | float) and
+                 not (isinstance(gamma, int | float) and math.isclose(h_gamma, gamma)))
+    authors = norm == "minmax" and own_gamma and math.isclose(float(h_gamma), 0.8)
+    if norm not in (None, "none"):
+        parts.append(str(norm))
+    if own_gamma:
+        parts.append(f"h_gamma {float(h_gamma):g}")
+    d2 = config.get("d2_capacity", _D2_DEFAULT)
+    if d2 != _D2_DEFAULT:
+        parts.append(f"D2 {d2}")
+    variant = " authors' variant" if authors else ""
+    return f"{name}+H{variant} ({', '.join(parts)})"
+
+
+def comparison_key(config: Mapping[str, Any]) -> tuple[tuple[str, str], ...]:
+    """The part of a config that runs pooled into one arm must share.
+
+    Every key except :data:`BOOKKEEPING_KEYS` (and, for ``lam == 0``, the H-term's
+    :data:`HTERM_KEYS`), with values as JSON text, sorted by key: two runs with equal keys
+    are the same training setup on different seeds.
+    """
+    skip = BOOKKEEPING_KEYS | (HTERM_KEYS if _lam(config) == 0.0 else frozenset())
+    return tuple((k, json.dumps(v, sort_keys=True)) for k, v in sorted(config.items())
+                 if k not in skip)
+
+
+# ---------------------------------------------------------------------------------------
+# curves
+
+
+def curves(record: RunRecord, column: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per-seed values of a metrics.csv column family against ``global_step``.
+
+    Args:
+        record: a :class:`RunRecord`.
+        column: a per-seed metric name (``charts/episodic_return``, ``charts/hvalue``, ...):
+            the columns ``<column>/seed_<s>`` for every ``s`` in ``config["seeds"]`` are read.
+
+    Returns:
+        ``(steps, values)``: ``steps`` float64 ``[T]`` (env steps per seed after each
+        iteration), ``values`` float64 ``[S, T]`` in the order of ``config["seeds"]`` (NaN
+        where an iteration had no value, e.g. no episode ended). ``T == 0`` for a run without
+        metrics rows yet.
+
+    Raises:
+        ValueError: ``"column: got ..., accepted: ..."`` naming the per-seed columns the run
+            has, when a seed's column is missing.
+    """
+    if not isinstance(record, RunRecord):
+        raise invalid("record", type(record).__name__, "a RunRecord (load_run / find_runs)",
+                      got=type(record).__name__)
+    seeds = record.seeds
+    if not record.metrics:
+        return np.zeros(0), np.zeros((len(seeds), 0))
+    missing = [s for s in seeds if f"{column}/seed_{s}" not in record.metrics]
+    if missing or "global_step" not in record.metrics:
+        fams = sorted({c.rsplit("/seed_", 1)[0] for c in record.metrics if "/seed_" in c})
+        raise invalid("column", column, f"a per-seed metrics.csv column of {record.path}: "
+                      + ", ".join(fams))
+    steps = np.asarray(record.metrics["global_step"], dtype=np.float64)
+    values = np.stack([np.asarray(record.metrics[f"{column}/seed_{s}"]) for s in seeds])
+    return steps.copy(), values.astype(np.float64)
+
+
+def curve_band(values: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and std over seeds at each step of ``values [S, T]``, ignoring NaN.
+
+    Returns ``(mean [T], std [T], n [T])``: ``n`` the seeds with a value at that step,
+    ``mean`` NaN where ``n == 0``, ``std`` (ddof = 1, :data:`kspin.deep.stats.STD_DDOF`, as
+    every across-seed std of kspin) NaN where ``n < 2``. Units of ``values``.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    if v.ndim != 2:
+        raise invalid("values", v.shape, "an array [seeds, steps]", got=f"shape {v.shape}")
+    ok = np.isfinite(v)
+    n = ok.sum(axis=0)
+    filled = np.where(ok, v, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mean = np.where(n > 0, filled.sum(axis=0) / np.maximum(n, 1), np.nan)
+        dev = np.where(ok, v - mean, 0.0)
+        var = (dev ** 2).sum(axis=0) / np.maximum(n - STD_DDOF, 1)
+    std = np.where(n > STD_DDOF, np.sqrt(var), np.nan)
+    return mean, std, n
+
+
+def arm_sort_key(config: Mapping[str, Any]) -> tuple[Any, ...]:
+    """Order of arms within a task: PPO family, then DDPG family, then others by name; within
+    a family the baseline first, then PER, then the H-term arms by K and lam."""
+    algo = resolve_algo(config)
+    family = {"ppo": 0, "ddpg": 1, "ddpg-per": 1}.get(algo, 2)
+    lam = _lam(config)
+    k = config.get("k", 0) if lam > 0 else 0
+    return (family, algo if family == 2 else "", lam > 0,
+            bool(config.get("prioritized_replay", False)),
+            k if isinstance(k, int | float) else 0, lam)
+
+
+def group_arms(records: Iterable[RunRecord]) -> dict[tuple[str, str], list[RunRecord]]:
+    """Pool runs into arms: ``(env_id, label) -> [records]``, sorted by env id, then
+    :func:`arm_sort_key`, the records of an arm by path.
+
+    Runs of one task whose :func:`comparison_key` is equal are one arm (the same setup on
+    other seeds), labelled :func:`arm_label`. Where two different setups of a task get the
+    same label (e.g. two ``total_steps``), each label is extended by the keys in which they
+    differ: ``PPO [total_steps=200000]``.
+    """
+    by_setup: dict[tuple[str, tuple[tuple[str, str], ...]], list[RunRecord]] = {}
+    for rec in records:
+        if not isinstance(rec, RunRecord):
+            raise invalid("records", type(rec).__name__, "RunRecords (load_run / find_runs)",
+                          got=type(rec).__name__)
+        by_setup.setdefault((rec.env_id, comparison_key(rec.config)), []).append(rec)
+    Setup = tuple[tuple[str, str], ...]
+    labelled: dict[tuple[str, str], list[tuple[Setup, list[RunRecord]]]] = {}
+    for (env, key), recs in by_setup.items():
+        labelled.setdefault((env, arm_label(recs[0].config)), []).append((key, recs))
+    out: list[tuple[tuple[Any, ...], tuple[str, str], list[RunRecord]]] = []
+    for (env, label), setups in labelled.items():
+        if len(setups) == 1:
+            names = [label]
+        else:
+            dicts = [dict(key) for key, _ in setups]
+            keys = sorted({k for d in dicts for k in d})
+            differ = [k for k in keys if len({d.get(k, "<absent>") for d in dicts}) > 1]
+            names = [label + " [" + ", ".join(f"{k}={d.get(k, '<absent>')}" for k in differ)
+                     + "]" for d in dicts]
+        for name, (_, recs) in zip(names, setups, strict=True):
+            recs = sorted(recs, key=lambda r: str(r.path))
+            out.append(((env, arm_sort_key(recs[0].config), name), (env, name), recs))
+    out.sort(key=lambda t: t[0])
+    return {key: recs for _, key, recs in out}
+
+
+def pooled_curves(records: Iterable[RunRecord], column: str
+                  ) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """:func:`curves` of several runs of one arm, their seeds stacked.
+
+    Returns ``(steps [T], values [S, T], seeds [S])``: ``steps`` the sorted union of the
+    runs' ``global_step`` values, each run's rows placed at their steps (NaN where a run has
+    no row, e.g. an unfinished run); seeds in the runs' order (by path), each run's in its
+    config's order.
+    """
+    parts = [(curves(r, column), r.seeds) for r in records]
+    if not parts:
+        return np.zeros(0), np.zeros((0, 0)), []
+    steps = np.unique(np.concatenate([st for (st, _), _ in parts]))
+    rows: list[np.ndarray] = []
+    seeds: list[int] = []
+    for (st, vals), sds in parts:
+        full = np.full((vals.shape[0], steps.size), np.nan)
+        full[:, np.searchsorted(steps, st)] = vals
+        rows.extend(full)
+        seeds.extend(sds)
+    return steps, np.array(rows).reshape(len(seeds), steps.size), seeds

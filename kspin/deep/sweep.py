@@ -1,0 +1,435 @@
+"""Sweeps: a grid of runs from one spec, on one machine or a Ray cluster, that survives
+interruptions. ``python -m kspin.deep.sweep SPEC.toml [--jobs N] [--backend local|ray]``.
+
+A spec (TOML) is a base config plus a grid::
+
+    out = "runs/tiny"          # where the sweep lives (required)
+    seeds = [0, 1]             # the seeds of every point (else base.seeds, else the default)
+    num_cpus = 1               # Ray: CPUs per task (default: the point's torch_threads)
+    [base]                     # train flags' field names (plus "algo" and "preset")
+    preset = "cleanrl"
+    env = "Hopper-v5"          # "env" is the flag's name of the field env_id; both work
+    total_steps = 4096
+    [grid]                     # field -> list of values; every combination is one point
+    lam = [0.0, 0.015625]
+
+Every grid point is one run directory ``<out>/<name>`` (``name`` from the grid values,
+e.g. ``lam=0.015625``) whose seeds train batched in one process (``kspin.deep.train``).
+Unknown keys and bad values are refused before anything starts, naming the key: every
+point's config is built and validated first.
+
+**Safety.** A point is run by a worker that holds an exclusive ``fcntl`` lock on
+``<point>/sweep.lock`` for as long as it runs (released by the OS when the worker dies),
+so two sweeps started on the same ``out`` never run one point twice; the second skips it.
+A finished point (``eval.json`` present) is never recomputed; an interrupted one (started,
+not finished, not running) resumes from its checkpoint (``train(resume=...)``); a failed
+one (its worker raised; the error is kept in ``<point>/sweep_failed.json``) is retried only
+with ``--retry-failed``. ``<out>/index.json`` (written atomically whenever a point changes
+state) lists every point with its config, status and result summary. ``--status`` prints
+each point's state (done, running, interrupted, failed with its last error line, pending)
+and starts nothing.
+
+**Local backend** (default): up to ``--jobs`` points at once (default: the CPU count), each
+a worker process; a point whose config does not set ``torch_threads`` gets
+``max(1, cpus // jobs)`` so that the cores are not oversubscribed.
+
+**Ray backend** (``--backend ray [--address ADDR]``, the ``kspin[ray]`` extra): one Ray task
+per point with ``num_cpus`` CPUs, on a local Ray (started here) or an existing cluster. The
+tasks write their run directories where the spec says, so on a cluster ``out`` must be on a
+filesystem every node mounts at the same path (NFS or similar, with working ``flock``; on
+a filesystem without it the lock does not protect against two sweeps).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import fcntl
+import itertools
+import json
+import os
+import subprocess
+import sys
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from kspin.deep.checkpoint import CONFIG, EVAL, atomic_write_json
+from kspin.deep.config import RunConfig, available_cpus
+from kspin.validation import invalid
+
+LOCK = "sweep.lock"
+FAILED = "sweep_failed.json"
+POINT = "sweep_point.json"
+INDEX = "index.json"
+STATUSES = ("done", "running", "interrupted", "failed", "pending")
+_TOP_KEYS = {"out", "seeds", "num_cpus", "base", "grid"}
+_ALIASES = {"env": "env_id"}  # flag name -> field name
+
+
+def _load_toml(path: Path) -> dict[str, Any]:
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib  # type: ignore[no-redef]
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise invalid("spec", str(path), "a TOML file that exists") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise invalid("spec", str(path), f"valid TOML ({exc})") from None
+
+
+def _value_name(v: Any) -> str:
+    if isinstance(v, (list, tuple)):
+        return "-".join(_value_name(x) for x in v)
+    if isinstance(v, dict):
+        return "-".join(f"{k}{_value_name(x)}" for k, x in sorted(v.items()))
+    if isinstance(v, float):
+        return repr(v)
+    return str(v).replace("/", "_").replace(" ", "")
+
+
+@dataclass(frozen=True)
+class Point:
+    """One grid point: its name, directory and validated, unresolved config."""
+
+    name: str
+    dir: Path
+    config: RunConfig
+    grid_values: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A parsed, validated sweep spec."""
+
+    path: Path
+    out: Path
+    points: tuple[Point, ...]
+    num_cpus: int | None
+    raw: dict[str, Any]
+
+
+def _fields(cfg_cls: type[RunConfig]) -> set[str]:
+    return {f.name for f in dataclasses.fields(cfg_cls)}
+
+
+def _coerce(cfg_cls: type[RunConfig], key: str, value: Any) -> Any:
+    """TOML arrays -> tuples for tuple fields; tables -> dicts; else unchanged."""
+    field = next(f for f in dataclasses.fields(cfg_cls) if f.name == key)
+    if "tuple" in str(field.type) and isinstance(value, list):
+        return tuple(value)
+    return value
+
+
+def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
+    """Read, expand and validate a spec; every error names its key, before anything runs.
+
+    ``jobs`` (the local backend's ``--jobs``) sets ``torch_threads = max(1, cpus // jobs)``
+    for points whose config does not set it.
+    """
+    from kspin.deep.cli import resolve_algo
+
+    path = Path(path)
+    raw = _load_toml(path)
+    unknown = sorted(set(raw) - _TOP_KEYS)
+    if unknown:
+        raise invalid("spec", unknown[0], f"top-level keys {sorted(_TOP_KEYS)} (in {path})")
+    if not isinstance(raw.get("out"), str) or not raw["out"]:
+        raise invalid("out", raw.get("out"), "a non-empty directory path (required)")
+    out = Path(raw["out"])
+    base = dict(raw.get("base", {}))
+    grid = dict(raw.get("grid", {}))
+    for name, table in (("base", base), ("grid", grid)):
+        if not isinstance(raw.get(name, {}), dict):
+            raise invalid(name, raw[name], "a TOML table")
+    base = {_ALIASES.get(k, k): v for k, v in base.items()}
+    grid = {_ALIASES.get(k, k): v for k, v in grid.items()}
+    if "seeds" in raw:
+        if "seeds" in grid:
+            raise invalid("seeds", raw["seeds"], "seeds at the top level or in [grid], not both")
+        base["seeds"] = raw["seeds"]
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise invalid(f"grid.{key}", values, "a non-empty list of values")
+    num_cpus = raw.get("num_cpus")
+    if num_cpus is not None and (isinstance(num_cpus, bool) or not isinstance(num_cpus, int)
+                                 or num_cpus < 1):
+        raise invalid("num_cpus", num_cpus, "an int >= 1")
+    if "out" in base or "out" in grid:
+        raise invalid("base.out", base.get("out", grid.get("out")),
+                      "no per-point out: each point's directory is <out>/<name>")
+
+    keys = list(grid)
+    points = []
+    for combo in itertools.product(*(grid[k] for k in keys)):
+        values = dict(zip(keys, combo, strict=True))
+        merged = {**base, **values}
+        algo = merged.pop("algo", "ppo")
+        preset = merged.pop("preset", "paper")
+        try:
+            cfg_cls, overrides = resolve_algo(algo)
+        except ValueError:
+            raise invalid("algo", algo, "one of the --algo names (ppo, ddpg, ddpg-per)") from None
+        names = _fields(cfg_cls)
+        for key in merged:
+            if key not in names:
+                where = "grid" if key in grid else "base"
+                raise invalid(f"{where}.{key}", merged[key],
+                              f"a field of {cfg_cls.__name__} (--algo {algo}): "
+                              f"{sorted(names)}")
+        if preset not in cfg_cls.PRESETS:
+            raise invalid("preset", preset, f"one of {sorted(cfg_cls.PRESETS)}")
+        name = ",".join(f"{k}={_value_name(v)}" for k, v in values.items()) or "base"
+        point_dir = out / name
+        kwargs = {k: _coerce(cfg_cls, k, v) for k, v in merged.items()}
+        if "torch_threads" not in kwargs and jobs is not None:
+            kwargs["torch_threads"] = max(1, available_cpus() // jobs)
+        kwargs.setdefault("quiet", True)
+        try:
+            cfg = cfg_cls.preset(preset, **{**overrides, **kwargs, "out": str(point_dir)})
+            cfg.validate()
+        except ValueError as exc:
+            raise ValueError(f"point {name}: {exc}") from None
+        except TypeError as exc:
+            raise invalid(f"point {name}", merged, f"values of the right type ({exc})") from None
+        points.append(Point(name, point_dir, cfg, values))
+    names_seen = [p.name for p in points]
+    if len(set(names_seen)) != len(names_seen):
+        raise invalid("grid", grid, "values that give distinct point names")
+    return Spec(path, out, tuple(points), num_cpus, raw)
+
+
+# ------------------------------------------------------------------------------ point state
+def _locked_by_other(point_dir: Path) -> bool:
+    """True if a live process holds the point's lock."""
+    lock = point_dir / LOCK
+    if not lock.exists():
+        return False
+    with open(lock, "a") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(fh, fcntl.LOCK_UN)
+    return False
+
+
+def point_status(point_dir: Path) -> tuple[str, str | None]:
+    """(status, last error line or None) of a point, from its directory alone."""
+    if (point_dir / EVAL).exists():
+        return "done", None
+    if _locked_by_other(point_dir):
+        return "running", None
+    if (point_dir / FAILED).exists():
+        try:
+            err = json.loads((point_dir / FAILED).read_text()).get("error")
+        except (OSError, json.JSONDecodeError):
+            err = "unreadable failure record"
+        return "failed", err
+    if (point_dir / CONFIG).exists():
+        return "interrupted", None
+    return "pending", None
+
+
+def _summary(point_dir: Path) -> dict[str, Any] | None:
+    """Per-seed mean test returns of a finished point, with mean, std (ddof 1) and IQM."""
+
+    from kspin.deep.stats import iqm, seed_means
+
+    try:
+        ev = json.loads((point_dir / EVAL).read_text())
+        seeds, means = seed_means(ev)
+    except (OSError, ValueError, json.JSONDecodeError):
+        return None
+    return {"n_seeds": len(seeds), "per_seed_means": dict(zip(map(str, seeds), means.tolist(),
+                                                               strict=True)),
+            "mean": float(means.mean()),
+            "std": float(means.std(ddof=1)) if len(means) > 1 else None,
+            "iqm": iqm(means)}
+
+
+def write_index(spec: Spec) -> dict[str, Any]:
+    """Write ``<out>/index.json`` from the points' directories (atomically); returns it."""
+    points = []
+    for p in spec.points:
+        status, err = point_status(p.dir)
+        points.append({"name": p.name, "dir": str(p.dir), "grid": p.grid_values,
+                       "config": p.config.to_dict(), "status": status, "error": err,
+                       "summary": _summary(p.dir) if status == "done" else None})
+    index = {"spec": spec.raw, "spec_path": str(spec.path), "points": points,
+             "updated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    spec.out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(spec.out / INDEX, index)
+    return index
+
+
+# ------------------------------------------------------------------------------ one point
+def run_point(point_dir: str | Path) -> str:
+    """Run (or resume) the point in ``point_dir`` under its lock; returns its final status
+    (``done``, ``failed``, or ``running`` if another process holds the lock)."""
+    from kspin.deep.run import config_from_dict, train
+
+    point_dir = Path(point_dir)
+    point_dir.mkdir(parents=True, exist_ok=True)
+    with open(point_dir / LOCK, "a") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return "running"
+        if (point_dir / EVAL).exists():
+            return "done"
+        try:
+            if (point_dir / CONFIG).exists():
+                train(resume=point_dir)
+            else:
+                cfg = config_from_dict(json.loads((point_dir / POINT).read_text()))
+                train(cfg)
+        except BaseException as exc:  # noqa: BLE001 - recorded, then re-raised if fatal
+            last = f"{type(exc).__name__}: {exc}".strip().splitlines()[-1]
+            atomic_write_json(point_dir / FAILED, {"error": last,
+                                                   "traceback": traceback.format_exc()})
+            if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+                raise
+            return "failed"
+        (point_dir / FAILED).unlink(missing_ok=True)
+        return "done"
+
+
+def _prepare(point: Point, retry_failed: bool) -> bool:
+    """Write the point's config for its worker; True if the point should run now."""
+    status, _ = point_status(point.dir)
+    if status in ("done", "running") or (status == "failed" and not retry_failed):
+        return False
+    point.dir.mkdir(parents=True, exist_ok=True)
+    if status == "failed":
+        (point.dir / FAILED).unlink(missing_ok=True)
+    if not (point.dir / CONFIG).exists():
+        atomic_write_json(point.dir / POINT, point.config.to_dict())
+    return True
+
+
+# ------------------------------------------------------------------------------ backends
+def run_local(spec: Spec, jobs: int, retry_failed: bool = False, quiet: bool = False) -> None:
+    """Run the spec's points as worker processes, ``jobs`` at once."""
+    todo = [p for p in spec.points if _prepare(p, retry_failed)]
+    running: dict[str, tuple[subprocess.Popen, Point]] = {}
+    write_index(spec)
+    env = dict(os.environ)
+    while todo or running:
+        while todo and len(running) < jobs:
+            p = todo.pop(0)
+            threads = p.config.resolved_torch_threads
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "kspin.deep.sweep", "--run-point", str(p.dir)],
+                env={**env, "OMP_NUM_THREADS": str(threads)},
+                stdout=subprocess.DEVNULL if quiet else None, stderr=None)
+            running[p.name] = (proc, p)
+            if not quiet:
+                print(f"started {p.name} (pid {proc.pid}, {threads} torch threads)", flush=True)
+            write_index(spec)
+        time.sleep(0.2)
+        for name, (proc, p) in list(running.items()):
+            if proc.poll() is not None:
+                del running[name]
+                status, err = point_status(p.dir)
+                if not quiet:
+                    print(f"{name}: {status}" + (f" ({err})" if err else ""), flush=True)
+                write_index(spec)
+    write_index(spec)
+
+
+def run_ray(spec: Spec, address: str | None, retry_failed: bool = False,
+            quiet: bool = False, init_kwargs: dict[str, Any] | None = None) -> None:
+    """Run the spec's points as Ray tasks (one per point, ``num_cpus`` each)."""
+    try:
+        import ray
+    except ImportError:
+        raise invalid("backend", "ray", "'local', or install the extra: pip install "
+                      "'kspin[ray]'") from None
+    todo = [p for p in spec.points if _prepare(p, retry_failed)]
+    write_index(spec)
+    if not todo:
+        return
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(address=address, **(init_kwargs or {}))
+    try:
+        remote = ray.remote(_ray_point)
+        refs = {}
+        for p in todo:
+            cpus = spec.num_cpus or p.config.resolved_torch_threads
+            refs[remote.options(num_cpus=cpus).remote(str(p.dir.resolve()), cpus)] = p
+        pending = list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            for ref in ready:
+                status = ray.get(ref)
+                if not quiet:
+                    print(f"{refs[ref].name}: {status}", flush=True)
+            write_index(spec)
+    finally:
+        if started_here:
+            ray.shutdown()
+    write_index(spec)
+
+
+def _ray_point(point_dir: str, threads: int) -> str:
+    import torch
+
+    torch.set_num_threads(threads)
+    return run_point(point_dir)
+
+
+def status_lines(spec: Spec) -> list[str]:
+    """One line per point: ``<status>  <name>  [error]``."""
+    lines = []
+    for p in spec.points:
+        status, err = point_status(p.dir)
+        lines.append(f"{status:<11s} {p.name}" + (f"  ({err})" if err else ""))
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m kspin.deep.sweep", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("spec", nargs="?", help="the sweep spec (TOML)")
+    p.add_argument("--status", action="store_true", help="print every point's state, run nothing")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="local backend: points at once (default: the CPU count)")
+    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("--address", default=None, help="Ray: address of an existing cluster")
+    p.add_argument("--retry-failed", action="store_true", help="run failed points again")
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--run-point", metavar="POINT_DIR", help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    if a.run_point:
+        return 0 if run_point(a.run_point) in ("done", "running") else 1
+    try:
+        if a.spec is None:
+            raise invalid("spec", None, "the path of a sweep spec (TOML)")
+        jobs = a.jobs if a.jobs is not None else available_cpus()
+        if jobs < 1:
+            raise invalid("jobs", jobs, "an int >= 1")
+        spec = parse_spec(a.spec, jobs=jobs if a.backend == "local" else None)
+        if a.status:
+            print("\n".join(status_lines(spec)))
+            return 0
+        if a.backend == "ray":
+            run_ray(spec, a.address, a.retry_failed, a.quiet)
+        else:
+            run_local(spec, jobs, a.retry_failed, a.quiet)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    lines = status_lines(spec)
+    print("\n".join(lines))
+    return 0 if all(line.startswith("done") for line in lines) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

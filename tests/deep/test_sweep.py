@@ -1,0 +1,220 @@
+"""Sweeps: spec parsing and refusals, grid expansion, the spec of the docs as written, resume
+after a kill, no recomputation, the lock, failed points, the Ray backend."""
+
+from __future__ import annotations
+
+import csv
+import fcntl
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from kspin.deep.sweep import (
+    FAILED,
+    LOCK,
+    POINT,
+    main,
+    parse_spec,
+    point_status,
+    run_local,
+    run_point,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+TIME_COLUMNS = ("time/elapsed_s", "charts/SPS")
+
+TINY = """
+out = "{out}"
+seeds = [0, 1]
+[base]
+env = "Pendulum-v1"
+total_steps = {steps}
+n_steps = 64
+minibatch_size = 32
+update_epochs = 1
+hidden_sizes = [8]
+k = 4
+eval_episodes = 1
+checkpoint_every = 1
+[grid]
+lam = [0.0, 0.125]
+"""
+
+
+def write_spec(tmp: Path, text: str, name: str = "spec.toml") -> Path:
+    path = tmp / name
+    path.write_text(text)
+    return path
+
+
+def rows(point_dir: Path) -> list[dict[str, str]]:
+    with open(point_dir / "metrics.csv") as f:
+        return [{k: v for k, v in r.items() if k not in TIME_COLUMNS} for r in csv.DictReader(f)]
+
+
+# ------------------------------------------------------------------------------ parsing
+def test_grid_expands_to_one_point_per_combination(tmp_path: Path) -> None:
+    spec = parse_spec(write_spec(tmp_path, """
+out = "o"
+seeds = [3]
+[base]
+algo = "ppo"
+env = "Pendulum-v1"
+total_steps = 2048
+[grid]
+lam = [0.0, 0.5]
+k = [4, 8, 16]
+"""), jobs=2)
+    assert [p.name for p in spec.points] == [f"lam={lam},k={k}" for lam in ("0.0", "0.5")
+                                            for k in (4, 8, 16)]
+    p = spec.points[4]
+    assert p.config.lam == 0.5 and p.config.k == 8 and p.config.seeds == (3,)
+    assert p.config.env_id == "Pendulum-v1" and p.dir == Path("o") / "lam=0.5,k=8"
+    assert p.config.out == str(p.dir) and p.config.quiet is True
+    assert p.config.torch_threads >= 1  # cpus // jobs
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ('out = "o"\nbogus = 1', r"spec: got 'bogus', accepted: top-level keys"),
+    ('seeds = [0]', r"out: got None, accepted: a non-empty directory path"),
+    ('out = "o"\n[base]\nlamda = 0.1', r"base.lamda: got 0.1, accepted: a field of PPOConfig"),
+    ('out = "o"\n[grid]\nlamda = [0.1]', r"grid.lamda: got 0.1, accepted: a field of"),
+    ('out = "o"\n[grid]\nlam = 0.1', r"grid.lam: got 0.1, accepted: a non-empty list"),
+    ('out = "o"\n[grid]\nlam = [0.1, -1.0]', r"point lam=-1.0: lam: got -1.0, accepted: a float"),
+    ('out = "o"\n[base]\nalgo = "sac"', r"algo: got 'sac', accepted: one of the --algo names"),
+    ('out = "o"\n[base]\npreset = "x"', r"preset: got 'x', accepted: one of \['cleanrl', "),
+    ('out = "o"\n[base]\nalgo = "ddpg"\nclip_coef = 0.1', r"base.clip_coef: got 0.1, "
+                                                          r"accepted: a field of DDPGConfig"),
+    ('out = "o"\nnum_cpus = 0', r"num_cpus: got 0, accepted: an int >= 1"),
+    ('out = [1', r"spec: got '.*spec.toml', accepted: valid TOML"),
+])
+def test_bad_specs_are_refused_before_anything_starts(text: str, message: str,
+                                                      tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=message):
+        parse_spec(write_spec(tmp_path, text))
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_refuses_a_bad_spec_with_exit_status_2(tmp_path: Path, capsys) -> None:
+    assert main([str(write_spec(tmp_path, 'out = "o"\n[base]\nk = 0'))]) == 2
+    assert "error: point base: k: got 0, accepted: an int >= 1" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------ running
+def test_the_documented_spec_runs_and_a_done_sweep_is_not_recomputed(tmp_path: Path,
+                                                                      capsys) -> None:
+    spec = write_spec(tmp_path, f"""
+out = "{tmp_path / 'runs/tiny'}"
+seeds = [0, 1]
+[base]
+preset = "cleanrl"
+env = "Hopper-v5"
+total_steps = 4096
+eval_episodes = 2
+[grid]
+lam = [0.0, 0.015625]
+""")
+    assert main([str(spec), "--jobs", "2", "--quiet"]) == 0
+    out = tmp_path / "runs/tiny"
+    index = json.loads((out / "index.json").read_text())
+    assert [p["name"] for p in index["points"]] == ["lam=0.0", "lam=0.015625"]
+    for p in index["points"]:
+        assert p["status"] == "done" and p["summary"]["n_seeds"] == 2
+        assert p["config"]["lam"] in (0.0, 0.015625) and p["config"]["minibatch_size"] == 64
+        ev = json.loads((Path(p["dir"]) / "eval.json").read_text())
+        assert p["summary"]["per_seed_means"]["1"] == pytest.approx(ev["seeds"]["1"]["mean"])
+    mtimes = {f: f.stat().st_mtime_ns for f in out.glob("*/metrics.csv")}
+    capsys.readouterr()
+    t0 = time.perf_counter()
+    assert main([str(spec), "--jobs", "2"]) == 0
+    assert time.perf_counter() - t0 < 15  # validation only: nothing is trained again
+    assert {f: f.stat().st_mtime_ns for f in out.glob("*/metrics.csv")} == mtimes
+    assert main([str(spec), "--status"]) == 0
+    assert capsys.readouterr().out.split("\n")[-3:-1] == ["done        lam=0.0",
+                                                          "done        lam=0.015625"]
+
+
+def test_a_killed_sweep_resumes_and_ends_like_an_uninterrupted_one(tmp_path: Path) -> None:
+    full = write_spec(tmp_path, TINY.format(out=tmp_path / "full", steps=1280), "full.toml")
+    killed = write_spec(tmp_path, TINY.format(out=tmp_path / "killed", steps=1280), "k.toml")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "kspin.deep.sweep", "--jobs", "2", "--quiet"]
+    subprocess.run([*cmd, str(full)], check=True, env=env, timeout=300, capture_output=True)
+    proc = subprocess.Popen([*cmd, str(killed)], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    metrics = tmp_path / "killed" / "lam=0.125" / "metrics.csv"
+    t0 = time.time()
+    while not (metrics.exists() and len(metrics.read_text().splitlines()) >= 6):
+        assert proc.poll() is None, "the sweep finished before it could be killed"
+        assert time.time() - t0 < 120
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # the scheduler and its workers
+    proc.wait()
+    status = [point_status(tmp_path / "killed" / n)[0] for n in ("lam=0.0", "lam=0.125")]
+    assert "interrupted" in status and "done" not in status[1:]
+    res = subprocess.run([*cmd, str(killed)], env=env, timeout=300, capture_output=True,
+                         text=True)
+    assert res.returncode == 0, res.stderr
+    for name in ("lam=0.0", "lam=0.125"):
+        a, b = tmp_path / "full" / name, tmp_path / "killed" / name
+        assert rows(a) == rows(b) and len(rows(a)) == 20
+        assert json.loads((a / "eval.json").read_text()) == json.loads(
+            (b / "eval.json").read_text())
+
+
+def test_a_locked_point_is_not_run_twice(tmp_path: Path) -> None:
+    spec = parse_spec(write_spec(tmp_path, TINY.format(out=tmp_path / "o", steps=128)), jobs=1)
+    held = spec.points[0].dir
+    held.mkdir(parents=True)
+    with open(held / LOCK, "a") as fh:  # another sweep's worker holds this point
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        assert point_status(held)[0] == "running"
+        run_local(spec, jobs=1, quiet=True)
+        assert point_status(held)[0] == "running" and not (held / "config.json").exists()
+        assert point_status(spec.points[1].dir)[0] == "done"
+        assert run_point(held) == "running"
+    assert point_status(held)[0] == "pending"
+    run_local(spec, jobs=1, quiet=True)
+    assert point_status(held)[0] == "done"
+
+
+def test_a_failed_point_is_retried_only_when_asked(tmp_path: Path) -> None:
+    spec = parse_spec(write_spec(tmp_path, TINY.format(out=tmp_path / "o", steps=128)), jobs=1)
+    bad = spec.points[0].dir
+    bad.mkdir(parents=True)
+    cfg = spec.points[0].config.to_dict()
+    (bad / POINT).write_text(json.dumps({**cfg, "k": 0}))  # fails inside its worker
+    assert run_point(bad) == "failed"
+    status, err = point_status(bad)
+    assert status == "failed" and err == "ValueError: k: got 0, accepted: an int >= 1"
+    assert "Traceback" in json.loads((bad / FAILED).read_text())["traceback"]
+    run_local(spec, jobs=1, quiet=True)
+    assert point_status(bad)[0] == "failed"  # not retried
+    index = json.loads((tmp_path / "o" / "index.json").read_text())
+    assert index["points"][0]["status"] == "failed" and index["points"][0]["error"] == err
+    run_local(spec, jobs=1, retry_failed=True, quiet=True)
+    assert point_status(bad)[0] == "done" and not (bad / FAILED).exists()
+
+
+def test_the_ray_backend_runs_a_tiny_grid_on_a_local_ray(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    from kspin.deep.sweep import run_ray
+
+    spec = parse_spec(write_spec(tmp_path, TINY.format(out=tmp_path / "o", steps=128)))
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        run_ray(spec, address=None, quiet=True)
+    finally:
+        ray.shutdown()
+    index = json.loads((tmp_path / "o" / "index.json").read_text())
+    assert [p["status"] for p in index["points"]] == ["done", "done"]
+    local = parse_spec(write_spec(tmp_path, TINY.format(out=tmp_path / "l", steps=128), "l.toml"))
+    run_local(local, jobs=2, quiet=True)
+    for p, q in zip(spec.points, local.points, strict=True):  # the same results either way
+        assert rows(p.dir) == rows(q.dir)
