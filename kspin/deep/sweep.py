@@ -142,11 +142,11 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
     if not isinstance(raw.get("out"), str) or not raw["out"]:
         raise invalid("out", raw.get("out"), "a non-empty directory path (required)")
     out = Path(raw["out"])
-    base = dict(raw.get("base", {}))
-    grid = dict(raw.get("grid", {}))
-    for name, table in (("base", base), ("grid", grid)):
+    for name in ("base", "grid"):
         if not isinstance(raw.get(name, {}), dict):
             raise invalid(name, raw[name], "a TOML table")
+    base = dict(raw.get("base", {}))
+    grid = dict(raw.get("grid", {}))
     base = {_ALIASES.get(k, k): v for k, v in base.items()}
     grid = {_ALIASES.get(k, k): v for k, v in grid.items()}
     if "seeds" in raw:

@@ -92,6 +92,7 @@ k = [4, 8, 16]
     ('out = "o"\n[base]\nalgo = "ddpg"\nclip_coef = 0.1', r"base.clip_coef: got 0.1, "
                                                           r"accepted: a field of DDPGConfig"),
     ('out = "o"\nnum_cpus = 0', r"num_cpus: got 0, accepted: an int >= 1"),
+    ('out = "o"\nbase = 1', r"base: got 1, accepted: a TOML table"),
     ('out = [1', r"spec: got '.*spec.toml', accepted: valid TOML"),
 ])
 def test_bad_specs_are_refused_before_anything_starts(text: str, message: str,
