@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness import barrier, machine, run_workers
+from harness import barrier, machine, ratio_table, run_workers
 
 from kspin.deep.checkpoint import atomic_write_text
 
@@ -121,19 +121,7 @@ def main() -> None:
         rows.append(h8)
         print(f"[{rep}] kspin DDPG+H S=8: {h8['wall_s']:.1f} s", flush=True)
 
-    def pick(kind: str, s: int, lam: float, rep: int) -> dict | None:
-        return next((r for r in rows if r["kind"] == kind and r["seeds"] == s
-                     and r["lam"] == lam and r["repeat"] == rep), None)
-
-    table = []
-    for s in a.seed_counts:
-        ks = [pick("kspin", s, 0.0, i)["aggregate_sps"] for i in range(a.repeats)]
-        bs = [pick("sb3", s, 0.0, i)["aggregate_sps"] for i in range(a.repeats)]
-        ratios = [k / b for k, b in zip(ks, bs, strict=True)]
-        table.append({"seeds": s, "kspin_sps": ks, "sb3_sps": bs, "ratios": ratios,
-                      "ratio_median": statistics.median(ratios), "ratio_min": min(ratios)})
-    h_ratios = [pick("kspin", 8, 0.125, i)["wall_s"] / k8["wall_s"]
-                for i in range(a.repeats) if (k8 := pick("kspin", 8, 0.0, i)) is not None]
+    table, h_ratios = ratio_table(rows, a.seed_counts, a.repeats)
     out = {
         "command": " ".join([sys.executable, *sys.argv]),
         "machine": machine(),

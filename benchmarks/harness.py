@@ -78,3 +78,26 @@ def machine() -> str:
     except OSError:
         pass
     return f"{model}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}"
+
+
+def ratio_table(rows: list[dict], seed_counts: list[int], repeats: int,
+                h_lam: float = 0.125, h_seeds: int = 8) -> tuple[list[dict], list[float]]:
+    """kspin/baseline aggregate steps/s per seed count (each ratio within one repetition),
+    and the ``h_lam`` run's time over the plain kspin run's at ``h_seeds`` seeds."""
+    import statistics
+
+    def pick(kind: str, s: int, lam: float, rep: int) -> dict | None:
+        return next((r for r in rows if r["kind"] == kind and r["seeds"] == s
+                     and r["lam"] == lam and r["repeat"] == rep), None)
+
+    table = []
+    for s in seed_counts:
+        ks = [pick("kspin", s, 0.0, i)["aggregate_sps"] for i in range(repeats)]
+        bs = [pick("sb3", s, 0.0, i)["aggregate_sps"] for i in range(repeats)]
+        ratios = [k / b for k, b in zip(ks, bs, strict=True)]
+        table.append({"seeds": s, "kspin_sps": ks, "sb3_sps": bs, "ratios": ratios,
+                      "ratio_median": statistics.median(ratios), "ratio_min": min(ratios)})
+    h_ratios = [h["wall_s"] / k["wall_s"] for i in range(repeats)
+                if (h := pick("kspin", h_seeds, h_lam, i)) is not None
+                and (k := pick("kspin", h_seeds, 0.0, i)) is not None]
+    return table, h_ratios

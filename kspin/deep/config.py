@@ -197,6 +197,23 @@ class RunConfig:
     def _validate_fields(self) -> None:
         """The algorithm's own field checks (called by :meth:`validate`)."""
 
+    def _validate_learner(self) -> None:
+        """Checks of the fields every algorithm here has, under its own defaults:
+        ``learning_rate``, ``adam_eps``, ``gamma``, ``hidden_sizes``, ``activation``."""
+        need = self.need
+        need(is_num(self.learning_rate) and self.learning_rate > 0,  # type: ignore[attr-defined]
+             "learning_rate", "a float > 0")
+        need(is_num(self.adam_eps) and self.adam_eps > 0,  # type: ignore[attr-defined]
+             "adam_eps", "a float > 0")
+        need(is_num(self.gamma) and 0 < self.gamma <= 1,  # type: ignore[attr-defined]
+             "gamma", "a float in (0, 1]")
+        hidden = self.hidden_sizes  # type: ignore[attr-defined]
+        need(isinstance(hidden, tuple) and len(hidden) >= 1
+             and all(is_int(h) and h >= 1 for h in hidden), "hidden_sizes",
+             "a non-empty tuple of ints >= 1")
+        need(self.activation in ("tanh", "relu"),  # type: ignore[attr-defined]
+             "activation", "'tanh' or 'relu'")
+
     def _validate_env(self, obs_space: gym.Space, act_space: gym.Space) -> None:
         """Check the env's spaces; the default wants a flat ``Box`` for both."""
         if not isinstance(act_space, gym.spaces.Box):

@@ -165,17 +165,10 @@ class DDPGConfig(HTermConfig, RunConfig):
              "steps_per_iteration", "an int >= 1")
         need(is_int(self.total_steps) and self.total_steps >= self.steps_per_iteration,
              "total_steps", f"an int >= steps_per_iteration = {self.steps_per_iteration}")
-        need(is_num(self.learning_rate) and self.learning_rate > 0, "learning_rate",
-             "a float > 0")
-        need(is_num(self.adam_eps) and self.adam_eps > 0, "adam_eps", "a float > 0")
-        need(is_num(self.gamma) and 0 < self.gamma <= 1, "gamma", "a float in (0, 1]")
+        self._validate_learner()
         need(is_num(self.tau) and 0 < self.tau <= 1, "tau", "a float in (0, 1]")
         need(is_int(self.buffer_size) and self.buffer_size >= 1, "buffer_size", "an int >= 1")
         need(is_int(self.batch_size) and self.batch_size >= 1, "batch_size", "an int >= 1")
-        need(isinstance(self.hidden_sizes, tuple) and len(self.hidden_sizes) >= 1
-             and all(is_int(h) and h >= 1 for h in self.hidden_sizes), "hidden_sizes",
-             "a non-empty tuple of ints >= 1")
-        need(self.activation in ("tanh", "relu"), "activation", "'tanh' or 'relu'")
         need(is_num(self.exploration_noise) and self.exploration_noise >= 0,
              "exploration_noise", "a float >= 0")
         need(is_int(self.learning_starts) and 1 <= self.learning_starts <= self.total_steps,

@@ -119,10 +119,7 @@ class PPOConfig(HTermConfig, RunConfig):
         need(is_int(self.n_steps) and self.n_steps >= 1, "n_steps", "an int >= 1")
         need(is_int(self.total_steps) and self.total_steps >= self.n_steps * self.num_envs,
              "total_steps", f"an int >= n_steps * num_envs = {self.n_steps * self.num_envs}")
-        need(is_num(self.learning_rate) and self.learning_rate > 0, "learning_rate",
-             "a float > 0")
-        need(is_num(self.adam_eps) and self.adam_eps > 0, "adam_eps", "a float > 0")
-        need(is_num(self.gamma) and 0 < self.gamma <= 1, "gamma", "a float in (0, 1]")
+        self._validate_learner()
         need(is_num(self.gae_lambda) and 0 <= self.gae_lambda <= 1, "gae_lambda",
              "a float in [0, 1]")
         mb_min = 2 if self.norm_adv is True else 1  # a std needs two samples
@@ -138,10 +135,6 @@ class PPOConfig(HTermConfig, RunConfig):
         need(is_num(self.vf_coef) and self.vf_coef >= 0, "vf_coef", "a float >= 0")
         need(is_num(self.max_grad_norm) and self.max_grad_norm > 0, "max_grad_norm",
              "a float > 0")
-        need(isinstance(self.hidden_sizes, tuple) and len(self.hidden_sizes) >= 1
-             and all(is_int(h) and h >= 1 for h in self.hidden_sizes), "hidden_sizes",
-             "a non-empty tuple of ints >= 1")
-        need(self.activation in ("tanh", "relu"), "activation", "'tanh' or 'relu'")
         need(is_num(self.clip_obs) and self.clip_obs > 0, "clip_obs", "a float > 0")
         need(is_num(self.clip_reward) and self.clip_reward > 0, "clip_reward", "a float > 0")
         self._validate_hterm()
