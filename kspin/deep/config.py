@@ -302,7 +302,13 @@ class HTermConfig:
     h_gamma: float | None = None
     """Discount inside the H-term; ``None`` uses ``gamma`` (paper). Authors' code: 0.8."""
     h_reward_norm: str = "none"
-    """``none`` (paper) or ``minmax``: per-step rewards min-max scaled to [0, 1] over D2."""
+    """Rewards of the H-term: ``none`` (raw, the paper), ``minmax`` (per-step rewards min-max
+    scaled to [0, 1] over D2, the authors' code) or, where the algorithm normalises rewards,
+    ``scaled`` (the rewards the learner sees: divided by the reward normaliser's current
+    scale and clipped like them)."""
+
+    H_REWARD_NORMS: ClassVar[tuple[str, ...]] = ("none", "minmax")
+    """The ``h_reward_norm`` values this algorithm accepts."""
 
     @property
     def h_minibatch_samples(self) -> int:
@@ -333,7 +339,8 @@ class HTermConfig:
              "windows_per_minibatch", "None or an int >= 1")
         need(self.h_gamma is None or (is_num(self.h_gamma) and 0 < self.h_gamma <= 1),
              "h_gamma", "None or a float in (0, 1]")
-        need(self.h_reward_norm in ("none", "minmax"), "h_reward_norm", "'none' or 'minmax'")
+        need(self.h_reward_norm in self.H_REWARD_NORMS, "h_reward_norm",
+             " or ".join(repr(x) for x in self.H_REWARD_NORMS))
 
     def _validate_k_fits(self) -> None:
         """``k`` at most the episode time limit (after the env checks)."""

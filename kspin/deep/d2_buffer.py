@@ -139,6 +139,8 @@ class D2Buffer:
         minmax: bool,
         prepare_obs: Callable[[np.ndarray], np.ndarray],
         device: torch.device,
+        reward_scale: np.ndarray | None = None,
+        reward_clip: float = math.inf,
     ) -> HBatch:
         """Sample ``B'`` windows per minibatch for every seed (Alg. 1 line 13, Alg. 2 line 13).
 
@@ -150,6 +152,9 @@ class D2Buffer:
             windows_per_minibatch: ``B'``.
             gamma: the H-term's discount (carried in the batch).
             minmax: scale each seed's rewards to [0, 1] by the min and max over its D2.
+            reward_scale: ``[S]`` divisors of the rewards (e.g. the reward normaliser's
+                current scale: the rewards the learner sees), then clipped to
+                ``+-reward_clip``; ``None``: unscaled.
             prepare_obs: raw observations ``[S, n, obs_dim]`` (float64) -> the actor's
                 input (float32), e.g. the seed's current observation normalisation.
             device: torch device of the batch.
@@ -161,6 +166,8 @@ class D2Buffer:
         if minmax:
             lo, hi = self.reward_minmax()
             rew = (rew - lo[:, None, None]) / np.maximum(hi - lo, 1e-8)[:, None, None]
+        if reward_scale is not None:
+            rew = np.clip(rew / reward_scale[:, None, None], -reward_clip, reward_clip)
         d, a = obs.shape[-1], act.shape[-1]
         obs_n = prepare_obs(obs.astype(np.float64).reshape(n_s, -1, d))
         return HBatch(
@@ -182,8 +189,11 @@ class D2Buffer:
                 hi[s] = self.rew[s, :n].max()
         return lo, hi
 
-    def h_values(self, gamma: float, minmax: bool = False) -> np.ndarray:
-        """Fig. 6's H value per seed: ``- mean_windows sum_k gamma^k r_k`` (NaN if empty)."""
+    def h_values(self, gamma: float, minmax: bool = False,
+                 reward_scale: np.ndarray | None = None,
+                 reward_clip: float = math.inf) -> np.ndarray:
+        """Fig. 6's H value per seed: ``- mean_windows sum_k gamma^k r_k`` (NaN if empty),
+        with the H-term's rewards (the same scaling as :meth:`h_batch`)."""
         disc = gamma ** np.arange(self.k)
         out = np.full(len(self.size), np.nan)
         lo, hi = self.reward_minmax()
@@ -192,6 +202,8 @@ class D2Buffer:
                 r = self.rew[s, :n]
                 if minmax:
                     r = (r - lo[s]) / max(hi[s] - lo[s], 1e-8)
+                if reward_scale is not None:
+                    r = np.clip(r / reward_scale[s], -reward_clip, reward_clip)
                 out[s] = -(r @ disc).mean()
         return out
 

@@ -218,10 +218,18 @@ def _sweep_runs(sweep_dir: Path) -> list[Path]:
         if not isinstance(d, str) or not d:
             raise invalid("paths", str(sweep_dir), "index.json points each with a 'dir' string",
                           got=f"{str(sweep_dir)!r} (point {p!r})")
-        run = Path(d) if Path(d).is_absolute() else sweep_dir / d
-        if (run / "config.json").is_file():  # pending points have no run directory yet
-            dirs.append(run)
+        dirs.extend(_point_dir(sweep_dir, Path(d))[:1])
     return dirs
+
+
+def _point_dir(sweep_dir: Path, d: Path) -> list[Path]:
+    """A sweep point's run directory, ``[]`` while it has none (a pending point).
+
+    ``d`` is absolute, or relative to the sweep directory (what ``kspin/deep/sweep.py``
+    writes: the point's name).
+    """
+    t = d if d.is_absolute() else sweep_dir / d
+    return [t] if (t / "config.json").is_file() else []
 
 
 def find_runs(paths: Iterable[str | os.PathLike[str]]) -> list[RunRecord]:
@@ -229,8 +237,8 @@ def find_runs(paths: Iterable[str | os.PathLike[str]]) -> list[RunRecord]:
 
     Each path is a run directory (has ``config.json``), a sweep directory (has
     ``index.json``: every point whose directory has a ``config.json`` is taken, whatever its
-    status; a point's ``dir`` is absolute or relative to the sweep directory), or a directory
-    whose subdirectories (one level down) include run or sweep directories.
+    status; a point's ``dir`` is absolute or relative to the sweep directory), or a directory whose subdirectories (one level down) include run or sweep
+    directories.
 
     Raises:
         ValueError: ``"paths: got ..., accepted: ..."`` for a path that is none of these (or

@@ -25,7 +25,8 @@ A finished point (``eval.json`` present) is never recomputed; an interrupted one
 not finished, not running) resumes from its checkpoint (``train(resume=...)``); a failed
 one (its worker raised; the error is kept in ``<point>/sweep_failed.json``) is retried only
 with ``--retry-failed``. ``<out>/index.json`` (written atomically whenever a point changes
-state) lists every point with its config, status and result summary. ``--status`` prints
+state) lists every point with its directory (relative to ``out``), config, status and
+result summary. ``--status`` prints
 each point's state (done, running, interrupted, failed with its last error line, pending)
 and starts nothing.
 
@@ -258,7 +259,7 @@ def write_index(spec: Spec) -> dict[str, Any]:
     points = []
     for p in spec.points:
         status, err = point_status(p.dir)
-        points.append({"name": p.name, "dir": str(p.dir), "grid": p.grid_values,
+        points.append({"name": p.name, "dir": p.dir.name, "grid": p.grid_values,
                        "config": p.config.to_dict(), "status": status, "error": err,
                        "summary": _summary(p.dir) if status == "done" else None})
     index = {"spec": spec.raw, "spec_path": str(spec.path), "points": points,

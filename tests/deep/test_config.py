@@ -54,7 +54,7 @@ BAD = [
     ({"keep_fraction": 1.2}, r"keep_fraction: got 1.2, accepted: a float in \(0, 1\]"),
     ({"windows_per_minibatch": 0}, r"windows_per_minibatch: got 0, accepted: None or an int >= 1"),
     ({"h_gamma": 0.0}, r"h_gamma: got 0.0, accepted: None or a float in \(0, 1\]"),
-    ({"h_reward_norm": "zscore"}, r"h_reward_norm: got 'zscore', accepted: 'none' or 'minmax'"),
+    ({"h_reward_norm": "zscore"}, r"h_reward_norm: got 'zscore', accepted: 'none' or 'minmax' or 'scaled'"),
     ({"eval_episodes": -1}, r"eval_episodes: got -1, accepted: an int >= 0"),
     ({"checkpoint_every": -1}, r"checkpoint_every: got -1, accepted: an int >= 0"),
     ({"torch_threads": -1}, r"torch_threads: got -1, accepted: an int >= 0 \(0 = all CPUs"),

@@ -264,6 +264,7 @@ def test_same_seed_same_results(tmp_path: Path) -> None:
     ({"lam": 0.1, "exploration_noise": 0.0}, r"exploration_noise: got 0.0, accepted: a float "
                                              r"> 0 when lam > 0"),
     ({"policy_frequency": 0}, r"policy_frequency: got 0, accepted: an int >= 1"),
+    ({"h_reward_norm": "scaled"}, r"h_reward_norm: got 'scaled', accepted: 'none' or 'minmax'$"),
 ])
 def test_bad_input_is_one_clear_error(overrides: dict, message: str, tmp_path: Path) -> None:
     out = tmp_path / "run"

@@ -128,7 +128,7 @@ lam = [0.0, 0.015625]
     for p in index["points"]:
         assert p["status"] == "done" and p["summary"]["n_seeds"] == 2
         assert p["config"]["lam"] in (0.0, 0.015625) and p["config"]["minibatch_size"] == 64
-        ev = json.loads((Path(p["dir"]) / "eval.json").read_text())
+        ev = json.loads((out / p["dir"] / "eval.json").read_text())
         assert p["summary"]["per_seed_means"]["1"] == pytest.approx(ev["seeds"]["1"]["mean"])
     mtimes = {f: f.stat().st_mtime_ns for f in out.glob("*/metrics.csv")}
     capsys.readouterr()

@@ -291,3 +291,26 @@ def test_rollout_values_equal_the_critic_on_the_rollout_observations(
                                 for i in range(batch.obs.shape[1])], dim=1)
     torch.testing.assert_close(batch.values, per_step, rtol=1e-5, atol=1e-6)
     assert batch.values.shape == (2, 128) and batch.values.std() > 0
+
+
+def test_scaled_h_rewards_are_the_rewards_the_learner_sees(tmp_path: Path) -> None:
+    """h_reward_norm='scaled': D2's raw window rewards divided by the reward normaliser's
+    current scale and clipped like the learner's rewards (and the H value from the same)."""
+    tr = run_updates(tiny_config(seeds=(0, 1), h_reward_norm="scaled", clip_reward=0.15),
+                     tmp_path, 2)
+    algo = tr.algo
+    state = [r.bit_generator.state for r in algo.rngs]
+    hb = algo.h_batch(3)
+    for r, st in zip(algo.rngs, state, strict=True):  # the same draws, by hand
+        r.bit_generator.state = st
+    idx = algo.d2.sample_indices(algo.rngs, 3 * tr.cfg.resolved_windows_per_minibatch)
+    _, _, raw = algo.d2.gather(idx)
+    scale = algo.rew_norm.scale()
+    assert scale.min() > 0 and not np.allclose(scale, 1.0)
+    want = np.clip(raw / scale[:, None, None], -0.15, 0.15)
+    np.testing.assert_allclose(hb.rewards.numpy().reshape(want.shape), want, rtol=1e-6)
+    assert (np.abs(want) == 0.15).any() and (np.abs(want) < 0.15).any()  # the clip is exercised
+    disc = tr.cfg.gamma ** np.arange(tr.cfg.k)
+    s0 = np.clip(algo.d2.rew[0, : algo.d2.size[0]] / scale[0], -0.15, 0.15)
+    assert algo.d2.h_values(tr.cfg.gamma, False, scale, 0.15)[0] == pytest.approx(
+        -(s0 @ disc).mean())

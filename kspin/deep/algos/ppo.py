@@ -13,6 +13,7 @@ are initialised from ``derive_seed(seed, 3)``.
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -45,6 +46,7 @@ class PPOConfig(HTermConfig, RunConfig):
     """
 
     algo: ClassVar[str] = "ppo"
+    H_REWARD_NORMS: ClassVar[tuple[str, ...]] = ("none", "minmax", "scaled")
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
         "cleanrl": {"minibatch_size": 64, "hidden_sizes": (64, 64)},
@@ -295,7 +297,13 @@ class PPO(Algorithm):
         cfg = self.cfg
         return self.d2.h_batch(self.rngs, n_minibatches, cfg.resolved_windows_per_minibatch,
                                cfg.resolved_h_gamma, cfg.h_reward_norm == "minmax",
-                               self.obs_norm.normalize, self.device)
+                               self.obs_norm.normalize, self.device, *self._h_reward_scale())
+
+    def _h_reward_scale(self) -> tuple[np.ndarray | None, float]:
+        """``h_reward_norm == "scaled"``: the reward normaliser's divisors and clip."""
+        if self.cfg.h_reward_norm != "scaled":
+            return None, math.inf
+        return self.rew_norm.scale(), self.cfg.clip_reward
 
     # ------------------------------------------------------------------------------ one update
     def iterate(self, iteration: int) -> tuple[dict[str, float], dict[str, np.ndarray]]:
@@ -332,7 +340,8 @@ class PPO(Algorithm):
                 [np.mean(x) if x else np.nan for x in ep_len], dtype=np.float64),
             "charts/episodes": np.array([len(x) for x in ep_ret], dtype=np.float64),
             "charts/hvalue": self.d2.h_values(cfg.resolved_h_gamma,
-                                              minmax=cfg.h_reward_norm == "minmax"),
+                                              cfg.h_reward_norm == "minmax",
+                                              *self._h_reward_scale()),
             "charts/d2_size": self.d2.size.astype(np.float64),
         }
         for key, val in stats.items():

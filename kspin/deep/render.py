@@ -1,0 +1,291 @@
+"""Render a test episode of a trained policy offscreen: an animated GIF and a filmstrip PNG.
+
+``python -m kspin.deep.render RUN_DIR --seed N --out gait.gif [--strip strip.png]
+[--episode J] [--frames 8]`` replays test episode ``J`` of seed ``N`` (``reset(seed=
+derive_seed(N, 4, J))``, the run's deterministic policy: the same episode as eval.json's
+``returns[J]``), labels it with :func:`kspin.deep.gaits.classify`, and writes
+
+- a GIF at about real time (one frame every ``stride`` steps, ``stride = round(1 / (fps *
+  dt))``, at most ``--max-gif-frames`` frames), and
+- a filmstrip: ``--frames`` evenly spaced frames side by side in one PNG, each with its
+  time in seconds written on it, under a header with the task, seed, episode, return and
+  gait label, for a person to check the label by eye.
+
+The episode is first recorded without rendering (:func:`kspin.deep.gaits.record_trace`),
+then each wanted state is restored (``set_state(qpos, qvel)``) in a second env made with
+``render_mode="rgb_array"`` and drawn with Gymnasium's default camera of the task (which
+follows the torso). Rendering is offscreen OpenGL on the CPU: ``MUJOCO_GL=egl`` (set here
+unless the caller set it; needs an EGL library, e.g. Debian's ``libegl1`` + ``libegl-mesa0``)
+or ``MUJOCO_GL=osmesa`` (``libosmesa6``). About 0.1-0.2 s per 320 x 240 frame on a
+loaded CPU core with Mesa's software renderer. GIFs are written with imageio if installed
+(Gymnasium's MuJoCo extra installs it), else Pillow.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before anything creates a MuJoCo GL context
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+from collections.abc import Callable, Sequence  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+
+from kspin.deep.gaits import GaitLabel, Trace, classify, record_trace, task_of  # noqa: E402
+from kspin.validation import invalid  # noqa: E402
+
+
+class RenderUnavailable(RuntimeError):
+    """No offscreen OpenGL context could be made (no EGL / OSMesa library)."""
+
+
+def make_render_env(env_id: str, env_kwargs: dict[str, Any] | None = None, width: int = 320,
+                    height: int = 240) -> gym.Env:
+    """``gymnasium.make(env_id, render_mode="rgb_array", width, height, **env_kwargs)``,
+    unwrapped."""
+    return gym.make(env_id, render_mode="rgb_array", width=width, height=height,
+                    disable_env_checker=True, **(env_kwargs or {})).unwrapped
+
+
+def render_states(trace: Trace, steps: Sequence[int], width: int = 320, height: int = 240,
+                  env_kwargs: dict[str, Any] | None = None) -> list[np.ndarray]:
+    """Frames of the recorded states ``steps`` (indices into ``trace.qpos``, 0..T).
+
+    Returns:
+        ``[H, W, 3]`` uint8 RGB frames, one per entry of ``steps``.
+    """
+    env = make_render_env(trace.env_id, env_kwargs, width, height)
+    try:
+        env.reset(seed=trace.reset_seed)
+        frames: dict[int, np.ndarray] = {}
+        out = []
+        for t in steps:
+            t = int(t)
+            if t not in frames:
+                env.set_state(trace.qpos[t], trace.qvel[t])
+                try:
+                    frame = env.render()
+                except Exception as exc:  # the GL backends raise assorted errors
+                    raise RenderUnavailable(
+                        f"offscreen rendering failed with MUJOCO_GL="
+                        f"{os.environ.get('MUJOCO_GL')!r} ({type(exc).__name__}: {exc}); "
+                        "install an EGL library (Debian: libegl1 libegl-mesa0) or OSMesa "
+                        "(libosmesa6, then MUJOCO_GL=osmesa)") from exc
+                frames[t] = np.asarray(frame, dtype=np.uint8).copy()
+            out.append(frames[t])
+        return out
+    finally:
+        env.close()
+
+
+def gif_steps(trace: Trace, fps: float = 20.0, max_frames: int = 300) -> tuple[list[int], float]:
+    """The states a GIF shows and its frame duration (s): every ``stride``-th state, ``stride
+    = max(1, round(1 / (fps * dt)))``, made larger until at most ``max_frames`` remain; the
+    last state is always shown."""
+    stride = max(1, round(1.0 / (fps * trace.dt)))
+    while (trace.steps // stride) + 1 > max_frames:
+        stride += 1
+    steps = list(range(0, trace.steps + 1, stride))
+    if steps[-1] != trace.steps:
+        steps.append(trace.steps)
+    return steps, stride * trace.dt
+
+
+def strip_steps(trace: Trace, n: int) -> list[int]:
+    """``n`` evenly spaced states from the first (0) to the last (T)."""
+    return [int(round(x)) for x in np.linspace(0, trace.steps, max(1, n))]
+
+
+def write_gif(frames: Sequence[np.ndarray], path: str | Path, frame_s: float) -> None:
+    """An endlessly looping GIF of ``frames`` (``[H, W, 3]`` uint8), ``frame_s`` s each
+    (at least 0.02 s: viewers slow down shorter GIF frames)."""
+    ms = max(20, int(round(frame_s * 1000)))
+    try:
+        import imageio.v2 as imageio
+    except ImportError:
+        imageio = None
+    if imageio is not None:
+        imageio.mimsave(str(path), list(frames), format="GIF", duration=ms, loop=0)
+        return
+    from PIL import Image
+
+    images = [Image.fromarray(f) for f in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=ms, loop=0)
+
+
+def _font(size: int):
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1: a fixed-size bitmap font
+        return ImageFont.load_default()
+
+
+def filmstrip(frames: Sequence[np.ndarray], times: Sequence[float],
+              title: str | Sequence[str] = "") -> Any:
+    """One image: ``frames`` side by side, each stamped ``t = ... s``, a header above.
+
+    Args:
+        frames: ``[H, W, 3]`` uint8 frames of equal size.
+        times: the time of each frame (s).
+        title: header line(s).
+
+    Returns:
+        A ``PIL.Image.Image`` (RGB).
+    """
+    from PIL import Image, ImageDraw
+
+    h, w = frames[0].shape[:2]
+    lines = [title] if isinstance(title, str) else list(title)
+    lines = [s for s in lines if s]
+    fs = max(10, h // 14)
+    hs = max(11, min(18, (w * len(frames)) // 90))
+    header = (hs + 4) * len(lines) + (4 if lines else 0)
+    pad = 2
+    img = Image.new("RGB", (len(frames) * (w + pad) + pad, header + h + 2 * pad), "white")
+    draw = ImageDraw.Draw(img)
+    font, hfont = _font(fs), _font(hs)
+    for i, line in enumerate(lines):
+        draw.text((pad + 2, 2 + i * (hs + 4)), line, fill="black", font=hfont)
+    for i, (f, t) in enumerate(zip(frames, times, strict=True)):
+        x = pad + i * (w + pad)
+        img.paste(Image.fromarray(np.asarray(f, dtype=np.uint8)), (x, header + pad))
+        label = f"t = {t:.2f} s"
+        box = draw.textbbox((0, 0), label, font=font)
+        draw.rectangle((x, header + pad, x + box[2] - box[0] + 6, header + pad + box[3] -
+                        box[1] + 6), fill="white")
+        draw.text((x + 3 - box[0], header + pad + 3 - box[1]), label, fill="black", font=font)
+    return img
+
+
+def render_rollout(
+    env_id: str,
+    act: Callable[[np.ndarray], np.ndarray],
+    reset_seed: int | None,
+    gif: str | Path | None = None,
+    strip: str | Path | None = None,
+    *,
+    env_kwargs: dict[str, Any] | None = None,
+    max_steps: int | None = None,
+    frames: int = 8,
+    width: int = 320,
+    height: int = 240,
+    fps: float = 20.0,
+    max_gif_frames: int = 300,
+    title: str = "",
+) -> tuple[Trace, GaitLabel]:
+    """Record one episode of ``act``, label it, and write its GIF and/or filmstrip.
+
+    Args:
+        env_id, act, reset_seed, env_kwargs, max_steps: as
+            :func:`kspin.deep.gaits.record_trace`.
+        gif: GIF path (``None``: none).
+        strip: filmstrip PNG path (``None``: none).
+        frames: filmstrip frames.
+        width, height: frame size (pixels).
+        fps: GIF playback frames per second (about real time).
+        max_gif_frames: at most this many GIF frames (the stride grows).
+        title: first header line of the filmstrip.
+
+    Returns:
+        ``(trace, label)``.
+    """
+    task_of(env_id)
+    for name, v in (("frames", frames), ("width", width), ("height", height),
+                    ("max_gif_frames", max_gif_frames)):
+        if not isinstance(v, int) or v < 1:
+            raise invalid(name, v, "a positive int")
+    if not fps > 0:
+        raise invalid("fps", fps, "a positive number")
+    trace = record_trace(env_id, act, reset_seed, env_kwargs, max_steps)
+    label = classify(env_id, trace)
+    if gif is not None:
+        steps, frame_s = gif_steps(trace, fps, max_gif_frames)
+        write_gif(render_states(trace, steps, width, height, env_kwargs), gif, frame_s)
+    if strip is not None:
+        steps = strip_steps(trace, frames)
+        images = render_states(trace, steps, width, height, env_kwargs)
+        end = "terminated" if trace.terminated[-1] else "time limit"
+        lines = [title or env_id,
+                 f"{trace.steps} steps ({trace.duration:.2f} s, {end}), return "
+                 f"{trace.episode_return:.1f}; gait: {label.label} (margin {label.margin:+.2f})",
+                 label.rule]
+        filmstrip(images, [t * trace.dt for t in steps], lines).save(strip)
+    return trace, label
+
+
+def render_run(run_dir: str | Path, seed: int, gif: str | Path | None,
+               strip: str | Path | None = None, episode: int = 0,
+               **kwargs: Any) -> tuple[Trace, GaitLabel]:
+    """:func:`render_rollout` of test episode ``episode`` of seed ``seed`` of a finished run
+    (its saved policy, :func:`kspin.deep.load_policy`; reset ``derive_seed(seed, 4,
+    episode)``; the run's env kwargs and time limit)."""
+    import torch
+
+    from kspin.deep.envs import STREAM_EVAL, derive_seed
+    from kspin.deep.run import load_policy, read_config
+
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise invalid("run_dir", str(run_dir), "an existing kspin.deep run directory")
+    cfg = read_config(run_dir)
+    task_of(cfg.env_id)
+    if not isinstance(episode, int) or episode < 0:
+        raise invalid("episode", episode, "an int >= 0")
+    torch.set_num_threads(1)
+    policy = load_policy(run_dir, seed)
+    title = (f"{cfg.env_id}  {run_dir.name}  algo={cfg.algo}  seed {seed}  "
+             f"test episode {episode}")
+    return render_rollout(cfg.env_id, policy, derive_seed(seed, STREAM_EVAL, episode), gif,
+                          strip, env_kwargs=cfg.env_kwargs,
+                          max_steps=kwargs.pop("max_steps", None)
+                          or cfg.resolved_max_episode_steps(), title=title, **kwargs)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m kspin.deep.render RUN_DIR --seed N --out gait.gif [...]``; exit status 2
+    on bad input, 3 when no offscreen OpenGL context can be made."""
+    p = argparse.ArgumentParser(
+        prog="python -m kspin.deep.render",
+        description="Render one test episode of a finished kspin.deep run (offscreen, CPU) "
+                    "as a GIF and a filmstrip PNG, labelled with its gait.")
+    p.add_argument("run_dir")
+    p.add_argument("--seed", type=int, required=True, help="run seed whose policy to render")
+    p.add_argument("--out", required=True, help="GIF path")
+    p.add_argument("--strip", default=None, help="filmstrip PNG path (default: none)")
+    p.add_argument("--episode", type=int, default=0,
+                   help="test episode j (reset seed derive_seed(seed, 4, j)); default 0")
+    p.add_argument("--frames", type=int, default=8, help="filmstrip frames (default 8)")
+    p.add_argument("--width", type=int, default=320)
+    p.add_argument("--height", type=int, default=240)
+    p.add_argument("--fps", type=float, default=20.0,
+                   help="GIF frames per second, shown at about real time (default 20)")
+    p.add_argument("--max-gif-frames", type=int, default=300)
+    p.add_argument("--max-steps", type=int, default=None,
+                   help="stop the episode after this many steps (default: the run's limit)")
+    args = p.parse_args(argv)
+    try:
+        trace, label = render_run(args.run_dir, args.seed, args.out, args.strip, args.episode,
+                                  frames=args.frames, width=args.width, height=args.height,
+                                  fps=args.fps, max_gif_frames=args.max_gif_frames,
+                                  max_steps=args.max_steps)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except RenderUnavailable as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 3
+    print(f"seed {args.seed} episode {args.episode}: {trace.steps} steps, return "
+          f"{trace.episode_return:.1f}, gait {label.label} ({label.rule})")
+    print(f"wrote {args.out}" + (f" and {args.strip}" if args.strip else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

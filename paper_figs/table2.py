@@ -1,0 +1,416 @@
+#!/usr/bin/env python3
+"""Table 2 / Table 8 regenerated from run directories: per task and arm, mean ± std over seeds.
+
+    python paper_figs/table2.py RUN_OR_SWEEP_DIR... [--out docs/results/table2]
+        [--n-resamples 9999]
+
+Writes ``OUT.md`` and ``OUT.json`` (``--out docs/results/table2`` -> ``docs/results/table2.md``
+and ``docs/results/table2.json``). Inputs: run directories, sweep directories (``index.json``)
+or folders of run directories (``kspin.deep.results.find_runs``). Runs of one task with the
+same setup are pooled into one arm (``kspin.deep.results.group_arms``).
+
+Per task (env id) and arm, as the paper's Tables 2 and 8: the policy types (counted from
+``eval["seeds"][s]["gait"]["label"]`` where every seed has one; "not classified" otherwise:
+no gait classifier exists yet), the number of seeds, mean ± std over seeds of each seed's
+mean test return (std ddof = 1), and against the task's baseline arm (PPO: algo ``ppo``,
+lam 0; DDPG: algo ``ddpg``, lam 0, no PER) the std ratio and the std reduction
+``100 * (1 - ratio)`` in percent, and the mean difference, each with a BCa bootstrap 95% CI
+over seeds (``kspin.deep.stats.compare``, rng 0). The paper's numbers
+(``paper_figs/paper_numbers.py``) stand beside each PPO / PPO+H arm of a paper task: Table 2,
+or Table 8 for runs with D2 capacity 800. Unfinished runs (no ``eval.json``) are listed
+separately. The JSON is strict (no NaN: null).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # paper_numbers, run as a script
+
+from paper_numbers import (  # noqa: E402
+    PAPER_GYM_VERSION,
+    PAPER_LAM,
+    STD_REDUCTION_QUOTED,
+    TABLE2,
+    TABLE8,
+    TASKS,
+    paper_entry,
+    paper_task,
+    std_reductions,
+)
+
+from kspin.deep.results import (  # noqa: E402
+    HTERM_KEYS,
+    RunRecord,
+    arm_label,
+    comparison_key,
+    find_runs,
+    group_arms,
+    is_baseline,
+    resolve_algo,
+)
+from kspin.deep.stats import (  # noqa: E402
+    DEFAULT_RESAMPLES,
+    STD_DDOF,
+    Comparison,
+    Interval,
+    compare,
+    seed_means,
+    summarize,
+)
+from kspin.validation import invalid  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+RNG = 0
+CONFIDENCE = 0.95
+NOT_CLASSIFIED = "not classified"
+# keys that may differ between an arm and its baseline without counting as a mismatch
+_BASELINE_FREE = HTERM_KEYS | {"prioritized_replay", "per_alpha", "per_beta0", "per_eps"}
+
+
+# ---------------------------------------------------------------------------------------
+# the table as data
+
+
+def _finite(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def _arm_seeds(env: str, arm: str, recs: list[RunRecord]) -> tuple[list[int], list[float],
+                                                                   list[str | None]]:
+    """Seeds, per-seed mean test returns and gait labels of an arm's finished runs, by seed."""
+    got: dict[int, tuple[float, str | None, Path]] = {}
+    for rec in recs:
+        assert rec.eval is not None
+        try:
+            seeds, means = seed_means(rec.eval)
+        except ValueError as e:
+            raise invalid("eval", str(rec.path / "eval.json"), "an eval.json as "
+                          "kspin.deep.evaluate writes it", got=f"{str(rec.path)!r} ({e})") from None
+        for s, m in zip(seeds, means, strict=True):
+            if s in got:
+                raise invalid("paths", str(rec.path), f"each seed of an arm in one run only "
+                              f"({arm} on {env})", got=f"seed {s} in both {str(got[s][2])!r} "
+                              f"and {str(rec.path)!r}")
+            rec_s = rec.eval["seeds"].get(str(s), {})
+            gait = rec_s.get("gait") if isinstance(rec_s, dict) else None
+            label = gait.get("label") if isinstance(gait, dict) else None
+            got[s] = (float(m), None if label is None else str(label), rec.path)
+    order = sorted(got)
+    return order, [got[s][0] for s in order], [got[s][1] for s in order]
+
+
+def _gait_counts(labels: list[str | None]) -> dict[str, int] | None:
+    if not labels or all(x is None for x in labels):
+        return None
+    counts: dict[str, int] = {}
+    for x in labels:
+        key = NOT_CLASSIFIED if x is None else x
+        counts[key] = counts.get(key, 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def _baseline_of(config: dict[str, Any], candidates: list[tuple[str, dict[str, Any]]]
+                 ) -> str | None:
+    """The baseline arm of a config among ``(label, config)`` candidates of its task: same
+    algorithm family, lam 0, no PER; of several, the one whose setup differs least."""
+    algo = resolve_algo(config)
+    family = "ddpg" if algo == "ddpg-per" else algo
+    mine = {k: v for k, v in comparison_key(config) if k not in _BASELINE_FREE}
+    best: tuple[int, str] | None = None
+    for label, cfg in candidates:
+        if resolve_algo(cfg) != family or not is_baseline(cfg):
+            continue
+        theirs = {k: v for k, v in comparison_key(cfg) if k not in _BASELINE_FREE}
+        n_diff = sum(mine.get(k) != theirs.get(k) for k in set(mine) | set(theirs))
+        if best is None or (n_diff, label) < best:
+            best = (n_diff, label)
+    return None if best is None else best[1]
+
+
+def _paper_for(env: str, config: dict[str, Any]) -> dict[str, Any] | None:
+    task = paper_task(env)
+    if task is None or resolve_algo(config) != "ppo":
+        return None
+    lam = float(config.get("lam", 0.0))
+    if lam == 0.0:
+        entry = paper_entry(task, None)
+    else:
+        entry = paper_entry(task, int(config.get("k", 0)), int(config.get("d2_capacity", 1000)))
+    if entry is None:
+        return None
+    same = True
+    if lam > 0:
+        gamma = float(config.get("gamma", 0.99))
+        h_gamma = config.get("h_gamma")
+        same = (math.isclose(lam, PAPER_LAM) and config.get("h_reward_norm", "none") == "none"
+                and (h_gamma is None or math.isclose(float(h_gamma), gamma))
+                and int(config.get("d2_capacity", 1000)) == entry["d2_capacity"])
+    entry["same_h_setting"] = same
+    entry["gym_version"] = PAPER_GYM_VERSION
+    return entry
+
+
+def _ci(iv: Interval) -> dict[str, Any]:
+    return iv.to_dict()
+
+
+def _shown(path: Path) -> str:
+    """A run's path relative to the working directory where it lies below it."""
+    try:
+        return str(path.relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPLES
+                ) -> dict[str, Any]:
+    """Rows of Table 2 from run records (see the module docstring); JSON-ready (strict)."""
+    if not records:
+        raise invalid("paths", [], "at least one kspin.deep run directory", got="no runs")
+    finished = [r for r in records if r.finished]
+    unfinished = [r for r in records if not r.finished]
+    arms = group_arms(finished)
+    per_env: dict[str, list[tuple[str, dict[str, Any]]]] = {}
+    for (env, label), recs in arms.items():
+        per_env.setdefault(env, []).append((label, recs[0].config))
+    data: dict[tuple[str, str], tuple[list[int], list[float], list[str | None]]] = {
+        key: _arm_seeds(key[0], key[1], recs) for key, recs in arms.items()}
+
+    def env_order(env: str) -> tuple[int, str]:
+        task = paper_task(env)
+        return (TASKS.index(task) if task is not None else len(TASKS), env)
+
+    rows: list[dict[str, Any]] = []
+    for key in sorted(arms, key=lambda kv: env_order(kv[0])):  # stable: arm order kept
+        env, label = key
+        recs = arms[key]
+        seeds, means, gaits = data[key]
+        config = dict(recs[0].config)
+        config["seeds"] = seeds
+        summ = summarize(means, CONFIDENCE, n_resamples, rng=RNG)
+        base = None if is_baseline(config) else _baseline_of(config, per_env[env])
+        cmp_: Comparison | None = None
+        if base is not None:
+            cmp_ = compare(data[(env, base)][1], means, CONFIDENCE, n_resamples, rng=RNG)
+        rows.append({
+            "env": env,
+            "arm": label,
+            "is_baseline": is_baseline(config),
+            "baseline": base,
+            "config": config,
+            "runs": [_shown(r.path) for r in recs],
+            "n_seeds": len(seeds),
+            "seeds": seeds,
+            "per_seed_means": means,
+            "mean": _finite(summ.mean),
+            "std": _finite(summ.std),
+            "summary": summ.to_dict(),
+            "gait_counts": _gait_counts(gaits),
+            "std_ratio_vs_ppo": None if cmp_ is None else _finite(cmp_.std_ratio),
+            "std_ratio_ci": None if cmp_ is None else _ci(cmp_.std_ratio_ci),
+            "std_reduction_pct": None if cmp_ is None else _finite(cmp_.std_reduction_pct),
+            "std_reduction_ci": None if cmp_ is None else _ci(cmp_.std_reduction_pct_ci),
+            "mean_diff": None if cmp_ is None else _finite(cmp_.mean_diff),
+            "mean_diff_ci": None if cmp_ is None else _ci(cmp_.mean_diff_ci),
+            "paper": _paper_for(env, config),
+        })
+    unf = [{
+        "path": _shown(r.path),
+        "env": r.env_id,
+        "arm": arm_label(r.config),
+        "seeds": r.seeds,
+        "last_step": r.last_step,
+        "total_steps": r.config.get("total_steps"),
+    } for r in unfinished]
+    return {
+        "rows": rows,
+        "unfinished": unf,
+        "statistic": ("per seed: mean undiscounted return of its deterministic test episodes "
+                      "(eval.json); mean and std over seeds (std ddof = "
+                      f"{STD_DDOF}); CIs: BCa bootstrap over seeds, {CONFIDENCE:.0%}, "
+                      f"{n_resamples} resamples, rng {RNG} (kspin.deep.stats)"),
+        "paper_std_reduction_quoted_pct": list(STD_REDUCTION_QUOTED),
+        "paper_std_reduction_recomputed_pct": {"table2_k16": std_reductions("table2", 16)},
+    }
+
+
+# ---------------------------------------------------------------------------------------
+# markdown
+
+
+def _num(x: float | None, nd: int = 1) -> str:
+    if x is None:
+        return "n/a"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:.{nd}f}"
+
+
+def _civ(ci: dict[str, Any] | None, nd: int = 1) -> str:
+    if ci is None or ci.get("method") is None:
+        return "n/a"
+    # to_dict() writes an infinite bound as null: the only way a defined interval has one
+    lo = "-inf" if ci["low"] is None else _num(ci["low"], nd)
+    hi = "inf" if ci["high"] is None else _num(ci["high"], nd)
+    tag = "" if ci["method"] == "BCa" else f", {ci['method']}"
+    return f"[{lo}, {hi}{tag}]"
+
+
+def _policies_ours(counts: dict[str, int] | None) -> str:
+    if counts is None:
+        return NOT_CLASSIFIED
+    return ", ".join(f"{k} {v}" for k, v in counts.items())
+
+
+def _policies_paper(p: dict[str, Any]) -> str:
+    return ", ".join((f"**{n}** {c}" if i == 0 else f"{n} {c}")
+                     for i, (n, c) in enumerate(zip(p["policies"], p["counts"], strict=True)))
+
+
+def _paper_cell(cell: dict[str, Any]) -> str:
+    return f"{cell['mean']:.1f} ± {cell['std']:.1f}"
+
+
+def render_markdown(result: dict[str, Any], command: str) -> str:
+    """``table2.md`` from :func:`build_table`'s result."""
+    out = ["# Table 2 / Table 8 regenerated from run directories", "",
+           f"Written by `{command}` (`paper_figs/table2.py`).", "",
+           f"Statistic: {result['statistic']}. Std reduction = 100 * (1 - std ratio), "
+           "std ratio = std(arm) / std(baseline); positive: the arm spreads less over seeds. "
+           "Mean diff = mean(arm) - mean(baseline), reward units. Baseline: PPO (lam 0) for "
+           "PPO arms, DDPG (lam 0, no PER) for DDPG arms. Paper columns: Table 2 (Table 8 for "
+           "runs with D2 = 800), 20 seeds x 100 test episodes, MuJoCo v3; `*` marks a run "
+           "whose H-term setting is not the paper's (lam = 2^-3, raw rewards, H discount = "
+           "gamma, the table's D2 size). Policy types: no gait classifier yet, so ours read "
+           f"\"{NOT_CLASSIFIED}\" unless eval.json carries gait labels.", ""]
+    rows = result["rows"]
+    envs = list(dict.fromkeys(r["env"] for r in rows))
+    if not envs:
+        out += ["No finished runs.", ""]
+    for env in envs:
+        task = paper_task(env)
+        out += [f"## {env}" + (f" (paper: {task}-{PAPER_GYM_VERSION})" if task else ""), "",
+                "| arm | steps/seed | seeds | policy types | mean ± std | std ratio [95% CI] "
+                "| std reduction % [95% CI] | mean diff [95% CI] | paper: policy types "
+                "| paper: mean ± std | paper: std reduction % |",
+                "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in (x for x in rows if x["env"] == env):
+            p = r["paper"]
+            if r["baseline"] is None:
+                ratio = red = diff = "(baseline)" if r["is_baseline"] else "no baseline run"
+            else:
+                ratio = f"{_num(r['std_ratio_vs_ppo'], 2)} {_civ(r['std_ratio_ci'], 2)}"
+                red = f"{_num(r['std_reduction_pct'])} {_civ(r['std_reduction_ci'])}"
+                diff = f"{_num(r['mean_diff'])} {_civ(r['mean_diff_ci'])}"
+            if p is None:
+                pp = pm = pr = "n/a"
+            else:
+                mark = "" if p["same_h_setting"] else " *"
+                tab = p["table"].replace("table", "Table ")
+                pp = _policies_paper(p)
+                pm = f"{p['mean']:.1f} ± {p['std']:.1f} ({tab}{mark})"
+                pr = "(baseline)" if p["std_reduction_pct"] is None \
+                    else _num(p["std_reduction_pct"])
+            out.append(f"| {r['arm']} | {r['config'].get('total_steps', 'n/a')} "
+                       f"| {r['n_seeds']} | {_policies_ours(r['gait_counts'])} "
+                       f"| {_num(r['mean'])} ± {_num(r['std'])} | {ratio} | {red} | {diff} "
+                       f"| {pp} | {pm} | {pr} |")
+        out.append("")
+    out += ["## Unfinished runs (no eval.json)", ""]
+    if result["unfinished"]:
+        out += ["| run | env | arm | seeds | steps done / total |", "|---|---|---|---|---|"]
+        for u in result["unfinished"]:
+            out.append(f"| `{u['path']}` | {u['env']} | {u['arm']} | {len(u['seeds'])} "
+                       f"| {u['last_step']} / {u['total_steps']} |")
+    else:
+        out.append("None.")
+    out += ["", "## The paper's numbers (paper_figs/paper_numbers.py)", "",
+            "Mean ± std over 20 seeds of the cumulative test reward; the stationary policy "
+            "first. Table 2: D2 = 1000 for K = 8, 16 and 800 for K = 24; Table 8: D2 = 800 "
+            "for all K. Table 2's Walker K = 24 cell lost its numbers in the text; filled from "
+            "Table 8 (whose K = 24 column equals Table 2's elsewhere).", ""]
+    for name, tab in (("Table 2", TABLE2), ("Table 8", TABLE8)):
+        out += [f"### {name}", "", "| task | PPO | PPO+H (K=8) | PPO+H (K=16) | PPO+H (K=24) |",
+                "|---|---|---|---|---|"]
+        for task in TASKS:
+            out.append(f"| {task} | " + " | ".join(
+                _paper_cell(tab[task][k]) for k in ("PPO", 8, 16, 24)) + " |")
+        out.append("")
+    rec = result["paper_std_reduction_recomputed_pct"]["table2_k16"]
+    lo, hi = result["paper_std_reduction_quoted_pct"]
+    out += [f"Sec. 5.3 quotes a reduction of {lo}% to {hi}% (PPO+H K=16 vs PPO); from Table "
+            "2's stds, 100 * (1 - std_H / std_PPO) = " + ", ".join(
+                f"{t} {v:.1f}%" for t, v in rec.items())
+            + f": the range is {min(rec.values()):.1f}% to {max(rec.values()):.1f}% "
+            "(the quoted lower end is not reproduced).", ""]
+    return "\n".join(out)
+
+
+# ---------------------------------------------------------------------------------------
+# command line
+
+
+def _strict(obj: Any) -> Any:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _strict(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_strict(v) for v in obj]
+    return obj
+
+
+def write(result: dict[str, Any], out: Path, command: str) -> tuple[Path, Path]:
+    """Write ``out.md`` and ``out.json``; returns their paths."""
+    md, js = out.with_name(out.name + ".md"), out.with_name(out.name + ".json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    md.write_text(render_markdown(result, command))
+    js.write_text(json.dumps({"command": command, **_strict(result)}, indent=2,
+                             allow_nan=False) + "\n")
+    return md, js
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("paths", nargs="+", type=Path,
+                    help="run directories, sweep directories or folders of run directories")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs/results/table2",
+                    help="output prefix: writes OUT.md and OUT.json "
+                         "(default docs/results/table2)")
+    ap.add_argument("--n-resamples", type=int, default=DEFAULT_RESAMPLES,
+                    help=f"bootstrap resamples per CI (default {DEFAULT_RESAMPLES})")
+    args = ap.parse_args(argv)
+    out = args.out.with_suffix("") if args.out.suffix in (".md", ".json") else args.out
+    t0 = time.perf_counter()
+    try:
+        result = build_table(find_runs(args.paths), args.n_resamples)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    cmd = "python paper_figs/table2.py " + " ".join(shlex.quote(str(p)) for p in args.paths) \
+        + f" --out {shlex.quote(str(args.out))}"
+    if args.n_resamples != DEFAULT_RESAMPLES:
+        cmd += f" --n-resamples {args.n_resamples}"
+    md, js = write(result, out, cmd)
+    for r in result["rows"]:
+        red = r["std_reduction_pct"]
+        print(f"{r['env']:<16} {r['arm']:<48} n={r['n_seeds']:<3} "
+              f"{_num(r['mean'])} ± {_num(r['std'])}"
+              + ("" if red is None else f"  std reduction {_num(red)}%"))
+    for u in result["unfinished"]:
+        print(f"unfinished: {u['path']} ({u['last_step']} / {u['total_steps']} steps)")
+    print(f"wrote {md} and {js} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

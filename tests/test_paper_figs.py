@@ -1,0 +1,312 @@
+"""Table 2 / 8 and Figs. 4, 6, 7 from run directories: kspin.deep.results and paper_figs/.
+
+Three tiny runs (Pendulum-v1: PPO, PPO+H, DDPG+H; a few hundred steps) are trained once by
+``python -m kspin.deep.train`` and read back by the readers and the four scripts.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+from kspin.deep.results import (
+    RunRecord,
+    arm_label,
+    curve_band,
+    curves,
+    find_runs,
+    format_lam,
+    group_arms,
+    load_run,
+    pooled_curves,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+FIGS = ROOT / "paper_figs"
+TINY = ["--env", "Pendulum-v1", "--hidden-sizes", "8", "--k", "4", "--eval-episodes", "2",
+        "--max-episode-steps", "32", "--quiet"]
+PPO = ["--algo", "ppo", "--seeds", "0", "1", "2", "--total-steps", "192", "--n-steps", "64",
+       "--minibatch-size", "32", "--update-epochs", "1"]
+DDPG = ["--algo", "ddpg", "--seeds", "0", "1", "--total-steps", "200",
+        "--steps-per-iteration", "100", "--learning-starts", "50", "--batch-size", "8",
+        "--lam", "0.125"]
+
+
+def _script(name: str) -> ModuleType:
+    """Import ``paper_figs/<name>.py`` (paper_figs is not a package)."""
+    spec = importlib.util.spec_from_file_location(f"paper_figs_{name}", FIGS / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("runs")
+    dirs = {"ppo": root / "pendulum-ppo", "pph": root / "pendulum-pph",
+            "ddpg_h": root / "pendulum-ddpg-h"}
+    args = {"ppo": PPO + ["--lam", "0"], "pph": PPO + ["--lam", "0.125"], "ddpg_h": DDPG}
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    for key, out in dirs.items():
+        subprocess.run([sys.executable, "-m", "kspin.deep.train", *TINY, *args[key],
+                        "--out", str(out)], check=True, cwd=ROOT, env=env,
+                       capture_output=True, timeout=120)
+    dirs["root"] = root
+    return dirs
+
+
+def _seed_means(run_dir: Path) -> np.ndarray:
+    ev = json.loads((run_dir / "eval.json").read_text())
+    cfg = json.loads((run_dir / "config.json").read_text())
+    return np.array([np.mean(ev["seeds"][str(s)]["returns"]) for s in cfg["seeds"]])
+
+
+def _strict_json(path: Path) -> dict:
+    def bad(c: str) -> None:
+        raise AssertionError(f"non-strict JSON constant {c} in {path}")
+    return json.loads(path.read_text(), parse_constant=bad)
+
+
+# ---------------------------------------------------------------------------------------
+# kspin.deep.results
+
+
+def test_load_run_and_find_runs(runs: dict[str, Path], tmp_path: Path) -> None:
+    rec = load_run(runs["ppo"])
+    assert isinstance(rec, RunRecord) and rec.finished and rec.seeds == [0, 1, 2]
+    assert rec.config["lam"] == 0.0 and rec.eval is not None and "seeds" in rec.eval
+    assert rec.metrics["global_step"].tolist() == [64.0, 128.0, 192.0]
+    assert rec.last_step == 192
+
+    one = find_runs([runs["ppo"]])
+    assert [r.path for r in one] == [runs["ppo"].resolve()]
+    below = find_runs([runs["root"]])
+    assert [r.path for r in below] == sorted(runs[k].resolve() for k in ("ppo", "pph", "ddpg_h"))
+    # a sweep: one absolute point, one relative, one pending (no run directory yet)
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    index = {"spec": {}, "points": [
+        {"name": "a", "dir": str(runs["ppo"]), "config": {}, "status": "done", "error": None,
+         "summary": None},
+        {"name": "b", "dir": os.path.relpath(runs["pph"], sweep), "config": {},
+         "status": "done", "error": None, "summary": None},
+        {"name": "c", "dir": "not-started", "config": {}, "status": "pending", "error": None,
+         "summary": None},
+        # as kspin/deep/sweep.py writes it: the point's name, relative to the sweep directory
+        {"name": "lam=0", "dir": "lam=0", "config": {}, "status": "done",
+         "error": None, "summary": None}]}
+    (sweep / "index.json").write_text(json.dumps(index))
+    shutil.copytree(runs["ddpg_h"], sweep / "lam=0")
+    got = find_runs([sweep])
+    assert [r.path for r in got] == sorted([runs["ppo"].resolve(), runs["pph"].resolve(),
+                                            (sweep / "lam=0").resolve()])
+    # a folder holding the sweep, and the same run twice: read once
+    assert [r.path for r in find_runs([tmp_path, runs["ppo"]])] == [r.path for r in got]
+
+
+def test_reader_errors(runs: dict[str, Path], tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"^run_dir: got .*accepted: a kspin.deep run "
+                                         r"directory \(config.json\)"):
+        load_run(tmp_path)
+    (tmp_path / "config.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"^run_dir: got .*JSONDecodeError"):
+        load_run(tmp_path)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(ValueError, match=r"^paths: got .*no run directory"):
+        find_runs([empty])
+    with pytest.raises(ValueError, match=r"^paths: got .*not a directory"):
+        find_runs([tmp_path / "missing"])
+    with pytest.raises(ValueError, match=r"^paths: got .*accepted: a list of"):
+        find_runs(str(runs["ppo"]))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^column: got 'charts/nope', accepted: .*"
+                                         r"charts/episodic_return"):
+        curves(load_run(runs["ppo"]), "charts/nope")
+
+
+def test_arm_label_variants() -> None:
+    ppo = {"algo": "ppo", "lam": 0.0, "k": 16, "gamma": 0.99, "h_gamma": 0.99,
+           "h_reward_norm": "none", "d2_capacity": 1000}
+    assert arm_label(ppo) == "PPO"
+    assert arm_label({**ppo, "h_reward_norm": "minmax", "h_gamma": 0.8}) == "PPO"  # lam 0
+    assert arm_label({**ppo, "lam": 0.125}) == "PPO+H (K=16, lam=2^-3)"
+    assert arm_label({**ppo, "lam": 2 ** -6, "h_reward_norm": "minmax", "h_gamma": 0.8}) == \
+        "PPO+H authors' variant (K=16, lam=2^-6, minmax, h_gamma 0.8)"
+    assert arm_label({**ppo, "lam": 0.1, "k": 8, "h_reward_norm": "zscore",
+                      "d2_capacity": 800}) == "PPO+H (K=8, lam=0.1, zscore, D2 800)"
+    assert arm_label({**ppo, "lam": 0.125, "h_gamma": 0.9}) == \
+        "PPO+H (K=16, lam=2^-3, h_gamma 0.9)"
+    ddpg = {**ppo, "algo": "ddpg", "gamma": 0.995, "h_gamma": 0.995,
+            "prioritized_replay": False}
+    assert arm_label(ddpg) == "DDPG"
+    assert arm_label({**ddpg, "prioritized_replay": True}) == "DDPG+PER"
+    assert arm_label({**ddpg, "lam": 0.125}) == "DDPG+H (K=16, lam=2^-3)"
+    assert arm_label({**ddpg, "lam": 0.125, "prioritized_replay": True}) == \
+        "DDPG+PER+H (K=16, lam=2^-3)"
+    assert arm_label({"gae_lambda": 0.95, "lam": 0.0}) == "PPO"  # config.json without algo
+    assert [format_lam(x) for x in (0.125, 1.0, 2.0, 0.1, 0.0)] == \
+        ["2^-3", "2^0", "2^1", "0.1", "0"]
+    with pytest.raises(ValueError, match=r"^config: got .*accepted: a kspin.deep config"):
+        arm_label({"lam": 0.0})
+
+
+def test_curves_and_band(runs: dict[str, Path]) -> None:
+    rec = load_run(runs["pph"])
+    steps, values = curves(rec, "charts/episodic_return")
+    assert steps.tolist() == [64.0, 128.0, 192.0] and values.shape == (3, 3)
+    assert values[1].tolist() == rec.metrics["charts/episodic_return/seed_1"].tolist()
+    mean, std, n = curve_band(values)
+    ok = n >= 2
+    np.testing.assert_allclose(mean, np.nanmean(values, axis=0))
+    np.testing.assert_allclose(std[ok], np.nanstd(values, axis=0, ddof=1)[ok])
+    band = curve_band(np.array([[1.0, np.nan], [3.0, np.nan]]))
+    assert band[1][0] == pytest.approx(math.sqrt(2)) and math.isnan(band[0][1])
+    # two runs of one arm pool into one arm with both runs' seeds
+    arms = group_arms(find_runs([runs["root"]]))
+    assert list(arms) == [("Pendulum-v1", "PPO"), ("Pendulum-v1", "PPO+H (K=4, lam=2^-3)"),
+                          ("Pendulum-v1", "DDPG+H (K=4, lam=2^-3)")]
+    st, vals, seeds = pooled_curves([load_run(runs["ppo"]), rec], "charts/hvalue")
+    assert vals.shape == (6, 3) and seeds == [0, 1, 2, 0, 1, 2]
+
+
+# ---------------------------------------------------------------------------------------
+# paper_figs
+
+
+def test_paper_numbers() -> None:
+    pn = _script("paper_numbers")
+    for tab in (pn.TABLE2, pn.TABLE8):
+        assert list(tab) == list(pn.TASKS)
+        for task, cells in tab.items():
+            for cell in cells.values():
+                assert sum(cell["counts"]) == 20 and len(cell["counts"]) == \
+                    len(pn.POLICIES[task])
+    red = pn.std_reductions("table2", 16)
+    assert red["Ant"] == pytest.approx(85.6, abs=0.05)  # Sec. 5.3's upper end
+    assert pn.paper_task("Walker2d-v5") == "Walker" and pn.paper_task("Pendulum-v1") is None
+    assert pn.paper_entry("Hopper", 16)["std"] == 184.2
+    assert pn.paper_entry("Hopper", 16, d2_capacity=800)["std"] == 246.1  # Table 8
+    assert pn.paper_entry("Hopper", 4) is None
+
+
+def test_table2(runs: dict[str, Path], tmp_path: Path) -> None:
+    table2 = _script("table2")
+    # an unfinished run: a copy without eval.json
+    unf = tmp_path / "unfinished-ppo"
+    unf.mkdir()
+    for f in ("config.json", "metrics.csv"):
+        shutil.copy(runs["ppo"] / f, unf / f)
+    out = tmp_path / "t2"
+    rc = table2.main([str(runs["root"]), str(unf), "--out", str(out), "--n-resamples", "999"])
+    assert rc == 0
+    res = _strict_json(out.with_suffix(".json"))
+    md = out.with_suffix(".md").read_text()
+    rows = {r["arm"]: r for r in res["rows"]}
+    assert list(rows) == ["PPO", "PPO+H (K=4, lam=2^-3)", "DDPG+H (K=4, lam=2^-3)"]
+    keys = {"env", "arm", "config", "n_seeds", "per_seed_means", "mean", "std", "gait_counts",
+            "std_ratio_vs_ppo", "std_ratio_ci", "mean_diff", "mean_diff_ci",
+            "std_reduction_pct", "std_reduction_ci", "paper"}
+    a, b = _seed_means(runs["ppo"]), _seed_means(runs["pph"])
+    for r in rows.values():
+        assert keys <= set(r) and r["env"] == "Pendulum-v1" and r["paper"] is None
+        assert r["gait_counts"] is None and r["config"]["env_id"] == "Pendulum-v1"
+    base, pph = rows["PPO"], rows["PPO+H (K=4, lam=2^-3)"]
+    assert base["n_seeds"] == 3 and base["per_seed_means"] == pytest.approx(a.tolist())
+    assert base["std"] == pytest.approx(np.std(a, ddof=1))
+    assert base["std_ratio_vs_ppo"] is None and base["std_ratio_ci"] is None
+    assert base["mean_diff"] is None and base["std_reduction_pct"] is None
+    ratio = np.std(b, ddof=1) / np.std(a, ddof=1)
+    assert pph["std_ratio_vs_ppo"] == pytest.approx(ratio)
+    assert pph["std_reduction_pct"] == pytest.approx(100 * (1 - ratio))
+    assert pph["mean_diff"] == pytest.approx(b.mean() - a.mean())
+    assert set(pph["std_ratio_ci"]) == {"low", "high", "method"} and pph["baseline"] == "PPO"
+    ddpg = rows["DDPG+H (K=4, lam=2^-3)"]
+    assert ddpg["baseline"] is None and ddpg["std_ratio_vs_ppo"] is None  # no DDPG run
+    assert [u["path"] for u in res["unfinished"]] == [str(unf.resolve())]
+    assert "## Unfinished runs" in md and "not classified" in md and "Table 8" in md
+    assert "| PPO+H (K=4, lam=2^-3) | 192 | 3 |" in md
+
+
+def test_table2_paper_numbers_gaits_and_duplicates(runs: dict[str, Path],
+                                                   tmp_path: Path) -> None:
+    table2 = _script("table2")
+    # the PPO+H run relabelled as Hopper-v5 with K = 16 and gait labels on every seed
+    fake = tmp_path / "hopper-pph"
+    shutil.copytree(runs["pph"], fake)
+    cfg = json.loads((fake / "config.json").read_text())
+    (fake / "config.json").write_text(json.dumps({**cfg, "env_id": "Hopper-v5", "k": 16}))
+    ev = json.loads((fake / "eval.json").read_text())
+    for s, lab in zip(("0", "1", "2"), ("hopping", "diving", "hopping"), strict=True):
+        ev["seeds"][s]["gait"] = {"label": lab}
+    (fake / "eval.json").write_text(json.dumps(ev))
+    out = tmp_path / "t2"
+    assert table2.main([str(fake), "--out", str(out), "--n-resamples", "99"]) == 0
+    (row,) = _strict_json(out.with_suffix(".json"))["rows"]
+    assert row["gait_counts"] == {"hopping": 2, "diving": 1}
+    assert row["paper"]["table"] == "table2" and row["paper"]["std"] == 184.2
+    assert row["paper"]["same_h_setting"] is True  # lam 2^-3, raw rewards, D2 1000
+    # the same seeds of one arm in two run directories
+    dup = tmp_path / "dup"
+    shutil.copytree(runs["pph"], dup)
+    with pytest.raises(ValueError, match=r"^paths: got seed 0 in both"):
+        table2.build_table(find_runs([runs["pph"], dup]), n_resamples=99)
+
+
+def test_table2_ddpg_baseline(runs: dict[str, Path], tmp_path: Path) -> None:
+    """DDPG arms (DDPG+H, DDPG+PER) compare with plain DDPG (lam 0, no PER)."""
+    table2 = _script("table2")
+    cfg = json.loads((runs["ddpg_h"] / "config.json").read_text())
+    for name, change in (("ddpg", {"lam": 0.0}),
+                         ("ddpg-per", {"lam": 0.0, "prioritized_replay": True})):
+        shutil.copytree(runs["ddpg_h"], tmp_path / name)
+        (tmp_path / name / "config.json").write_text(json.dumps({**cfg, **change}))
+    res = table2.build_table(find_runs([runs["ddpg_h"], tmp_path]), n_resamples=99)
+    rows = {r["arm"]: r for r in res["rows"]}
+    assert list(rows) == ["DDPG", "DDPG+PER", "DDPG+H (K=4, lam=2^-3)"]
+    assert rows["DDPG"]["baseline"] is None and rows["DDPG"]["std_ratio_vs_ppo"] is None
+    assert rows["DDPG+PER"]["baseline"] == rows["DDPG+H (K=4, lam=2^-3)"]["baseline"] == "DDPG"
+    assert rows["DDPG+H (K=4, lam=2^-3)"]["std_ratio_vs_ppo"] == pytest.approx(1.0)  # same runs
+    assert rows["DDPG+PER"]["mean_diff"] == pytest.approx(0.0)
+
+
+def test_figures(runs: dict[str, Path], tmp_path: Path) -> None:
+    for name in ("fig4_returns", "fig6_hvalues", "fig7_k_ablation"):
+        out = tmp_path / f"{name}.png"
+        assert _script(name).main([str(runs["root"]), "--out", str(out)]) == 0
+        data = out.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
+    assert _script("fig4_returns").main([str(runs["ppo"]), "--smooth", "2", "--column",
+                                         "charts/hvalue", "--out",
+                                         str(tmp_path / "h.png")]) == 0
+
+
+def test_figure_and_table_errors(runs: dict[str, Path], tmp_path: Path,
+                                 capsys: pytest.CaptureFixture[str]) -> None:
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    for name in ("table2", "fig4_returns", "fig6_hvalues", "fig7_k_ablation"):
+        assert _script(name).main([str(empty), "--out", str(tmp_path / name)]) == 2
+        assert "error: paths: got" in capsys.readouterr().err
+        with pytest.raises(SystemExit) as ex:  # no paths at all
+            _script(name).main([])
+        assert ex.value.code == 2
+    # Fig. 7 needs a PPO+H run
+    assert _script("fig7_k_ablation").main([str(runs["ddpg_h"]), "--out",
+                                            str(tmp_path / "f7.png")]) == 2
+    assert "accepted: at least one PPO+H run" in capsys.readouterr().err
+    assert _script("fig4_returns").main([str(runs["ppo"]), "--column", "charts/nope",
+                                         "--out", str(tmp_path / "f4.png")]) == 2
+    assert "error: column: got 'charts/nope'" in capsys.readouterr().err
+    assert not (tmp_path / "f4.png").exists() and not (tmp_path / "f7.png").exists()
