@@ -310,3 +310,19 @@ def test_figure_and_table_errors(runs: dict[str, Path], tmp_path: Path,
                                          "--out", str(tmp_path / "f4.png")]) == 2
     assert "error: column: got 'charts/nope'" in capsys.readouterr().err
     assert not (tmp_path / "f4.png").exists() and not (tmp_path / "f7.png").exists()
+
+
+def test_all_quick_runs_a_tiny_sweep_and_writes_every_table_and_figure(tmp_path: Path) -> None:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("paper_figs_all", ROOT / "paper_figs/all.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main(["--quick", "--out", str(tmp_path)]) == 0
+    rows = json.loads((tmp_path / "results" / "table2.json").read_text())["rows"]
+    assert {r["arm"] for r in rows} == {"PPO", "PPO+H (K=4, lam=2^-3)", "PPO+H (K=8, lam=2^-3)"}
+    assert all(r["n_seeds"] == 2 and len(r["per_seed_means"]) == 2 for r in rows)
+    for name in ("fig4_returns.png", "fig6_hvalues.png", "fig7_k_ablation.png"):
+        png = (tmp_path / "figures" / name).read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000, name
+    assert mod.main([]) == 2  # no inputs: a clear error
