@@ -404,6 +404,28 @@ def _touchdowns(c: np.ndarray, gap: int) -> int:
     return n
 
 
+def _legs(trace: Trace, left: tuple[str, ...], right: tuple[str, ...]) -> dict[str, float]:
+    """Touchdowns per leg (any of its bodies touching the floor) and their balance."""
+    gap = max(1, round(_GAP_S / trace.dt))
+    c_left, c_right = trace.touching(*left), trace.touching(*right)
+    n_left, n_right = _touchdowns(c_left, gap), _touchdowns(c_right, gap)
+    total = n_left + n_right
+    return {
+        "touchdowns_left": float(n_left),
+        "touchdowns_right": float(n_right),
+        "touchdowns_total": float(total),
+        "touchdown_minor_share": min(n_left, n_right) / total if total else 0.0,
+        "left_contact_fraction": _fraction(c_left[1:]),
+        "right_contact_fraction": _fraction(c_right[1:]),
+    }
+
+
+def _features_walker(trace: Trace) -> dict[str, float]:
+    f = _planar("Walker2d", trace)
+    f.update(_legs(trace, ("thigh_left", "leg_left", "foot_left"), ("thigh", "leg", "foot")))
+    return f
+
+
 def _features_humanoid(trace: Trace) -> dict[str, float]:
     f = _common(trace)
     zlo, zhi = _health_of("Humanoid", trace)["healthy_z_range"]
@@ -411,17 +433,8 @@ def _features_humanoid(trace: Trace) -> dict[str, float]:
     fell, _ = _fell(trace, (z < zlo) | (z > zhi))
     f["fell"] = float(fell)
     f["survived"] = float(not fell)
-    gap = max(1, round(_GAP_S / trace.dt))
-    left = _touchdowns(trace.touching("left_thigh", "left_shin", "left_foot"), gap)
-    right = _touchdowns(trace.touching("right_thigh", "right_shin", "right_foot"), gap)
-    f["touchdowns_left"] = float(left)
-    f["touchdowns_right"] = float(right)
-    f["touchdowns_total"] = float(left + right)
-    f["touchdown_minor_share"] = min(left, right) / (left + right) if left + right else 0.0
-    f["left_contact_fraction"] = _fraction(
-        trace.touching("left_thigh", "left_shin", "left_foot")[1:])
-    f["right_contact_fraction"] = _fraction(
-        trace.touching("right_thigh", "right_shin", "right_foot")[1:])
+    f.update(_legs(trace, ("left_thigh", "left_shin", "left_foot"),
+                   ("right_thigh", "right_shin", "right_foot")))
     return f
 
 
@@ -469,6 +482,9 @@ def _c(feature: str, op: str, threshold: float) -> Cond:
 
 SURVIVED = _c("survived", ">=", 0.5)
 
+FLAGS = frozenset({"fell", "survived", "jumped_out", "terminated"})
+"""Features that are 0/1 flags (compared with 0.5: margin +-1)."""
+
 LABELS: dict[str, tuple[str, ...]] = {
     "HalfCheetah": ("running", "flipping", "diving", "balancing"),
     "Ant": ("running", "jumping", "flipping"),
@@ -503,7 +519,12 @@ RULES: dict[str, tuple[Rule, ...]] = {
              "dives along: no fall, but moves forward (>= 0.5 m/s) with the torso pitched "
              "forward by a median >= 0.6 rad (~35 deg; the healthy limit is 1 rad)"),
         Rule("balancing", (SURVIVED, _c("abs_forward_velocity_m_s", "<=", 0.25)),
-             "stays up to the end with |mean forward velocity| <= 0.25 m/s (standing)"),
+             "stands: stays up to the end with |mean forward velocity| <= 0.25 m/s"),
+        Rule("balancing", (SURVIVED, _c("forward_velocity_m_s", ">=", 0.5),
+                           _c("touchdowns_total", ">=", 4.0),
+                           _c("touchdown_minor_share", "<=", 0.25)),
+             "balances on one leg: moves forward (>= 0.5 m/s) hopping on one leg, the other "
+             "makes <= 25 % of the touchdowns (held up or dragged)"),
         Rule("walking", (SURVIVED, _c("forward_velocity_m_s", ">=", 0.5)),
              "stable gait: no fall, upright, mean forward velocity >= 0.5 m/s"),
     ),
@@ -562,7 +583,7 @@ the label; none -> ``other``."""
 
 _FEATURES: dict[str, Callable[[Trace], dict[str, float]]] = {
     "Hopper": lambda t: _planar("Hopper", t),
-    "Walker2d": lambda t: _planar("Walker2d", t),
+    "Walker2d": _features_walker,
     "HalfCheetah": _features_halfcheetah,
     "Ant": _features_ant,
     "Humanoid": _features_humanoid,
@@ -612,24 +633,38 @@ def classify(env_id: str, trace: Trace) -> GaitLabel:
     if trace.steps < 1:
         raise invalid("trace", got="0 steps", accepted="a trace of at least one step")
     feats = _FEATURES[task](trace)
-    blocked = math.inf  # how far the nearest higher-priority rule is from applying
-    blocked_by = ""
-    for rule in RULES[task]:
-        margins = [(c.margin(feats), c) for c in rule.conds]
-        if all(m >= 0 for m, _ in margins):
-            m, c = min(margins, key=lambda mc: mc[0])
-            if blocked < m:
-                return GaitLabel(rule.label, feats, blocked,
-                                 f"{rule.label}; nearest higher rule: {blocked_by}")
-            return GaitLabel(rule.label, feats, m,
-                             f"{rule.label}: {c.feature} {feats[c.feature]:.4g} {c.op} "
-                             f"{c.threshold:g}")
-        m, c = min(margins, key=lambda mc: mc[0])  # the worst failing condition
-        if -m < blocked:
-            blocked = -m
-            blocked_by = (f"{rule.label}: {c.feature} {feats[c.feature]:.4g} not {c.op} "
-                          f"{c.threshold:g}")
-    return GaitLabel(OTHER, feats, -blocked, f"{OTHER}; nearest rule {blocked_by}")
+    rules = RULES[task]
+    evals = [_evaluate(rule, feats) for rule in rules]
+    first = next((i for i, (ok, *_) in enumerate(evals) if ok), None)
+    if first is None:  # no rule applies: how far is the nearest one?
+        i = min(range(len(rules)), key=lambda j: evals[j][1])
+        return GaitLabel(OTHER, feats, -evals[i][1], f"{OTHER}; nearest: {evals[i][2]}")
+    label = rules[first].label
+    # robustness of the label: its best satisfied rule, limited by the nearest rule of
+    # another label that has priority over it
+    own = max((e for e in evals if e[0] and rules[evals.index(e)].label == label),
+              key=lambda e: e[1])
+    higher = [e for j, e in enumerate(evals[:first]) if rules[j].label != label]
+    blocker = min(higher, key=lambda e: e[1], default=None)
+    if blocker is not None and blocker[1] < own[1]:
+        return GaitLabel(label, feats, blocker[1],
+                         f"{label}: {own[2]}; nearest higher rule: {blocker[2]}")
+    return GaitLabel(label, feats, own[1], f"{label}: {own[2]}")
+
+
+def _evaluate(rule: Rule, feats: dict[str, float]) -> tuple[bool, float, str]:
+    """``(applies, distance, text)``: for a rule that applies, its margin (the smallest of
+    its non-flag conditions; a satisfied 0/1 flag cannot be "close" and counts only in a
+    rule of flags alone) and that condition; for one that does not, how far it is from
+    applying (its worst failing condition) and that condition."""
+    margins = [(c.margin(feats), c) for c in rule.conds]
+    if all(m >= 0 for m, _ in margins):
+        graded = [mc for mc in margins if mc[1].feature not in FLAGS] or margins
+        m, c = min(graded, key=lambda mc: mc[0])
+        return True, m, f"{c.feature} {feats[c.feature]:.4g} {c.op} {c.threshold:g}"
+    m, c = min(margins, key=lambda mc: mc[0])
+    return False, -m, (f"{rule.label} needs {c.feature} {c.op} {c.threshold:g}, got "
+                       f"{feats[c.feature]:.4g}")
 
 
 def majority(labels: Sequence[str]) -> str:

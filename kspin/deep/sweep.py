@@ -13,8 +13,20 @@ A spec (TOML) is a base config plus a grid::
     [grid]                     # field -> list of values; every combination is one point
     lam = [0.0, 0.015625]
 
-Every grid point is one run directory ``<out>/<name>`` (``name`` from the grid values,
-e.g. ``lam=0.015625``) whose seeds train batched in one process (``kspin.deep.train``).
+Configurations that are not a product of values are listed as arms, each crossed with the
+grid (``[[arms]]``: an optional ``name`` and field overrides)::
+
+    [[arms]]
+    name = "ppo"
+    lam = 0.0
+    [[arms]]
+    name = "pph-authors"
+    lam = 0.015625
+    h_reward_norm = "minmax"
+    h_gamma = 0.8
+
+Every point is one run directory ``<out>/<name>`` (``name`` from the arm's name and the
+grid values, e.g. ``lam=0.015625`` or ``pph-authors,k=8``) whose seeds train batched in one process (``kspin.deep.train``).
 Unknown keys and bad values are refused before anything starts, naming the key: every
 point's config is built and validated first.
 
@@ -66,7 +78,7 @@ FAILED = "sweep_failed.json"
 POINT = "sweep_point.json"
 INDEX = "index.json"
 STATUSES = ("done", "running", "interrupted", "failed", "pending")
-_TOP_KEYS = {"out", "seeds", "num_cpus", "base", "grid"}
+_TOP_KEYS = {"out", "seeds", "num_cpus", "base", "grid", "arms"}
 _ALIASES = {"env": "env_id"}  # flag name -> field name
 
 
@@ -148,6 +160,14 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
             raise invalid(name, raw[name], "a TOML table")
     base = dict(raw.get("base", {}))
     grid = dict(raw.get("grid", {}))
+    arms = raw.get("arms", [{}])
+    if not isinstance(arms, list) or not arms or not all(isinstance(x, dict) for x in arms):
+        raise invalid("arms", arms, "a non-empty array of tables ([[arms]])")
+    arms = [{_ALIASES.get(k, k): v for k, v in arm.items()} for arm in arms]
+    arm_names = [arm.get("name") for arm in arms]
+    if len(arms) > 1 and not all(isinstance(n, str) and n for n in arm_names):
+        raise invalid("arms.name", arm_names, "a non-empty name for every arm (when there are "
+                      "several)")
     base = {_ALIASES.get(k, k): v for k, v in base.items()}
     grid = {_ALIASES.get(k, k): v for k, v in grid.items()}
     if "seeds" in raw:
@@ -167,9 +187,14 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
 
     keys = list(grid)
     points = []
-    for combo in itertools.product(*(grid[k] for k in keys)):
+    for arm, combo in itertools.product(arms, itertools.product(*(grid[k] for k in keys))):
         values = dict(zip(keys, combo, strict=True))
-        merged = {**base, **values}
+        arm_fields = {k: v for k, v in arm.items() if k != "name"}
+        clash = sorted(set(arm_fields) & set(grid))
+        if clash:
+            raise invalid(f"arms.{clash[0]}", arm_fields[clash[0]],
+                          "a field that is not also in [grid]")
+        merged = {**base, **arm_fields, **values}
         algo = merged.pop("algo", "ppo")
         preset = merged.pop("preset", "paper")
         try:
@@ -179,13 +204,15 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
         names = _fields(cfg_cls)
         for key in merged:
             if key not in names:
-                where = "grid" if key in grid else "base"
+                where = "grid" if key in grid else "arms" if key in arm_fields else "base"
                 raise invalid(f"{where}.{key}", merged[key],
                               f"a field of {cfg_cls.__name__} (--algo {algo}): "
                               f"{sorted(names)}")
         if preset not in cfg_cls.PRESETS:
             raise invalid("preset", preset, f"one of {sorted(cfg_cls.PRESETS)}")
-        name = ",".join(f"{k}={_value_name(v)}" for k, v in values.items()) or "base"
+        parts = ([arm["name"]] if arm.get("name") else []) + [
+            f"{k}={_value_name(v)}" for k, v in values.items()]
+        name = ",".join(parts) or "base"
         point_dir = out / name
         kwargs = {k: _coerce(cfg_cls, k, v) for k, v in merged.items()}
         if "torch_threads" not in kwargs and jobs is not None:
@@ -198,7 +225,7 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
             raise ValueError(f"point {name}: {exc}") from None
         except TypeError as exc:
             raise invalid(f"point {name}", merged, f"values of the right type ({exc})") from None
-        points.append(Point(name, point_dir, cfg, values))
+        points.append(Point(name, point_dir, cfg, {**arm_fields, **values}))
     names_seen = [p.name for p in points]
     if len(set(names_seen)) != len(names_seen):
         raise invalid("grid", grid, "values that give distinct point names")

@@ -102,11 +102,6 @@ def ramp(steps: int, end: float, start: float = 0.0) -> np.ndarray:
     return np.linspace(start, end, steps + 1)
 
 
-def alternating(steps: int, period: int) -> dict[str, np.ndarray]:
-    return {"left": periodic(steps, period, period // 2),
-            "right": periodic(steps, period, period // 2, phase=period // 2)}
-
-
 T = 1000
 HOP = periodic(T, 40, 20)  # foot down half the time: flight phases
 WALK = {"foot_left": periodic(T, 50, 25), "foot": periodic(T, 50, 25, phase=25)}
@@ -164,8 +159,7 @@ CASES = {
                         dict(v=0.0, contact={"left_foot": ~HOP | HOP, "right_foot": ~HOP | HOP})),
     "humanoid-falls": ("Humanoid-v5", OTHER,
                        dict(steps=200, v=3.0, z=ramp(200, 0.9, 1.3), terminated=True,
-                            contact=dict(RUN_H, left_foot=RUN_H["left_foot"][:201],
-                                         right_foot=RUN_H["right_foot"][:201]))),
+                            contact={k: on[:201] for k, on in RUN_H.items()})),
     # Swimmer (dt 0.04 s: 1000 steps = 40 s)
     "swimmer-moving": ("Swimmer-v5", "moving", dict(v=0.15)),
     "swimmer-balancing": ("Swimmer-v5", "balancing", dict(v=0.02)),
@@ -240,9 +234,9 @@ def test_real_short_rollout_classifies(env_id):
 
 
 def test_contacts_are_recorded():
-    # a zero-action Hopper stands on its foot; a Humanoid lands on its feet
+    # a zero-action Hopper drops ~5 cm onto its foot and stays; a Humanoid lands
     hop = record_trace("Hopper-v5", lambda o: np.zeros(3), 0, max_steps=40)
-    assert hop.touching("foot")[10:].all()
+    assert not hop.touching("foot")[0] and hop.touching("foot")[15:].all()  # drops, lands
     assert not hop.touching("torso")[1:].any()
     hum = record_trace("Humanoid-v5", lambda o: np.zeros(17), 0, max_steps=30)
     assert (hum.touching("left_foot") | hum.touching("right_foot")).any()

@@ -80,7 +80,39 @@ k = [4, 8, 16]
     assert p.config.torch_threads >= 1  # cpus // jobs
 
 
+def test_arms_are_crossed_with_the_grid(tmp_path: Path) -> None:
+    spec = parse_spec(write_spec(tmp_path, """
+out = "o"
+seeds = [0]
+[base]
+env = "Pendulum-v1"
+total_steps = 2048
+[grid]
+k = [4, 8]
+[[arms]]
+name = "ppo"
+lam = 0.0
+[[arms]]
+name = "authors"
+lam = 0.015625
+h_reward_norm = "minmax"
+h_gamma = 0.8
+"""))
+    assert [p.name for p in spec.points] == ["ppo,k=4", "ppo,k=8", "authors,k=4", "authors,k=8"]
+    c = spec.points[3].config
+    assert (c.lam, c.h_reward_norm, c.h_gamma, c.k) == (0.015625, "minmax", 0.8, 8)
+    assert spec.points[0].config.h_reward_norm == "none"
+    assert spec.points[3].grid_values == {"lam": 0.015625, "h_reward_norm": "minmax",
+                                          "h_gamma": 0.8, "k": 8}
+
+
 @pytest.mark.parametrize(("text", "message"), [
+    ('out = "o"\n[[arms]]\nname = "a"\nlamda = 1.0', r"arms.lamda: got 1.0, accepted: a "
+                                                    r"field of PPOConfig"),
+    ('out = "o"\n[[arms]]\nlam = 0.0\n[[arms]]\nlam = 0.1', r"arms.name: got \[None, None\], "
+                                                           r"accepted: a non-empty name"),
+    ('out = "o"\n[grid]\nlam = [0.0]\n[[arms]]\nlam = 0.1', r"arms.lam: got 0.1, accepted: a "
+                                                          r"field that is not also in \[grid\]"),
     ('out = "o"\nbogus = 1', r"spec: got 'bogus', accepted: top-level keys"),
     ('seeds = [0]', r"out: got None, accepted: a non-empty directory path"),
     ('out = "o"\n[base]\nlamda = 0.1', r"base.lamda: got 0.1, accepted: a field of PPOConfig"),
