@@ -73,6 +73,9 @@ class RunConfig:
     # --- run bookkeeping --------------------------------------------------------------------
     eval_episodes: int = 10
     """Deterministic test episodes per seed at the end (paper: 100)."""
+    gait_episodes: int = 3
+    """Test episodes per seed (the first ones) recorded at the end and labelled with the
+    gait classifier (``kspin/deep/gaits.py``; tasks with gait rules only); 0 = none."""
     checkpoint_every: int = 10
     """Write a checkpoint every N iterations (and always after the last); 0 = only at the end."""
     tensorboard: bool = False
@@ -156,6 +159,8 @@ class RunConfig:
                   "max_episode_steps", "None or an int >= 1")
         self.need(is_int(self.eval_episodes) and self.eval_episodes >= 0, "eval_episodes",
                   "an int >= 0")
+        self.need(is_int(self.gait_episodes) and self.gait_episodes >= 0, "gait_episodes",
+                  "an int >= 0 (0 = no gait labels)")
         self.need(is_int(self.checkpoint_every) and self.checkpoint_every >= 0,
                   "checkpoint_every", "an int >= 0 (0 = only at the end)")
         self.need(is_int(self.torch_threads) and self.torch_threads >= 0, "torch_threads",

@@ -24,12 +24,14 @@ against labels given by eye (see ``docs/gaits.md``).
 Margin: every rule is a conjunction of conditions ``feature >= t`` or ``feature <= t``;
 a condition's margin is its signed distance to the threshold relative to the threshold,
 ``(value - t) / |t|`` for ``>=`` and ``(t - value) / |t|`` for ``<=`` (``|t|`` replaced by 1
-when ``t == 0``; a 0/1 flag against ``t = 0.5`` has margin +-1). A label's
-:attr:`GaitLabel.margin` is the smallest of (a) its own conditions' margins and (b) for
-every rule of higher priority, how far it is from applying (its worst failing condition),
-so it says how much the deciding quantity would have to change to change the label
-(0.2 = 20 % of that threshold). For ``other`` the margin is negative: minus the distance
-to the nearest rule.
+when ``t == 0``; a 0/1 flag such as ``survived`` against ``t = 0.5`` has margin +-1). A
+rule that applies has the margin of its closest non-flag condition; one that does not is
+as far from applying as its worst failing condition. :attr:`GaitLabel.margin` of a label is
+the margin of the label's best applying rule, capped by the distance of the nearest rule of
+another label with priority over it: how much, relative to its threshold, the deciding
+quantity would have to change to change the label (0.2 = 20 % of the threshold; >= 1 = far
+from every threshold). For ``other`` it is negative: minus the distance to the nearest rule.
+:attr:`GaitLabel.rule` names the deciding condition.
 """
 
 from __future__ import annotations
@@ -134,7 +136,8 @@ class Trace:
                              "reset_seed": self.reset_seed, "max_steps": self.max_steps,
                              "contact_geoms": list(self.contact_geoms),
                              "contact_bodies": list(self.contact_bodies),
-                             "health": self.health}
+                             "health": {k: _finite_or_none(v) for k, v in
+                                        self.health.items()}}
         for name in self._ARRAYS:
             a = getattr(self, name)
             d[name] = a.astype(np.int8).tolist() if a.dtype == bool else a.tolist()
@@ -161,8 +164,21 @@ class Trace:
             arrays["action"] = arrays["action"].reshape(n_steps, -1)
         return cls(env_id=d["env_id"], dt=float(d["dt"]), reset_seed=d["reset_seed"],
                    max_steps=int(d["max_steps"]), contact_geoms=tuple(d["contact_geoms"]),
-                   contact_bodies=tuple(d["contact_bodies"]), health=dict(d["health"]),
-                   **arrays)
+                   contact_bodies=tuple(d["contact_bodies"]),
+                   health={k: _none_to_inf(v) for k, v in d["health"].items()}, **arrays)
+
+
+def _finite_or_none(v: Any) -> Any:
+    """A health range ``[lo, hi]`` with infinite ends as ``None`` (strict JSON has no inf)."""
+    if isinstance(v, list):
+        return [x if math.isfinite(x) else None for x in v]
+    return v
+
+
+def _none_to_inf(v: Any) -> Any:
+    if isinstance(v, list) and len(v) == 2:
+        return [-math.inf if v[0] is None else v[0], math.inf if v[1] is None else v[1]]
+    return v
 
 
 def _health(env: gym.Env) -> dict[str, Any]:
@@ -183,7 +199,10 @@ class _Recorder:
     def __init__(self, env: gym.Env) -> None:
         model = env.model
         self.data_of = lambda: env.data  # the env may replace data (set_state of a checkpoint)
-        self.torso = model.body("torso").id
+        try:
+            self.torso = model.body("torso").id
+        except KeyError:  # not one of the locomotion tasks: the first body after the world
+            self.torso = 1
         body_of = np.asarray(model.geom_bodyid)
         self.floor = np.flatnonzero(body_of == 0)
         self.geoms = np.flatnonzero(body_of != 0)
@@ -315,11 +334,26 @@ def _fell(trace: Trace, unhealthy: np.ndarray) -> tuple[bool, int]:
     return True, t
 
 
+def _runs(x: np.ndarray) -> list[int]:
+    """Lengths of the runs of ``True`` in the bool array ``x``."""
+    out, n = [], 0
+    for v in x:
+        if v:
+            n += 1
+        elif n:
+            out.append(n)
+            n = 0
+    if n:
+        out.append(n)
+    return out
+
+
 def _common(trace: Trace) -> dict[str, float]:
     x = trace.qpos[:, 0]
     dur = max(trace.duration, 1e-12)
     v = float(x[-1] - x[0]) / dur
     airborne = ~trace.contact[1:].any(axis=1)
+    phases = _runs(airborne)
     return {
         "steps": float(trace.steps),
         "duration_s": float(trace.duration),
@@ -330,6 +364,8 @@ def _common(trace: Trace) -> dict[str, float]:
         "abs_forward_velocity_m_s": abs(v),
         "upside_down_fraction": _fraction(trace.torso_up[1:, 2] < 0.0),
         "flight_fraction": _fraction(airborne),
+        "flight_phases": float(len(phases)),
+        "flight_mean_s": float(np.mean(phases)) * trace.dt if phases else 0.0,
         "torso_height_median_m": float(np.median(trace.torso_pos[:, 2])),
     }
 
@@ -440,7 +476,8 @@ def _features_humanoid(trace: Trace) -> dict[str, float]:
 
 def _features_swimmer(trace: Trace) -> dict[str, float]:
     f = _common(trace)
-    for k in ("upside_down_fraction", "flight_fraction", "torso_height_median_m"):
+    for k in ("upside_down_fraction", "flight_fraction", "flight_phases", "flight_mean_s",
+              "torso_height_median_m"):
         f.pop(k)  # a swimmer lies in the plane: no up or down, no floor
     return f
 
@@ -500,10 +537,10 @@ RULES: dict[str, tuple[Rule, ...]] = {
     "Hopper": (
         Rule("diving", (_c("fell", ">=", 0.5), _c("fall_pitch_rad", ">=", 0.1)),
              "falls forward: the episode ends in a fall (terminated: height < 0.7 m or "
-             "|pitch| > 0.2 rad) with the torso pitched >= 0.1 rad forward-down when the fall "
+             "abs(pitch) > 0.2 rad) with the torso pitched >= 0.1 rad forward-down when the fall "
              "begins (half the healthy 0.2 rad)"),
         Rule("balancing", (SURVIVED, _c("abs_forward_velocity_m_s", "<=", 0.25)),
-             "stays up to the end (no fall) with |mean forward velocity| <= 0.25 m/s "
+             "stays up to the end (no fall) with abs(mean forward velocity) <= 0.25 m/s "
              "(< 2 m over the 8 s episode; a hopping policy makes ~2-3 m/s)"),
         Rule("hopping", (SURVIVED, _c("forward_velocity_m_s", ">=", 0.5),
                          _c("flight_fraction", ">=", 0.05)),
@@ -513,13 +550,13 @@ RULES: dict[str, tuple[Rule, ...]] = {
     "Walker2d": (
         Rule("diving", (_c("fell", ">=", 0.5), _c("fall_pitch_rad", ">=", 0.5)),
              "falls forward: the episode ends in a fall (height outside [0.8, 2] m or "
-             "|pitch| > 1 rad) with the torso pitched >= 0.5 rad forward when it begins"),
+             "abs(pitch) > 1 rad) with the torso pitched >= 0.5 rad forward when it begins"),
         Rule("diving", (SURVIVED, _c("pitch_median_rad", ">=", 0.6),
                         _c("forward_velocity_m_s", ">=", 0.5)),
              "dives along: no fall, but moves forward (>= 0.5 m/s) with the torso pitched "
              "forward by a median >= 0.6 rad (~35 deg; the healthy limit is 1 rad)"),
         Rule("balancing", (SURVIVED, _c("abs_forward_velocity_m_s", "<=", 0.25)),
-             "stands: stays up to the end with |mean forward velocity| <= 0.25 m/s"),
+             "stands: stays up to the end with abs(mean forward velocity) <= 0.25 m/s"),
         Rule("balancing", (SURVIVED, _c("forward_velocity_m_s", ">=", 0.5),
                            _c("touchdowns_total", ">=", 4.0),
                            _c("touchdown_minor_share", "<=", 0.25)),
@@ -541,7 +578,7 @@ RULES: dict[str, tuple[Rule, ...]] = {
         Rule("balancing", (_c("pitch_median_rad", "<=", -0.7),),
              "reared up on the hind legs: median pitch <= -0.7 rad (~40 deg nose up)"),
         Rule("balancing", (_c("abs_forward_velocity_m_s", "<=", 0.5),),
-             "stands: |mean forward velocity| <= 0.5 m/s (a running cheetah makes ~5 m/s)"),
+             "stands: abs(mean forward velocity) <= 0.5 m/s (a running cheetah makes ~5 m/s)"),
         Rule("running", (_c("forward_velocity_m_s", ">=", 1.0),),
              "upright, mean forward velocity >= 1 m/s"),
     ),
@@ -574,7 +611,7 @@ RULES: dict[str, tuple[Rule, ...]] = {
              "mean forward velocity >= 0.075 m/s (return ~75 over 1000 steps; trained "
              "moving swimmers make ~0.1-0.15 m/s)"),
         Rule("balancing", (_c("abs_forward_velocity_m_s", "<=", 0.05),),
-             "little net displacement: |mean forward velocity| <= 0.05 m/s (<= 2 m in 40 s; "
+             "little net displacement: abs(mean forward velocity) <= 0.05 m/s (<= 2 m in 40 s; "
              "the slow local optimum, return ~30-50)"),
     ),
 }
@@ -601,6 +638,15 @@ def task_of(env_id: str) -> str:
     return base
 
 
+def has_rules(env_id: str) -> bool:
+    """Whether :func:`classify` has a rule set for ``env_id``'s task."""
+    try:
+        task_of(env_id)
+    except ValueError:
+        return False
+    return True
+
+
 def labels_of(env_id: str) -> tuple[str, ...]:
     """The labels :func:`classify` can give for ``env_id`` (Table 2's, then ``other``)."""
     return (*LABELS[task_of(env_id)], OTHER)
@@ -615,7 +661,7 @@ class GaitLabel:
         features: the physical quantities the rules read (units in the names: ``_m``,
             ``_m_s``, ``_rad``, ``_s``; ``*_fraction`` of the recorded states; 0/1 flags).
         margin: relative distance of the deciding condition from its threshold (module
-            docstring): > 0 for a label, < 0 for ``other``.
+            docstring): >= 0 for a label, < 0 for ``other``.
         rule: the deciding condition, e.g. ``'hopping: flight_fraction 0.31 >= 0.05'``.
     """
 
@@ -642,7 +688,7 @@ def classify(env_id: str, trace: Trace) -> GaitLabel:
     label = rules[first].label
     # robustness of the label: its best satisfied rule, limited by the nearest rule of
     # another label that has priority over it
-    own = max((e for e in evals if e[0] and rules[evals.index(e)].label == label),
+    own = max((e for j, e in enumerate(evals) if e[0] and rules[j].label == label),
               key=lambda e: e[1])
     higher = [e for j, e in enumerate(evals[:first]) if rules[j].label != label]
     blocker = min(higher, key=lambda e: e[1], default=None)
@@ -665,6 +711,19 @@ def _evaluate(rule: Rule, feats: dict[str, float]) -> tuple[bool, float, str]:
     m, c = min(margins, key=lambda mc: mc[0])
     return False, -m, (f"{rule.label} needs {c.feature} {c.op} {c.threshold:g}, got "
                        f"{feats[c.feature]:.4g}")
+
+
+def rules_table() -> str:
+    """The rules as a Markdown table (task, priority, label, conditions, meaning), as in
+    ``docs/gaits.md``."""
+    rows = ["| task | # | label | conditions (all must hold) | meaning |",
+            "|---|---|---|---|---|"]
+    for task, rules in RULES.items():
+        for i, r in enumerate(rules, 1):
+            conds = " and ".join(f"`{c}`" for c in r.conds)
+            rows.append(f"| {task} | {i} | {r.label} | {conds} | {r.why} |")
+        rows.append(f"| {task} | - | other | no rule above applies | |")
+    return "\n".join(rows)
 
 
 def majority(labels: Sequence[str]) -> str:

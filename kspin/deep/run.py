@@ -304,8 +304,9 @@ def train(
     ``config.json`` (the config with its derived values filled in,
     :meth:`RunConfig.resolved`, written once the run is set up), ``metrics.csv`` (one row
     per iteration, appended and flushed), ``checkpoint.pt`` (atomically every
-    ``checkpoint_every`` iterations and at the end), ``policy.pt`` and ``eval.json``;
-    TensorBoard logs under ``tb/`` if asked.
+    ``checkpoint_every`` iterations and at the end), ``policy.pt`` and ``eval.json`` (with
+    each seed's gait label for tasks that have gait rules, ``gait_episodes``); TensorBoard
+    logs under ``tb/`` if asked.
     """
     if resume is not None:
         run_dir = Path(resume)
@@ -406,6 +407,10 @@ def train(
         result = evaluate(run.algo.act, cfg, cfg.eval_episodes,
                           description=run.algo.policy_description)
         atomic_write_json(run_dir / EVAL, result)
+        from kspin.deep.gaits import has_rules, label_run
+
+        if cfg.gait_episodes > 0 and has_rules(cfg.env_id):  # policy types (Table 2)
+            result = label_run(run_dir, episodes=cfg.gait_episodes)
         if not quiet and cfg.eval_episodes > 0:
             print(f"eval ({cfg.eval_episodes} episodes per seed): mean of seed means "
                   f"{result['mean_of_seed_means']:.1f}, std {result['std_of_seed_means']:.1f}"

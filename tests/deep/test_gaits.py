@@ -228,7 +228,7 @@ def test_real_short_rollout_classifies(env_id):
     g = classify(env_id, trace)
     assert g.label in labels_of(env_id)
     assert all(math.isfinite(v) for v in g.features.values())
-    back = Trace.from_dict(json.loads(json.dumps(trace.to_dict())))
+    back = Trace.from_dict(json.loads(json.dumps(trace.to_dict(), allow_nan=False)))
     assert classify(env_id, back) == g
     np.testing.assert_array_equal(back.contact, trace.contact)
 
@@ -319,3 +319,10 @@ def test_render_cli_writes_gif_and_filmstrip(tiny_run, tmp_path):
         assert im.size[0] == 3 * (96 + 2) + 2 and im.size[1] > 72
     r = _module("kspin.deep.render", str(tiny_run), "--seed", "5", "--out", str(gif))
     assert r.returncode == 2 and r.stderr.startswith("error: seed: got 5")
+
+
+def test_docs_show_the_rules_of_the_code():
+    from kspin.deep.gaits import rules_table
+
+    docs = Path(__file__).resolve().parents[2] / "docs" / "gaits.md"
+    assert rules_table() in docs.read_text(), "regenerate the table in docs/gaits.md"

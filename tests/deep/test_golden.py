@@ -30,6 +30,9 @@ def test_ppo_reproduces_the_stored_run(name: str, lam: str, tmp_path: Path) -> N
     ref_rows, rows = _rows(DATA / name / "metrics.csv"), _rows(out / "metrics.csv")
     ref_eval = json.loads((DATA / name / "eval.json").read_text())
     ev = json.loads((out / "eval.json").read_text())
+    # gait labels (Table 2's policy types) were added to eval.json after the stored runs
+    gaits = [v.pop("gait") for v in ev["seeds"].values()]
+    assert [len(g["episodes"]) for g in gaits] == [3, 3]
     assert list(rows[0]) == list(ref_rows[0])  # the same columns, in the same order
     assert len(rows) == len(ref_rows) == 2
     if fingerprint() == json.loads((DATA / "fingerprint.json").read_text()):

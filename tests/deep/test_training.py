@@ -314,3 +314,18 @@ def test_scaled_h_rewards_are_the_rewards_the_learner_sees(tmp_path: Path) -> No
     s0 = np.clip(algo.d2.rew[0, : algo.d2.size[0]] / scale[0], -0.15, 0.15)
     assert algo.d2.h_values(tr.cfg.gamma, False, scale, 0.15)[0] == pytest.approx(
         -(s0 @ disc).mean())
+
+
+def test_final_evaluation_labels_the_gait_of_every_seed(tmp_path: Path) -> None:
+    out = train(tiny_config(seeds=(0, 4), gait_episodes=2, eval_episodes=2,
+                            out=str(tmp_path / "h")))
+    ev = json.loads((out / "eval.json").read_text())
+    for seed in ("0", "4"):
+        gait = ev["seeds"][seed]["gait"]
+        assert len(gait["episodes"]) == 2 and gait["label"] in (
+            "hopping", "diving", "balancing", "other")
+        assert gait["reset_seeds"] == ev["seeds"][seed]["reset_seeds"][:2]
+    off = train(tiny_config(gait_episodes=0, out=str(tmp_path / "off")))
+    assert "gait" not in json.loads((off / "eval.json").read_text())["seeds"]["0"]
+    pend = train(tiny_config(env_id="Pendulum-v1", out=str(tmp_path / "p")))  # no gait rules
+    assert "gait" not in json.loads((pend / "eval.json").read_text())["seeds"]["0"]
