@@ -13,8 +13,9 @@ derive_seed(N, 4, J))``, the run's deterministic policy: the same episode as eva
 
 The episode is first recorded without rendering (:func:`kspin.deep.gaits.record_trace`),
 then each wanted state is restored (``set_state(qpos, qvel)``) in a second env made with
-``render_mode="rgb_array"`` and drawn with Gymnasium's default camera of the task (which
-follows the torso). Rendering is offscreen OpenGL on the CPU: ``MUJOCO_GL=egl`` (set here
+``render_mode="rgb_array"`` and drawn with Gymnasium's default camera settings of the task
+(distance, elevation), pointed at the torso (body 1) in every frame: some tasks' default
+camera is a free camera that stays where the episode started. Rendering is offscreen OpenGL on the CPU: ``MUJOCO_GL=egl`` (set here
 unless the caller set it; needs an EGL library, e.g. Debian's ``libegl1`` + ``libegl-mesa0``)
 or ``MUJOCO_GL=osmesa`` (``libosmesa6``). About 0.1-0.2 s per 320 x 240 frame on a
 loaded CPU core with Mesa's software renderer. GIFs are written with imageio if installed
@@ -69,6 +70,7 @@ def render_states(trace: Trace, steps: Sequence[int], width: int = 320, height: 
             if t not in frames:
                 env.set_state(trace.qpos[t], trace.qvel[t])
                 try:
+                    _follow_torso(env)
                     frame = env.render()
                 except Exception as exc:  # the GL backends raise assorted errors
                     raise RenderUnavailable(
@@ -81,6 +83,18 @@ def render_states(trace: Trace, steps: Sequence[int], width: int = 320, height: 
         return out
     finally:
         env.close()
+
+
+def _follow_torso(env: gym.Env) -> None:
+    """Point the render camera at body 1 (the torso or root of every MuJoCo locomotion task)
+    in the current state: Gymnasium renders these tasks with a free camera (it resets the
+    camera type at every frame), which for some (HalfCheetah-v5) stays where the episode
+    started. Keeps the task's distance and elevation."""
+    renderer = getattr(env, "mujoco_renderer", None)
+    get_viewer = getattr(renderer, "_get_viewer", None)
+    cam = getattr(get_viewer("rgb_array"), "cam", None) if get_viewer else None
+    if cam is not None:
+        cam.lookat[:] = env.unwrapped.data.xpos[1]
 
 
 def gif_steps(trace: Trace, fps: float = 20.0, max_frames: int = 300) -> tuple[list[int], float]:
