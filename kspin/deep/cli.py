@@ -46,13 +46,20 @@ def _optional(tp: Any) -> Any:
     return conv
 
 
+_WORDS = {"true": True, "false": False, "none": None, "null": None}
+
+
 def parse_key_value(text: str) -> tuple[str, Any]:
     """``KEY=VALUE`` -> (key, value): the value read as a Python literal (``0.5``, ``True``,
-    ``None``, ``'x'``, ``[1, 2]``), else kept as a string (as the SB3 zoo's ``--env-kwargs``)."""
+    ``None``, ``'x'``, ``[1, 2]``), ``true`` / ``false`` / ``none`` in any case as the
+    booleans and None (``is_slippery=false``), else kept as a string (as the SB3 zoo's
+    ``--env-kwargs``)."""
     key, sep, raw = text.partition("=")
     if not sep or not key.isidentifier():
         raise argparse.ArgumentTypeError(
             f"env_kwargs: got {text!r}, accepted: KEY=VALUE with KEY a keyword name")
+    if raw.lower() in _WORDS:
+        return key, _WORDS[raw.lower()]
     try:
         value = ast.literal_eval(raw)
     except (ValueError, SyntaxError):

@@ -59,7 +59,8 @@ class RunConfig:
     """Gymnasium id of any environment with a ``Box`` action space."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments of ``gymnasium.make`` (``--env-kwargs KEY=VALUE ...``, values read as
-    Python literals, else strings; as the SB3 zoo)."""
+    Python literals, ``true``/``false``/``none`` in any case as booleans and None, else as
+    strings; as the SB3 zoo)."""
     seeds: tuple[int, ...] = (0,)
     """Run seeds (distinct, >= 0). Seed i's result does not depend on the other seeds (to
     float32 round-off: a batched matmul may round differently for another batch size)."""

@@ -11,6 +11,12 @@ returned separately. Env ``e`` of run seed ``seed`` is first reset with
 ``mujoco.MjData`` (pickled: positions, velocities, time, warm-start, derived quantities),
 so that a run resumed from a checkpoint continues bit-identically. Other envs are restored
 from a pickle of their instance ``__dict__`` (works for the classic-control ones).
+
+Discrete spaces (toy-text tasks such as FrozenLake, ``kspin/Gridworld-v0``): a
+``Discrete(n)`` observation is one-hot encoded to a float vector of length ``n``
+(:func:`obs_encoder`), and a ``Discrete(n)`` action space is ``act_dim = 1`` holding the
+action index ``0..n-1`` as a float (bounds ``[0, n-1]``; the env receives
+``space.start + int(index)``). Box spaces are handled exactly as before.
 """
 
 from __future__ import annotations
@@ -38,6 +44,38 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> gym.Env:
     return gym.make(env_id, disable_env_checker=True, **(env_kwargs or {})).unwrapped
 
 
+def obs_encoder(space: gym.Space) -> tuple[int, Any]:
+    """``(obs_dim, encode)`` of an observation space: a ``Discrete(n)`` observation becomes
+    the one-hot float64 vector of length ``n`` (``encode(obs)``); for any other space
+    ``encode`` is ``None`` (the observation is used as it is, flattened by assignment)."""
+    if isinstance(space, gym.spaces.Discrete):
+        n, start = int(space.n), int(space.start)
+        eye = np.eye(n)
+
+        def encode(obs: Any) -> np.ndarray:
+            return eye[int(obs) - start]
+
+        return n, encode
+    return int(np.prod(space.shape)), None
+
+
+def discrete_actions(space: gym.Space) -> tuple[int, int] | None:
+    """``(n, start)`` of a ``Discrete`` action space, ``None`` for any other space."""
+    if isinstance(space, gym.spaces.Discrete):
+        return int(space.n), int(space.start)
+    return None
+
+
+def action_bounds(space: gym.Space) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(low, high, act_dim)`` of an action space as kspin.deep holds actions: a Box's own
+    bounds; for ``Discrete(n)`` one float holding the index, in ``[0, n - 1]``."""
+    disc = discrete_actions(space)
+    if disc is None:
+        return (np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64),
+                int(np.prod(space.shape)))
+    return np.zeros(1), np.full(1, float(disc[0] - 1)), 1
+
+
 class EnvSet:
     """``S x E`` environments.
 
@@ -56,10 +94,10 @@ class EnvSet:
         self.max_episode_steps = max_episode_steps
         self.envs = [make_env(env_id, env_kwargs) for _ in range(self.n_seeds * num_envs)]
         space = self.envs[0].action_space
-        self.low = np.asarray(space.low, dtype=np.float64)
-        self.high = np.asarray(space.high, dtype=np.float64)
-        self.obs_dim = int(np.prod(self.envs[0].observation_space.shape))
-        self.act_dim = int(np.prod(space.shape))
+        self.discrete = discrete_actions(space)
+        """``(n, start)`` of a ``Discrete`` action space, else ``None`` (Box)."""
+        self.low, self.high, self.act_dim = action_bounds(space)
+        self.obs_dim, self._encode = obs_encoder(self.envs[0].observation_space)
         self.seeds = seeds
         self.ep_len = np.zeros((self.n_seeds, num_envs), dtype=np.int64)
 
@@ -69,14 +107,15 @@ class EnvSet:
         for i, env in enumerate(self.envs):
             s, e = divmod(i, self.num_envs)
             obs, _ = env.reset(seed=derive_seed(self.seeds[s], STREAM_ENV, e))
-            out[s, e] = obs
+            out[s, e] = obs if self._encode is None else self._encode(obs)
         self.ep_len[:] = 0
         return out
 
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[tuple[int, int], np.ndarray]]:
-        """Step every env with ``actions [S, E, act_dim]`` (clipped to the action bounds here).
+        """Step every env with ``actions [S, E, act_dim]`` (clipped to the action bounds here;
+        a discrete action is the index in ``actions[s, e, 0]``, truncated to an int).
 
         Returns:
             ``(next_obs [S, E, d], rewards [S, E], terminated [S, E], truncated [S, E],
@@ -93,16 +132,18 @@ class EnvSet:
         self.ep_len += 1
         for i, env in enumerate(self.envs):
             s, e = divmod(i, n_e)
-            obs, r, te, tr, _ = env.step(a[s, e])
+            act = a[s, e] if self.discrete is None else self.discrete[1] + int(a[s, e, 0])
+            obs, r, te, tr, _ = env.step(act)
             tr = bool(tr) or self.ep_len[s, e] >= self.max_episode_steps
             rewards[s, e] = r
             if te or tr:
                 term[s, e] = bool(te)
                 trunc[s, e] = not te
-                final[(s, e)] = np.asarray(obs, dtype=np.float64)
+                final[(s, e)] = (np.asarray(obs, dtype=np.float64) if self._encode is None
+                                 else self._encode(obs))
                 obs, _ = env.reset()
                 self.ep_len[s, e] = 0
-            next_obs[s, e] = obs
+            next_obs[s, e] = obs if self._encode is None else self._encode(obs)
         return next_obs, rewards, term, trunc, final
 
     def get_state(self) -> dict[str, Any]:

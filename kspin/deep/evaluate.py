@@ -17,7 +17,14 @@ import numpy as np
 import torch
 
 from kspin.deep.config import RunConfig
-from kspin.deep.envs import STREAM_EVAL, derive_seed, make_env
+from kspin.deep.envs import (
+    STREAM_EVAL,
+    action_bounds,
+    derive_seed,
+    discrete_actions,
+    make_env,
+    obs_encoder,
+)
 
 
 @torch.no_grad()
@@ -50,9 +57,9 @@ def evaluate(
     t_max = cfg.resolved_max_episode_steps()
     par = max(1, min(parallel, n_episodes))
     envs = [[make_env(cfg.env_id, cfg.env_kwargs) for _ in range(par)] for _ in range(n_s)]
-    low = np.asarray(envs[0][0].action_space.low, dtype=np.float64)
-    high = np.asarray(envs[0][0].action_space.high, dtype=np.float64)
-    obs_dim = int(np.prod(envs[0][0].observation_space.shape))
+    disc = discrete_actions(envs[0][0].action_space)  # Discrete: index 0..n-1 (envs.py)
+    low, high, _ = action_bounds(envs[0][0].action_space)
+    obs_dim, encode = obs_encoder(envs[0][0].observation_space)  # Discrete: one-hot
     raw = np.zeros((n_s, par, obs_dim))
     ep_of = np.full((n_s, par), -1, dtype=np.int64)  # episode index a slot runs, -1 = idle
     ret = np.zeros((n_s, par))
@@ -69,7 +76,7 @@ def evaluate(
         next_ep[s] += 1
         ep_of[s, e] = j
         obs, _ = envs[s][e].reset(seed=derive_seed(cfg.seeds[s], STREAM_EVAL, j))
-        raw[s, e] = obs
+        raw[s, e] = obs if encode is None else encode(obs)
         ret[s, e] = 0.0
         length[s, e] = 0
 
@@ -82,10 +89,11 @@ def evaluate(
             for e in range(par):
                 if ep_of[s, e] < 0:
                     continue
-                obs, r, term, trunc, _ = envs[s][e].step(a[s, e])
+                act_se = a[s, e] if disc is None else disc[1] + int(a[s, e, 0])
+                obs, r, term, trunc, _ = envs[s][e].step(act_se)
                 ret[s, e] += r
                 length[s, e] += 1
-                raw[s, e] = obs
+                raw[s, e] = obs if encode is None else encode(obs)
                 if term or trunc or length[s, e] >= t_max:
                     returns[s, ep_of[s, e]] = ret[s, e]
                     lengths[s, ep_of[s, e]] = length[s, e]
@@ -125,17 +133,25 @@ class Policy:
         act: raw observations ``[1, B, obs_dim]`` -> actions ``[1, B, act_dim]``.
         low: action lower bounds.
         high: action upper bounds.
+        encode: for a ``Discrete`` observation space, the one-hot encoder
+            (:func:`kspin.deep.envs.obs_encoder`): the policy then takes state indices.
     """
 
     def __init__(self, act: Callable[[np.ndarray], np.ndarray], low: np.ndarray,
-                 high: np.ndarray) -> None:
+                 high: np.ndarray, encode: Callable[[Any], np.ndarray] | None = None) -> None:
         self.act = act
         self.low = low
         self.high = high
+        self.encode = encode
 
     @torch.no_grad()
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        x = np.asarray(obs, dtype=np.float64)
+        if self.encode is not None:  # Discrete observations: an index (or [B] indices)
+            idx = np.asarray(obs)
+            x = np.stack([self.encode(o) for o in idx.reshape(-1)])
+            x = x[0] if idx.ndim == 0 else x
+        else:
+            x = np.asarray(obs, dtype=np.float64)
         single = x.ndim == 1
         xb = x[None, None, :] if single else x[None, :, :]
         a = np.clip(self.act(xb)[0], self.low, self.high)

@@ -45,7 +45,7 @@ from kspin.deep.checkpoint import (
     load_policy_file,
 )
 from kspin.deep.config import RunConfig
-from kspin.deep.envs import EnvSet, make_env
+from kspin.deep.envs import EnvSet, action_bounds, make_env, obs_encoder
 from kspin.deep.evaluate import Policy, evaluate
 
 TIME_COLUMNS = ("time/elapsed_s", "charts/SPS")
@@ -101,6 +101,11 @@ class Algorithm(ABC):
 
     def before_checkpoint(self, final: bool) -> None:  # noqa: B027 (optional hook)
         """Called before each checkpoint is written (e.g. to flush arrays kept on disk)."""
+
+    def final_evaluation(self) -> dict[str, Any]:
+        """Sections the algorithm adds to eval.json after the shared test episodes (e.g. the
+        exact scores of a tabular policy); the default adds none."""
+        return {}
 
     @abstractmethod
     def act(self, raw_obs: np.ndarray) -> np.ndarray:
@@ -406,6 +411,7 @@ def train(
         torch.set_num_threads(1)  # lockstep test episodes: small forwards, as in a rollout
         result = evaluate(run.algo.act, cfg, cfg.eval_episodes,
                           description=run.algo.policy_description)
+        result.update(run.algo.final_evaluation())
         atomic_write_json(run_dir / EVAL, result)
         from kspin.deep.gaits import has_rules, label_run
 
@@ -438,10 +444,8 @@ def load_policy(run_dir: str | Path, seed: int) -> Policy:
                          f"--resume {run_dir})")
     state = load_policy_file(path)
     env = make_env(cfg.env_id, cfg.env_kwargs)
-    obs_dim = int(np.prod(env.observation_space.shape))
-    act_dim = int(np.prod(env.action_space.shape))
-    low = np.asarray(env.action_space.low, dtype=np.float64)
-    high = np.asarray(env.action_space.high, dtype=np.float64)
+    obs_dim, encode = obs_encoder(env.observation_space)
+    low, high, act_dim = action_bounds(env.action_space)
     env.close()
     act = algorithm_for(cfg.algo).policy_act(cfg, state, cfg.seeds.index(seed), obs_dim, act_dim)
-    return Policy(act, low, high)
+    return Policy(act, low, high, encode)

@@ -234,9 +234,11 @@ def test_env_kwargs_reach_gymnasium_make_and_config_json(tmp_path: Path) -> None
     from kspin.deep.cli import config_from_args
 
     args = build_parser("ppo").parse_args(
-        ["--env", "Pendulum-v1", "--env-kwargs", "g=9.0", "render_mode=None", "tag=abc"])
+        ["--env", "Pendulum-v1", "--env-kwargs", "g=9.0", "render_mode=None", "tag=abc",
+         "flag=false", "other=TRUE"])
     cfg, _ = config_from_args(args)
-    assert cfg.env_kwargs == {"g": 9.0, "render_mode": None, "tag": "abc"}
+    assert cfg.env_kwargs == {"g": 9.0, "render_mode": None, "tag": "abc", "flag": False,
+                              "other": True}
     out = tmp_path / "run"
     train(tiny_config(env_id="Pendulum-v1", env_kwargs={"g": 3.0}, total_steps=64,
                       eval_episodes=0, out=str(out)))

@@ -5,9 +5,13 @@ policy. Importing this package registers them for ``--algo``.
 - ``ppo`` (``kspin/deep/algos/ppo.py``): PPO and PPO+H, Algorithm 1, Table 6.
 - ``ddpg`` and its alias ``ddpg-per`` (``kspin/deep/algos/ddpg.py``): DDPG, DDPG+PER and
   DDPG+H, Algorithm 2, Table 7.
+- ``dqn`` (``kspin/deep/algos/dqn.py``) and ``dhn`` (``kspin/deep/algos/dhn.py``): the DQN
+  baseline and the Hamiltonian policy network of Appendix I (Algorithm 3), on tabular tasks.
 """
 
 from kspin.deep.algos.ddpg import DDPG, DDPGConfig
+from kspin.deep.algos.dhn import DHN, DHNConfig
+from kspin.deep.algos.dqn import DQN, DQNConfig
 from kspin.deep.algos.ppo import PPO, PPOConfig
 
-__all__ = ["DDPG", "PPO", "DDPGConfig", "PPOConfig"]
+__all__ = ["DDPG", "DHN", "DQN", "PPO", "DDPGConfig", "DHNConfig", "DQNConfig", "PPOConfig"]

@@ -1,0 +1,153 @@
+#!/usr/bin/env python3
+"""Fig. 9 regenerated: DHN (Alg. 3) against DQN on FrozenLake 8x8 and the 10x10 Gridworld.
+
+    python paper_figs/fig9_dhn_vs_dqn.py RUN_DIR... [--out docs/figures/fig9_dhn_vs_dqn.png]
+        [--x transitions|env_steps]
+    python paper_figs/fig9_dhn_vs_dqn.py --quick [--out DIR]
+
+Each RUN_DIR is a finished ``--algo dqn`` or ``--algo dhn`` run (``kspin.deep.train``); its
+``config.json`` says the algorithm and the task. Top row: the exact score of the network's
+tabular policy (FrozenLake: probability of reaching the goal within 100 steps; Gridworld:
+expected reward of 100 steps; ``eval/exact``); bottom row: the paper's Monte Carlo score
+(50 agents walk 100 steps: success rate / mean reward; ``eval/mc``). x: the number of
+transitions learned (``charts/transitions_learned``: transitions in the gradient updates,
+the paper's "number of transitions fed to the network"; DQN: batch size per update, DHN:
+B x K per update), or with ``--x env_steps`` the environment steps per seed. Curves: mean
+over seeds, band: mean +- one std over seeds (ddof 1). The figure's seed count is in the
+legend (the paper's Fig. 9 does not say; use >= 10). ``fig9_summary.json`` beside the
+figure holds each run's final scores and the stability measure (eval.json ``tabular``).
+
+``--quick`` trains the four tiny runs first (10 seeds each, a few hundred steps, small
+networks) in ``--out`` (a temporary directory by default) and draws from them: a check that
+the whole chain works in well under a minute; its numbers mean nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+TASKS = ("FrozenLake", "Gridworld")
+SEEDS10 = tuple(range(10))
+
+
+def task_of(env_id: str) -> str:
+    return "FrozenLake" if "FrozenLake" in env_id else "Gridworld"
+
+
+def load(run_dir: Path, x: str) -> dict:
+    """One run's curves: ``{"algo", "task", "seeds", "x" [n], "exact" [n, S], "mc" [n, S]}``."""
+    cfg = json.loads((run_dir / "config.json").read_text())
+    seeds = cfg["seeds"]
+    with open(run_dir / "metrics.csv") as f:
+        rows = [r for r in csv.DictReader(f) if not math.isnan(float(r["eval/exact"]))]
+    col = "charts/transitions_learned" if x == "transitions" else "global_step"
+    ev_path = run_dir / "eval.json"
+    tab = json.loads(ev_path.read_text()).get("tabular") if ev_path.exists() else None
+    return {
+        "dir": str(run_dir),
+        "algo": cfg["algo"],
+        "task": task_of(cfg["env_id"]),
+        "env_id": cfg["env_id"],
+        "env_kwargs": cfg["env_kwargs"],
+        "seeds": seeds,
+        "x": np.array([float(r[col]) for r in rows]),
+        "exact": np.array([[float(r[f"eval/exact/seed_{s}"]) for s in seeds] for r in rows]),
+        "mc": np.array([[float(r[f"eval/mc/seed_{s}"]) for s in seeds] for r in rows]),
+        "tabular": tab,
+    }
+
+
+def draw(runs: list[dict], out: Path, x: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), squeeze=False)
+    colors = {"dqn": "tab:blue", "dhn": "tab:red"}
+    for j, task in enumerate(TASKS):
+        for i, (key, name) in enumerate((("exact", "exact"), ("mc", "Monte Carlo"))):
+            ax = axes[i, j]
+            for run in (r for r in runs if r["task"] == task):
+                y = run[key]
+                if y.size == 0:
+                    continue
+                m = y.mean(axis=1)
+                sd = y.std(axis=1, ddof=1) if y.shape[1] > 1 else np.zeros_like(m)
+                c = colors.get(run["algo"], None)
+                ax.plot(run["x"], m, color=c,
+                        label=f"{run['algo'].upper()} ({y.shape[1]} seeds)")
+                ax.fill_between(run["x"], m - sd, m + sd, color=c, alpha=0.2)
+            what = ("success probability" if task == "FrozenLake" else "reward of 100 steps")
+            ax.set_ylabel(f"{what}, {name}")
+            ax.set_xlabel("transitions learned" if x == "transitions" else "env steps per seed")
+            ax.set_title(f"{task}: {name}")
+            ax.legend(fontsize=8)
+    fig.suptitle("Fig. 9: DHN vs DQN (mean +- std over seeds)")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    summary = [{k: r[k] for k in ("dir", "algo", "task", "env_id", "env_kwargs", "seeds")}
+               | {"final": None if r["tabular"] is None else
+                  {k: r["tabular"][k] for k in ("exact", "mc", "stability")}} for r in runs]
+    (out.parent / "fig9_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return out
+
+
+def quick_runs(base: Path) -> list[Path]:
+    from kspin.deep import DHNConfig, DQNConfig, train
+
+    small = {"seeds": SEEDS10, "hidden_sizes": (16, 16, 16), "eval_agents": 10,
+             "eval_episodes": 1, "eval_interval": 1, "checkpoint_every": 0, "quiet": True}
+    cfgs = [
+        DQNConfig(env_id="FrozenLake8x8-v1", total_steps=600, steps_per_iteration=200,
+                  learning_starts=100, out=str(base / "fl-dqn"), **small),
+        DHNConfig(env_id="FrozenLake8x8-v1", total_steps=600, steps_per_episode=200,
+                  gradient_steps=2, out=str(base / "fl-dhn"), **small),
+        DQNConfig(env_id="kspin/Gridworld-v0", total_steps=600, steps_per_iteration=200,
+                  learning_starts=100, out=str(base / "gw-dqn"), **small),
+        DHNConfig(env_id="kspin/Gridworld-v0", total_steps=300, steps_per_episode=100,
+                  gradient_steps=2, out=str(base / "gw-dhn"), **small),
+    ]
+    return [train(c) for c in cfgs]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("runs", nargs="*", type=Path, help="finished dqn / dhn run directories")
+    p.add_argument("--out", type=Path, default=None,
+                   help="figure path (default docs/figures/fig9_dhn_vs_dqn.png); with "
+                   "--quick the directory for the runs and the figure")
+    p.add_argument("--x", choices=("transitions", "env_steps"), default="transitions")
+    p.add_argument("--quick", action="store_true", help="train four tiny runs first")
+    args = p.parse_args(argv)
+    if args.quick:
+        base = args.out or Path(tempfile.mkdtemp(prefix="fig9_quick_"))
+        dirs = quick_runs(base)
+        fig_path = base / "fig9_dhn_vs_dqn.png"
+    else:
+        if not args.runs:
+            p.error("runs: got none, accepted: one or more run directories (or --quick)")
+        dirs = args.runs
+        fig_path = args.out or Path("docs/figures/fig9_dhn_vs_dqn.png")
+    try:
+        runs = [load(Path(d), args.x) for d in dirs]
+    except (OSError, KeyError, ValueError) as exc:
+        print(f"error: runs: got {[str(d) for d in dirs]}, accepted: finished dqn / dhn run "
+              f"directories ({type(exc).__name__}: {exc})", file=sys.stderr)
+        return 2
+    print(f"wrote {draw(runs, fig_path, args.x)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
