@@ -15,6 +15,12 @@ ddof 1, BCa bootstrap 95% CIs) into JSON and a Markdown table:
 
     .venv/bin/python benchmarks/bench_ddpg_quality.py report --root runs/quality_ddpg \
         --out docs/results/quality_ddpg.json
+
+and copy what each run has (config.json, eval.json, a compact metrics.csv) into the
+repository, so that nothing finished is lost with the machine:
+
+    .venv/bin/python benchmarks/bench_ddpg_quality.py archive --root runs/quality_ddpg \
+        --dest docs/results/quality_ddpg
 """
 
 from __future__ import annotations
@@ -153,6 +159,38 @@ def report(a: argparse.Namespace) -> None:
     print("\n".join(lines))
 
 
+COMPACT = ("update", "global_step", "time/elapsed_s", "charts/episodic_return",
+           "charts/hvalue", "losses/qf_loss", "losses/actor_loss", "losses/hterm")
+
+
+def archive(a: argparse.Namespace) -> None:
+    """Copy each run's config.json, eval.json (if finished) and a compact metrics.csv (the
+    columns of ``COMPACT``, each with its per-seed columns) to ``--dest/<run>/``."""
+    for env, arm in run_names():
+        run = run_dir(a.root, env, arm)
+        if not (run / "config.json").exists():
+            continue
+        dest = a.dest / run.name
+        dest.mkdir(parents=True, exist_ok=True)
+        for name in ("config.json", "eval.json"):
+            if (run / name).exists():
+                atomic_write_text(dest / name, (run / name).read_text())
+        with open(run / "metrics.csv") as f:
+            reader = csv.DictReader(f)
+            cols = [c for c in reader.fieldnames or []
+                    if c in COMPACT or c.rsplit("/seed_", 1)[0] in COMPACT]
+            rows = [{c: r[c] for c in cols} for r in reader]
+        import io
+
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+        atomic_write_text(dest / "metrics_compact.csv", buf.getvalue())
+        state = "finished" if (run / "eval.json").exists() else f"unfinished ({len(rows)} rows)"
+        print(f"{run.name}: {state} -> {dest}")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -167,11 +205,14 @@ def main() -> None:
         else:
             sp.add_argument("--items", nargs="+", required=True, help="ENV:ARM ...")
             sp.add_argument("--after", type=int, help="start once this pid has ended")
+    ar = sub.add_parser("archive")
+    ar.add_argument("--root", type=Path, default=Path("runs/quality_ddpg"))
+    ar.add_argument("--dest", type=Path, default=ROOT / "docs/results/quality_ddpg")
     re_ = sub.add_parser("report")
     re_.add_argument("--root", type=Path, default=Path("runs/quality_ddpg"))
     re_.add_argument("--out", type=Path, default=ROOT / "docs/results/quality_ddpg.json")
     a = p.parse_args()
-    {"launch": launch, "chain": chain, "report": report}[a.cmd](a)
+    {"launch": launch, "chain": chain, "report": report, "archive": archive}[a.cmd](a)
 
 
 if __name__ == "__main__":
