@@ -44,7 +44,7 @@ from kspin.deep.checkpoint import POLICY, load_policy_file
 from kspin.deep.config import RunConfig, is_int
 from kspin.deep.envs import derive_seed, make_env
 from kspin.deep.networks import StackedMLP
-from kspin.deep.run import Algorithm, algorithm_for, read_config
+from kspin.deep.run import ActFn, Algorithm, algorithm_for, read_config
 from kspin.validation import invalid
 
 STREAM_MC = 5
@@ -299,9 +299,54 @@ class TabularAlgorithm(Algorithm):
                              for _ in range(self.cfg.eval_agents)]
         return self._mc_envs
 
+    network_key: ClassVar[str] = ""
+    """Attribute (and ``policy.pt`` key) of the stacked network: outputs ``[S, B, A]``."""
+
+    @staticmethod
     @abstractmethod
+    def table_of(outputs: np.ndarray) -> np.ndarray:
+        """The policy the network's outputs on every state (``[..., n_states, A]``) stand
+        for, rows summing to 1 (DQN: greedy in Q; DHN: softmax)."""
+
     def policy_tables(self) -> np.ndarray:
         """``pi [S_seeds, n_states, n_actions]`` of the live networks, rows summing to 1."""
+        return self.table_of(net_table(getattr(self, self.network_key), self.n_states))
+
+    @torch.no_grad()
+    def act(self, raw_obs: np.ndarray) -> np.ndarray:
+        """The greedy action index of the network's outputs, ``[S, B, 1]``."""
+        out = getattr(self, self.network_key)(
+            torch.as_tensor(raw_obs, dtype=torch.float32, device=self.device))
+        return out.argmax(-1, keepdim=True).cpu().numpy().astype(np.float64)
+
+    def policy_state(self) -> dict[str, Any]:
+        net = getattr(self, self.network_key)
+        return {self.network_key: {k: v.detach().cpu().clone()
+                                   for k, v in net.state_dict().items()}}
+
+    @classmethod
+    def _net(cls, cfg: RunConfig, state: dict[str, Any], seed_index: int,
+             obs_dim: int) -> StackedMLP:
+        return net_of_seed(state[cls.network_key], seed_index, obs_dim,
+                           cfg.hidden_sizes, cfg.activation)  # type: ignore[attr-defined]
+
+    @classmethod
+    def policy_act(cls, cfg: RunConfig, state: dict[str, Any], seed_index: int,
+                   obs_dim: int, act_dim: int) -> ActFn:
+        net = cls._net(cfg, state, seed_index, obs_dim)
+
+        @torch.no_grad()
+        def act(raw_obs: np.ndarray) -> np.ndarray:
+            out = net(torch.as_tensor(raw_obs, dtype=torch.float32))
+            return out.argmax(-1, keepdim=True).numpy().astype(np.float64)
+
+        return act
+
+    @classmethod
+    def policy_table(cls, cfg: RunConfig, state: dict[str, Any], seed_index: int,
+                     obs_dim: int) -> np.ndarray:
+        """``pi [obs_dim, n_actions]`` of one seed from a ``policy.pt`` state."""
+        return cls.table_of(net_table(cls._net(cfg, state, seed_index, obs_dim), obs_dim))[0]
 
     def scores(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         """(exact ``[S]``, Monte Carlo ``[S]``) of the current policies; ``index`` picks the
@@ -389,11 +434,6 @@ class TabularAlgorithm(Algorithm):
         finally:
             super().close()
 
-    @classmethod
-    @abstractmethod
-    def policy_table(cls, cfg: RunConfig, state: dict[str, Any], seed_index: int,
-                     obs_dim: int) -> np.ndarray:
-        """``pi [obs_dim, n_actions]`` of one seed from a ``policy.pt`` state."""
 
 
 def tabular_policy(run_dir: str | Path, seed: int) -> np.ndarray:

@@ -50,12 +50,10 @@ from kspin.deep.d2_buffer import D2Buffer, EpisodeTracker
 from kspin.deep.envs import STREAM_INIT, STREAM_POLICY, derive_seed
 from kspin.deep.hterm import hterm_objective
 from kspin.deep.networks import StackedMLP
-from kspin.deep.run import ActFn, register
+from kspin.deep.run import register
 from kspin.deep.tabular import (
     TabularAlgorithm,
     TabularEvalConfig,
-    net_of_seed,
-    net_table,
     stacked_net,
 )
 from kspin.validation import invalid
@@ -292,36 +290,11 @@ class DHN(TabularAlgorithm):
         return {"charts/transitions_learned": float(self.transitions_learned)}, per_seed
 
     # ------------------------------------------------------------------------------ policy
-    def policy_tables(self) -> np.ndarray:
-        return softmax_rows(net_table(self.net, self.n_states))
+    network_key = "net"
 
-    @torch.no_grad()
-    def act(self, raw_obs: np.ndarray) -> np.ndarray:
-        z = self.net(torch.as_tensor(raw_obs, dtype=torch.float32, device=self.device))
-        return z.argmax(-1, keepdim=True).cpu().numpy().astype(np.float64)
-
-    def policy_state(self) -> dict[str, Any]:
-        return {"net": {k: v.detach().cpu().clone() for k, v in self.net.state_dict().items()}}
-
-    @classmethod
-    def policy_act(cls, cfg: RunConfig, state: dict[str, Any], seed_index: int,
-                   obs_dim: int, act_dim: int) -> ActFn:
-        assert isinstance(cfg, DHNConfig)
-        net = net_of_seed(state["net"], seed_index, obs_dim, cfg.hidden_sizes, cfg.activation)
-
-        @torch.no_grad()
-        def act(raw_obs: np.ndarray) -> np.ndarray:
-            z = net(torch.as_tensor(raw_obs, dtype=torch.float32))
-            return z.argmax(-1, keepdim=True).numpy().astype(np.float64)
-
-        return act
-
-    @classmethod
-    def policy_table(cls, cfg: RunConfig, state: dict[str, Any], seed_index: int,
-                     obs_dim: int) -> np.ndarray:
-        assert isinstance(cfg, DHNConfig)
-        net = net_of_seed(state["net"], seed_index, obs_dim, cfg.hidden_sizes, cfg.activation)
-        return softmax_rows(net_table(net, obs_dim))[0]
+    @staticmethod
+    def table_of(outputs: np.ndarray) -> np.ndarray:
+        return softmax_rows(outputs)
 
 
 def softmax_rows(logits: np.ndarray) -> np.ndarray:

@@ -37,13 +37,11 @@ from kspin.deep.config import RunConfig, is_int, is_num
 from kspin.deep.envs import STREAM_INIT, STREAM_POLICY, derive_seed
 from kspin.deep.networks import soft_update
 from kspin.deep.replay import ReplayBuffer
-from kspin.deep.run import ActFn, register
+from kspin.deep.run import register
 from kspin.deep.tabular import (
     TabularAlgorithm,
     TabularEvalConfig,
     greedy_table,
-    net_of_seed,
-    net_table,
     stacked_net,
 )
 
@@ -309,36 +307,11 @@ class DQN(TabularAlgorithm):
                 "charts/replay_size": float(self.replay.size)}, per_seed
 
     # ------------------------------------------------------------------------------ policy
-    def policy_tables(self) -> np.ndarray:
-        return greedy_table(net_table(self.q, self.n_states))
+    network_key = "q"
 
-    @torch.no_grad()
-    def act(self, raw_obs: np.ndarray) -> np.ndarray:
-        q = self.q(torch.as_tensor(raw_obs, dtype=torch.float32, device=self.device))
-        return q.argmax(-1, keepdim=True).cpu().numpy().astype(np.float64)
-
-    def policy_state(self) -> dict[str, Any]:
-        return {"q": {k: v.detach().cpu().clone() for k, v in self.q.state_dict().items()}}
-
-    @classmethod
-    def policy_act(cls, cfg: RunConfig, state: dict[str, Any], seed_index: int,
-                   obs_dim: int, act_dim: int) -> ActFn:
-        assert isinstance(cfg, DQNConfig)
-        net = net_of_seed(state["q"], seed_index, obs_dim, cfg.hidden_sizes, cfg.activation)
-
-        @torch.no_grad()
-        def act(raw_obs: np.ndarray) -> np.ndarray:
-            q = net(torch.as_tensor(raw_obs, dtype=torch.float32))
-            return q.argmax(-1, keepdim=True).numpy().astype(np.float64)
-
-        return act
-
-    @classmethod
-    def policy_table(cls, cfg: RunConfig, state: dict[str, Any], seed_index: int,
-                     obs_dim: int) -> np.ndarray:
-        assert isinstance(cfg, DQNConfig)
-        net = net_of_seed(state["q"], seed_index, obs_dim, cfg.hidden_sizes, cfg.activation)
-        return greedy_table(net_table(net, obs_dim))[0]
+    @staticmethod
+    def table_of(outputs: np.ndarray) -> np.ndarray:
+        return greedy_table(outputs)
 
 
 register(DQN)
