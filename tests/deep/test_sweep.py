@@ -189,7 +189,12 @@ def test_a_killed_sweep_resumes_and_ends_like_an_uninterrupted_one(tmp_path: Pat
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)  # the scheduler and its workers
     proc.wait()
-    status = [point_status(tmp_path / "killed" / n)[0] for n in ("lam=0.0", "lam=0.125")]
+    names = ("lam=0.0", "lam=0.125")
+    t0 = time.time()  # the workers' locks go with them, once the kernel has ended them
+    while "running" in [point_status(tmp_path / "killed" / n)[0] for n in names]:
+        assert time.time() - t0 < 30, "a killed worker still holds its lock"
+        time.sleep(0.05)
+    status = [point_status(tmp_path / "killed" / n)[0] for n in names]
     assert "interrupted" in status and "done" not in status[1:]
     res = subprocess.run([*cmd, str(killed)], env=env, timeout=300, capture_output=True,
                          text=True)
