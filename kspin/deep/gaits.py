@@ -389,8 +389,10 @@ def _health_of(task: str, trace: Trace) -> dict[str, Any]:
 def _planar(task: str, trace: Trace) -> dict[str, float]:
     """Hopper, Walker2d, HalfCheetah (x, z, pitch = qpos[0], qpos[1], qpos[2])."""
     f = _common(trace)
-    pitch = trace.qpos[:, 2]
-    f["pitch_median_rad"] = float(np.median(pitch[1:])) if trace.steps else float(pitch[0])
+    pitch = trace.qpos[:, 2]  # the hinge angle: it counts whole turns
+    wrapped = np.angle(np.exp(1j * pitch))  # the torso's attitude, in (-pi, pi]
+    f["pitch_median_rad"] = (float(np.median(wrapped[1:])) if trace.steps
+                             else float(wrapped[0]))
     f["net_turns"] = float(pitch[-1] - pitch[0]) / (2 * math.pi)
     f["abs_net_turns"] = abs(f["net_turns"])
     h = _health_of(task, trace)
@@ -403,7 +405,7 @@ def _planar(task: str, trace: Trace) -> dict[str, float]:
         f["fell"] = float(fell)
         f["survived"] = float(not fell)
         f["fall_time_s"] = t_fall * trace.dt if fell else f["duration_s"]
-        f["fall_pitch_rad"] = float(pitch[t_fall])
+        f["fall_pitch_rad"] = float(wrapped[t_fall])
     return f
 
 

@@ -326,3 +326,16 @@ def test_docs_show_the_rules_of_the_code():
 
     docs = Path(__file__).resolve().parents[2] / "docs" / "gaits.md"
     assert rules_table() in docs.read_text(), "regenerate the table in docs/gaits.md"
+
+
+
+def test_pitch_is_the_attitude_not_the_turn_count() -> None:
+    """The planar tasks' pitch qpos[2] is a hinge angle that counts whole turns: a
+    HalfCheetah running upright after one full somersault (qpos[2] = 2 pi + 0.05) is pitched
+    0.05 rad, so it runs and does not "dive" (a trained seed was labelled diving with a
+    median hinge angle of 5.66 rad before the angle was wrapped)."""
+    once_turned = synth("HalfCheetah-v5", v=5.0, pitch=2 * np.pi + 0.05)
+    g = classify("HalfCheetah-v5", once_turned)
+    assert g.label == "running"
+    assert g.features["pitch_median_rad"] == pytest.approx(0.05)
+    assert g.features["net_turns"] == pytest.approx(0.0)  # no turn during the episode
