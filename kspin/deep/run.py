@@ -62,7 +62,7 @@ class Algorithm(ABC):
     """One algorithm's own part of a run of ``S`` seeds.
 
     The base builds the environments (``self.envs``, ``S x num_envs``, checkpointed by the
-    run machinery). A subclass sets :attr:`config_class`, the metric names, and implements
+    run machinery) and sets ``self.device`` and ``self.update_threads`` from the config. A subclass sets :attr:`config_class`, the metric names, and implements
     :meth:`iterate`, :meth:`state_dict` / :meth:`load_state_dict` (what it alone holds:
     networks, optimisers, generators, buffers, running episodes), :meth:`act`,
     :meth:`policy_state` and :meth:`policy_act`.
@@ -83,6 +83,9 @@ class Algorithm(ABC):
     def __init__(self, cfg: RunConfig, run_dir: Path) -> None:
         self.cfg = cfg
         self.run_dir = run_dir
+        self.device = torch.device(cfg.device)
+        self.update_threads = cfg.resolved_torch_threads
+        """Intra-op threads of the gradient updates (the algorithm sets them)."""
         self.t_max = cfg.resolved_max_episode_steps()
         self.envs = EnvSet(cfg.env_id, cfg.seeds, cfg.num_envs, self.t_max, cfg.env_kwargs)
 

@@ -248,8 +248,7 @@ class DDPG(Algorithm):
     def __init__(self, cfg: DDPGConfig, run_dir: Path) -> None:
         super().__init__(cfg, run_dir)
         self.cfg: DDPGConfig = cfg
-        self.update_threads = cfg.resolved_torch_threads
-        self.device = dev = torch.device(cfg.device)
+        dev = self.device
         seeds = cfg.seeds
         n_s = len(seeds)
         d, a = self.envs.obs_dim, self.envs.act_dim

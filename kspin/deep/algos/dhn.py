@@ -183,8 +183,7 @@ class DHN(TabularAlgorithm):
     def __init__(self, cfg: DHNConfig, run_dir: Path) -> None:
         super().__init__(cfg, run_dir)
         self.cfg: DHNConfig = cfg
-        self.update_threads = cfg.resolved_torch_threads
-        self.device = dev = torch.device(cfg.device)
+        dev = self.device
         seeds = cfg.seeds
         n_s, n_e = len(seeds), cfg.num_envs
         self.net = stacked_net(n_s, self.envs.obs_dim, cfg.hidden_sizes, self.n_actions,

@@ -167,8 +167,7 @@ class DQN(TabularAlgorithm):
     def __init__(self, cfg: DQNConfig, run_dir: Path) -> None:
         super().__init__(cfg, run_dir)
         self.cfg: DQNConfig = cfg
-        self.update_threads = cfg.resolved_torch_threads
-        self.device = dev = torch.device(cfg.device)
+        dev = self.device
         seeds = cfg.seeds
         n_s = len(seeds)
         self.q = stacked_net(n_s, self.envs.obs_dim, cfg.hidden_sizes, self.n_actions,

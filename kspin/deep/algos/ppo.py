@@ -173,8 +173,6 @@ class PPO(Algorithm):
     def __init__(self, cfg: PPOConfig, run_dir: Path) -> None:
         super().__init__(cfg, run_dir)
         self.cfg: PPOConfig = cfg
-        self.update_threads = cfg.resolved_torch_threads
-        self.device = torch.device(cfg.device)
         seeds = cfg.seeds
         n_s, n_e = len(seeds), cfg.num_envs
         d, a = self.envs.obs_dim, self.envs.act_dim
