@@ -30,8 +30,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from harness import add_worker_args, machine, ratio_table, run_workers
 from harness import barrier as _barrier
-from harness import machine, ratio_table, run_workers
 
 from kspin.deep.checkpoint import atomic_write_text
 
@@ -89,13 +89,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=1, help="repetitions (median ratios)")
     p.add_argument("--kspin-threads", type=int, default=2,
                    help="kspin's torch_threads (intra-op threads of the update; 0 = all CPUs)")
-    p.add_argument("--worker", choices=["kspin", "sb3"], help=argparse.SUPPRESS)
-    p.add_argument("--seeds", type=int, help=argparse.SUPPRESS)
-    p.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
-    p.add_argument("--lam", type=float, default=0.0, help=argparse.SUPPRESS)
-    p.add_argument("--ready", type=Path, help=argparse.SUPPRESS)
-    p.add_argument("--go", type=Path, help=argparse.SUPPRESS)
-    p.add_argument("--result", type=Path, help=argparse.SUPPRESS)
+    add_worker_args(p)
     a = p.parse_args()
     if a.worker == "kspin":
         worker_kspin(a.seeds, a.steps, a.lam, a.kspin_threads, a.ready, a.go, a.result)

@@ -21,6 +21,19 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def add_worker_args(p) -> None:  # noqa: ANN001 - an argparse.ArgumentParser
+    """The hidden flags of the worker protocol that :func:`run_workers` passes."""
+    import argparse
+
+    p.add_argument("--worker", choices=["kspin", "sb3"], help=argparse.SUPPRESS)
+    p.add_argument("--seeds", type=int, help=argparse.SUPPRESS)
+    p.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
+    p.add_argument("--lam", type=float, default=0.0, help=argparse.SUPPRESS)
+    p.add_argument("--ready", type=Path, help=argparse.SUPPRESS)
+    p.add_argument("--go", type=Path, help=argparse.SUPPRESS)
+    p.add_argument("--result", type=Path, help=argparse.SUPPRESS)
+
+
 def barrier(ready: Path, go: Path) -> float:
     """Say ready, wait for the go file; returns the start time."""
     ready.write_text("ready")
