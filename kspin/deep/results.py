@@ -200,6 +200,51 @@ def load_run(run_dir: str | os.PathLike[str]) -> RunRecord:
                      eval=ev)
 
 
+ARCHIVE_COLUMNS = ("update", "global_step", "time/elapsed_s", "charts/episodic_return",
+                   "charts/hvalue", "charts/transitions_learned", "eval/exact", "eval/mc",
+                   "losses/hterm")
+
+
+def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
+                columns: Iterable[str] = ARCHIVE_COLUMNS, digits: int = 6) -> Path:
+    """Copy a run's summary to ``dest``: ``config.json`` and ``eval.json`` as they are, and
+    a compact ``metrics.csv`` with every row but only ``columns`` (each with its per-seed
+    columns ``<name>/seed_<s>``), numbers to ``digits`` significant digits. The copy is a
+    run directory that :func:`load_run` / :func:`find_runs` (and ``paper_figs/``) read
+    like the original: how finished results are kept in the repository without policies,
+    checkpoints or replay buffers. Files are written atomically.
+
+    Returns:
+        ``dest`` as a ``Path``.
+    """
+    from kspin.deep.checkpoint import atomic_write_text
+
+    src = Path(run_dir)
+    if not (src / "config.json").is_file():
+        raise invalid("run_dir", str(src), _RUN_ACCEPTED)
+    if not isinstance(digits, int) or not 1 <= digits <= 17:
+        raise invalid("digits", digits, "an int in [1, 17]")
+    keep = set(columns)
+    out = Path(dest)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in ("config.json", "eval.json"):
+        if (src / name).is_file():
+            atomic_write_text(out / name, (src / name).read_text())
+    metrics = _read_metrics(src / "metrics.csv")
+    cols = [c for c in metrics if c in keep or c.rsplit("/seed_", 1)[0] in keep]
+    if cols:
+        n = len(metrics[cols[0]])
+        lines = [",".join(cols)]
+        for i in range(n):
+            cells = []
+            for c in cols:
+                v = float(metrics[c][i])
+                cells.append("" if v != v else f"{v:.{digits}g}")
+            lines.append(",".join(cells))
+        atomic_write_text(out / "metrics.csv", "\n".join(lines) + "\n")
+    return out
+
+
 # ---------------------------------------------------------------------------------------
 # many runs
 

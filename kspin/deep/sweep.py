@@ -422,6 +422,22 @@ def status_lines(spec: Spec) -> list[str]:
     return lines
 
 
+def archive_points(spec: Spec, dest: Path) -> list[str]:
+    """Archive every finished point of ``spec`` to ``dest/<name>``
+    (:func:`kspin.deep.results.archive_run`); one line per point: archived or its status."""
+    from kspin.deep.results import archive_run
+
+    lines = []
+    for p in spec.points:
+        status, _ = point_status(p.dir)
+        if status == "done":
+            archive_run(p.dir, dest / p.name)
+            lines.append(f"archived    {p.name} -> {dest / p.name}")
+        else:
+            lines.append(f"{status:<11s} {p.name} (not archived)")
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m kspin.deep.sweep", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -433,6 +449,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--address", default=None, help="Ray: address of an existing cluster")
     p.add_argument("--retry-failed", action="store_true", help="run failed points again")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--archive", metavar="DEST", default=None,
+                   help="copy every finished point's config.json, eval.json and a compact "
+                        "metrics.csv to DEST/<point> (kspin.deep.results.archive_run), run "
+                        "nothing")
     p.add_argument("--run-point", metavar="POINT_DIR", help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.run_point:
@@ -446,6 +466,10 @@ def main(argv: list[str] | None = None) -> int:
         spec = parse_spec(a.spec, jobs=jobs if a.backend == "local" else None)
         if a.status:
             print("\n".join(status_lines(spec)))
+            return 0
+        if a.archive is not None:
+            for line in archive_points(spec, Path(a.archive)):
+                print(line)
             return 0
         if a.backend == "ray":
             run_ray(spec, a.address, a.retry_failed, a.quiet)

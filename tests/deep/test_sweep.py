@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from kspin.deep.sweep import (
@@ -171,6 +172,19 @@ lam = [0.0, 0.015625]
     assert main([str(spec), "--status"]) == 0
     assert capsys.readouterr().out.split("\n")[-3:-1] == ["done        lam=0.0",
                                                           "done        lam=0.015625"]
+    # --archive: the finished points' summaries, readable like the runs themselves
+    from kspin.deep.results import find_runs
+
+    dest = tmp_path / "archive"
+    assert main([str(spec), "--archive", str(dest)]) == 0
+    archived, original = find_runs([dest]), find_runs([out])
+    assert [r.path.name for r in archived] == [r.path.name for r in original]
+    for a, o in zip(archived, original, strict=True):
+        assert a.config == o.config and a.eval == o.eval
+        assert not (a.path / "policy.pt").exists() and not (a.path / "checkpoint.pt").exists()
+        assert "losses/value_loss" not in a.metrics
+        for col in ("global_step", "charts/episodic_return/seed_1", "charts/hvalue/seed_0"):
+            np.testing.assert_allclose(a.metrics[col], o.metrics[col], rtol=1e-5)
 
 
 def test_a_killed_sweep_resumes_and_ends_like_an_uninterrupted_one(tmp_path: Path) -> None:
