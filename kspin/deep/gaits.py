@@ -680,8 +680,19 @@ def classify(env_id: str, trace: Trace) -> GaitLabel:
         raise invalid("trace", trace.env_id, f"a trace of a {task} env")
     if trace.steps < 1:
         raise invalid("trace", got="0 steps", accepted="a trace of at least one step")
-    feats = _FEATURES[task](trace)
+    return label_features(env_id, _FEATURES[task](trace))
+
+
+def label_features(env_id: str, feats: dict[str, float]) -> GaitLabel:
+    """The gait label of an episode from its physical quantities (``GaitLabel.features``,
+    e.g. eval.json's stored ``features``) by the rules of the task of ``env_id``: how a
+    revised rule set relabels recorded episodes without replaying them."""
+    task = task_of(env_id)
     rules = RULES[task]
+    need = sorted({c.feature for r in rules for c in r.conds} - set(feats))
+    if need:
+        raise invalid("feats", sorted(feats), f"the {task} features, including {need}")
+    feats = {k: float(v) for k, v in feats.items()}
     evals = [_evaluate(rule, feats) for rule in rules]
     first = next((i for i, (ok, *_) in enumerate(evals) if ok), None)
     if first is None:  # no rule applies: how far is the nearest one?

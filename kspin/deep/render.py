@@ -142,13 +142,17 @@ def _font(size: int):
 
 
 def filmstrip(frames: Sequence[np.ndarray], times: Sequence[float],
-              title: str | Sequence[str] = "") -> Any:
-    """One image: ``frames`` side by side, each stamped ``t = ... s``, a header above.
+              title: str | Sequence[str] = "", *, columns: int | None = None,
+              stamps: Sequence[str] | None = None) -> Any:
+    """One image: ``frames`` in rows of ``columns`` (default: one row), each stamped with its
+    time (or ``stamps``), a header above.
 
     Args:
         frames: ``[H, W, 3]`` uint8 frames of equal size.
         times: the time of each frame (s).
         title: header line(s).
+        columns: frames per row (``None``: all in one row).
+        stamps: the text on each frame (default ``t = ... s``).
 
     Returns:
         A ``PIL.Image.Image`` (RGB).
@@ -156,26 +160,93 @@ def filmstrip(frames: Sequence[np.ndarray], times: Sequence[float],
     from PIL import Image, ImageDraw
 
     h, w = frames[0].shape[:2]
+    if stamps is None:
+        stamps = [f"t = {t:.2f} s" for t in times]
+    if len(stamps) != len(frames) or len(times) != len(frames):
+        raise invalid("stamps", len(stamps), f"one per frame ({len(frames)})")
+    cols = len(frames) if columns is None else max(1, min(int(columns), len(frames)))
+    n_rows = -(-len(frames) // cols)
     lines = [title] if isinstance(title, str) else list(title)
     lines = [s for s in lines if s]
     fs = max(10, h // 14)
-    hs = max(11, min(18, (w * len(frames)) // 90))
+    hs = max(11, min(18, (w * cols) // 90))
     header = (hs + 4) * len(lines) + (4 if lines else 0)
     pad = 2
-    img = Image.new("RGB", (len(frames) * (w + pad) + pad, header + h + 2 * pad), "white")
+    img = Image.new("RGB", (cols * (w + pad) + pad, header + n_rows * (h + pad) + pad),
+                    "white")
     draw = ImageDraw.Draw(img)
     font, hfont = _font(fs), _font(hs)
     for i, line in enumerate(lines):
         draw.text((pad + 2, 2 + i * (hs + 4)), line, fill="black", font=hfont)
-    for i, (f, t) in enumerate(zip(frames, times, strict=True)):
-        x = pad + i * (w + pad)
-        img.paste(Image.fromarray(np.asarray(f, dtype=np.uint8)), (x, header + pad))
-        label = f"t = {t:.2f} s"
+    for i, (f, label) in enumerate(zip(frames, stamps, strict=True)):
+        x = pad + (i % cols) * (w + pad)
+        y = header + pad + (i // cols) * (h + pad)
+        img.paste(Image.fromarray(np.asarray(f, dtype=np.uint8)), (x, y))
         box = draw.textbbox((0, 0), label, font=font)
-        draw.rectangle((x, header + pad, x + box[2] - box[0] + 6, header + pad + box[3] -
-                        box[1] + 6), fill="white")
-        draw.text((x + 3 - box[0], header + pad + 3 - box[1]), label, fill="black", font=font)
+        draw.rectangle((x, y, x + box[2] - box[0] + 6, y + box[3] - box[1] + 6), fill="white")
+        draw.text((x + 3 - box[0], y + 3 - box[1]), label, fill="black", font=font)
     return img
+
+
+def burst_steps(trace: Trace, n: int, span_s: float = 1.0) -> list[int]:
+    """``n`` evenly spaced states over about ``span_s`` seconds in the middle of the episode
+    (consecutive motion: a hop's flight, a stride), clipped to the episode."""
+    span = min(trace.steps, max(1, int(round(span_s / trace.dt))))
+    start = max(0, trace.steps // 2 - span // 2)
+    return [int(round(x)) for x in np.linspace(start, start + span, max(1, n))]
+
+
+def _stack(images: Sequence[Any]) -> Any:
+    from PIL import Image
+
+    out = Image.new("RGB", (max(i.width for i in images), sum(i.height for i in images)),
+                    "white")
+    y = 0
+    for i in images:
+        out.paste(i, (0, y))
+        y += i.height
+    return out
+
+
+def strip_header(trace: Trace, label: GaitLabel, title: str = "",
+                 blind: bool = False) -> list[str]:
+    """The filmstrip's header lines: ``title`` (default the env id), the episode's length and
+    how it ended, and unless ``blind`` its return, gait label, margin and deciding
+    condition."""
+    end = "terminated" if trace.terminated[-1] else "time limit"
+    info = f"{trace.steps} steps ({trace.duration:.2f} s, {end})"
+    if blind:
+        return [title or trace.env_id, info]
+    return [title or trace.env_id,
+            f"{info}, return {trace.episode_return:.1f}; gait: {label.label} "
+            f"(margin {label.margin:+.2f})", label.rule]
+
+
+def strip_image(trace: Trace, label: GaitLabel, *, title: str = "", frames: int = 8,
+                burst: int = 0, columns: int | None = None, blind: bool = False,
+                width: int = 320, height: int = 240,
+                env_kwargs: dict[str, Any] | None = None) -> Any:
+    """The filmstrip of a recorded episode (``PIL.Image``): ``frames`` evenly spaced states
+    from the first to the last, then (``burst > 0``) ``burst`` states over one second from
+    the middle; each frame stamped with its time and the root's x position (m; +x is the
+    direction the reward pays for), so that motion shows on still frames.
+
+    The header names the task, the episode's length and how it ended, and unless ``blind``
+    its return and gait label with margin and deciding condition. ``blind`` is for labelling
+    by eye without seeing the rules' answer.
+    """
+    lines = strip_header(trace, label, title, blind)
+    blocks = [("", strip_steps(trace, frames))]
+    if burst > 0:
+        blocks.append((f"{burst} frames over about 1 s from the middle of the episode",
+                       burst_steps(trace, burst)))
+    images = []
+    for i, (sub, steps) in enumerate(blocks):
+        frames_ = render_states(trace, steps, width, height, env_kwargs)
+        stamps = [f"t = {t * trace.dt:.2f} s, x = {trace.qpos[t, 0]:+.1f} m" for t in steps]
+        images.append(filmstrip(frames_, [t * trace.dt for t in steps],
+                                lines if i == 0 else sub, columns=columns, stamps=stamps))
+    return _stack(images)
 
 
 def render_rollout(
@@ -193,6 +264,9 @@ def render_rollout(
     fps: float = 20.0,
     max_gif_frames: int = 300,
     title: str = "",
+    burst: int = 0,
+    columns: int | None = None,
+    blind: bool = False,
 ) -> tuple[Trace, GaitLabel]:
     """Record one episode of ``act``, label it, and write its GIF and/or filmstrip.
 
@@ -206,6 +280,9 @@ def render_rollout(
         fps: GIF playback frames per second (about real time).
         max_gif_frames: at most this many GIF frames (the stride grows).
         title: first header line of the filmstrip.
+        burst: filmstrip frames over one second from the middle of the episode (0: none).
+        columns: filmstrip frames per row (``None``: one row per block).
+        blind: filmstrip header without the return and the gait label (:func:`strip_image`).
 
     Returns:
         ``(trace, label)``.
@@ -215,6 +292,10 @@ def render_rollout(
                     ("max_gif_frames", max_gif_frames)):
         if not isinstance(v, int) or v < 1:
             raise invalid(name, v, "a positive int")
+    if not isinstance(burst, int) or burst < 0:
+        raise invalid("burst", burst, "an int >= 0")
+    if columns is not None and (not isinstance(columns, int) or columns < 1):
+        raise invalid("columns", columns, "a positive int or None")
     if not fps > 0:
         raise invalid("fps", fps, "a positive number")
     trace = record_trace(env_id, act, reset_seed, env_kwargs, max_steps)
@@ -223,14 +304,9 @@ def render_rollout(
         steps, frame_s = gif_steps(trace, fps, max_gif_frames)
         write_gif(render_states(trace, steps, width, height, env_kwargs), gif, frame_s)
     if strip is not None:
-        steps = strip_steps(trace, frames)
-        images = render_states(trace, steps, width, height, env_kwargs)
-        end = "terminated" if trace.terminated[-1] else "time limit"
-        lines = [title or env_id,
-                 f"{trace.steps} steps ({trace.duration:.2f} s, {end}), return "
-                 f"{trace.episode_return:.1f}; gait: {label.label} (margin {label.margin:+.2f})",
-                 label.rule]
-        filmstrip(images, [t * trace.dt for t in steps], lines).save(strip)
+        strip_image(trace, label, title=title, frames=frames, burst=burst, columns=columns,
+                    blind=blind, width=width, height=height, env_kwargs=env_kwargs
+                    ).save(strip)
     return trace, label
 
 
@@ -254,8 +330,8 @@ def render_run(run_dir: str | Path, seed: int, gif: str | Path | None,
         raise invalid("episode", episode, "an int >= 0")
     torch.set_num_threads(1)
     policy = load_policy(run_dir, seed)
-    title = (f"{cfg.env_id}  {run_dir.name}  algo={cfg.algo}  seed {seed}  "
-             f"test episode {episode}")
+    title = kwargs.pop("title", None) or (f"{cfg.env_id}  {run_dir.name}  algo={cfg.algo}  "
+                                          f"seed {seed}  test episode {episode}")
     return render_rollout(cfg.env_id, policy, derive_seed(seed, STREAM_EVAL, episode), gif,
                           strip, env_kwargs=cfg.env_kwargs,
                           max_steps=kwargs.pop("max_steps", None)
@@ -276,6 +352,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--episode", type=int, default=0,
                    help="test episode j (reset seed derive_seed(seed, 4, j)); default 0")
     p.add_argument("--frames", type=int, default=8, help="filmstrip frames (default 8)")
+    p.add_argument("--burst", type=int, default=0,
+                   help="filmstrip: also this many frames over 1 s from the middle of the "
+                        "episode (default 0: none)")
+    p.add_argument("--columns", type=int, default=None,
+                   help="filmstrip frames per row (default: one row)")
+    p.add_argument("--blind", action="store_true",
+                   help="filmstrip header without the return and gait label (for labelling "
+                        "by eye)")
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
     p.add_argument("--fps", type=float, default=20.0,
@@ -288,13 +372,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         trace, label = render_run(args.run_dir, args.seed, args.out, args.strip, args.episode,
                                   frames=args.frames, width=args.width, height=args.height,
                                   fps=args.fps, max_gif_frames=args.max_gif_frames,
-                                  max_steps=args.max_steps)
+                                  max_steps=args.max_steps, burst=args.burst,
+                                  columns=args.columns, blind=args.blind)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except RenderUnavailable as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 3
+    if args.blind:
+        print(f"seed {args.seed} episode {args.episode}: {trace.steps} steps")
+        print(f"wrote {args.out}" + (f" and {args.strip}" if args.strip else ""))
+        return 0
     print(f"seed {args.seed} episode {args.episode}: {trace.steps} steps, return "
           f"{trace.episode_return:.1f}, gait {label.label} ({label.rule})")
     print(f"wrote {args.out}" + (f" and {args.strip}" if args.strip else ""))

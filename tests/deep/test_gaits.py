@@ -321,6 +321,96 @@ def test_render_cli_writes_gif_and_filmstrip(tiny_run, tmp_path):
     assert r.returncode == 2 and r.stderr.startswith("error: seed: got 5")
 
 
+def test_blind_filmstrip_has_rows_a_burst_and_no_label(tiny_run, tmp_path):
+    from PIL import Image
+
+    strip = tmp_path / "blind.png"
+    r = _module("kspin.deep.render", str(tiny_run), "--seed", "0", "--out",
+                str(tmp_path / "g.gif"), "--strip", str(strip), "--frames", "4", "--burst",
+                "2", "--columns", "2", "--blind", "--width", "64", "--height", "48",
+                "--max-steps", "30", "--max-gif-frames", "2")
+    if r.returncode == 3 and "rendering failed" in r.stderr:
+        pytest.skip(f"no offscreen OpenGL here: {r.stderr.strip()}")
+    assert r.returncode == 0, r.stderr
+    assert "gait" not in r.stdout and "return" not in r.stdout
+    with Image.open(strip) as im:
+        assert im.size[0] == 2 * (64 + 2) + 2
+        assert im.size[1] > 3 * (48 + 2)  # 2 rows of the overview + 1 row of the burst
+
+
+def test_gait_validation_strips_then_report(tiny_run, tmp_path):
+    """benchmarks/gait_validation.py: blind strips with a key, then the confusion table of
+    the eye's labels against the rules' (relabelled from the stored features)."""
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "gait_validation.py"
+    out = tmp_path / "val"
+    r = subprocess.run([sys.executable, str(script), "strips", str(tiny_run), "--out", str(out),
+                        "--prefix", "h", "--frames", "2", "--burst", "2", "--width", "48",
+                        "--height", "36"], capture_output=True, text=True, timeout=120)
+    if r.returncode != 0 and "rendering failed" in r.stderr:
+        pytest.skip("no offscreen OpenGL here")
+    assert r.returncode == 0, r.stderr
+    key = json.loads((out / "key.json").read_text())
+    assert list(key) == ["h0"] and key["h0"]["split"] == "tune"
+    assert (out / "strips" / "h0.png").is_file()
+    from kspin.deep.gaits import label_features
+
+    rules = label_features("Hopper-v5", key["h0"]["features"]).label
+    wrong = next(lab for lab in labels_of("Hopper-v5") if lab != rules)
+    (out / "eye.json").write_text(json.dumps({"h0": {"label": wrong, "note": "test"}}))
+    md = tmp_path / "agreement.md"
+    r = subprocess.run([sys.executable, str(script), "report", "--out", str(out), "--md",
+                        str(md), "--json", str(tmp_path / "a.json")], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    res = json.loads((tmp_path / "a.json").read_text())
+    assert res["summary"]["tune"]["n"] == 1 and res["summary"]["tune"]["agree"] == 0
+    assert res["summary"]["held-out"]["n"] == 0
+    t = res["summary"]["all"]["confusion"]["Hopper"]
+    assert t["counts"][t["labels"].index(wrong)][t["labels"].index(rules)] == 1
+    assert "| h0 | tune | Hopper |" in md.read_text()
+    (out / "eye.json").write_text(json.dumps({"h0": {"label": "flying"}}))
+    r = subprocess.run([sys.executable, str(script), "report", "--out", str(out)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0 and "eye.json[h0].label: got 'flying'" in r.stderr
+
+
+def test_wilson_interval_known_answers():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "gait_validation.py"
+    spec = importlib.util.spec_from_file_location("gait_validation", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    lo, hi = mod.wilson(8, 10)  # Wilson (1927): 8/10 -> 0.490 to 0.943
+    assert (round(lo, 3), round(hi, 3)) == (0.490, 0.943)
+    assert mod.wilson(0, 5)[0] == 0.0 and mod.wilson(5, 5)[1] == 1.0
+    assert all(math.isnan(x) for x in mod.wilson(0, 0))
+
+
+def test_strip_header_blind_hides_the_answer():
+    from kspin.deep.render import strip_header
+
+    env_id, _, kw = CASES["hopper-hopping"]
+    trace = synth(env_id, **kw)
+    g = classify("Hopper-v5", trace)
+    seen = " ".join(strip_header(trace, g))
+    blind = " ".join(strip_header(trace, g, blind=True))
+    assert g.label in seen and "return" in seen
+    assert g.label not in blind and "return" not in blind and "steps" in blind
+
+
+def test_label_features_relabels_stored_features():
+    from kspin.deep.gaits import label_features
+
+    env_id, _, kw = CASES["hopper-hopping"]
+    trace = synth(env_id, **kw)
+    g = classify("Hopper-v5", trace)
+    again = label_features("Hopper-v5", dict(g.features))
+    assert again == g
+    with pytest.raises(ValueError, match="feats: got"):
+        label_features("Hopper-v5", {"fell": 0.0})
+
+
 def test_docs_show_the_rules_of_the_code():
     from kspin.deep.gaits import rules_table
 
