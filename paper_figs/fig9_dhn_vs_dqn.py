@@ -59,10 +59,71 @@ def load(run_dir: Path, x: str) -> dict:
         "env_kwargs": cfg["env_kwargs"],
         "seeds": seeds,
         "x": np.array([float(r[col]) for r in rows]),
+        "transitions": np.array([float(r["charts/transitions_learned"]) for r in rows]),
+        "env_steps": np.array([float(r["global_step"]) for r in rows]),
+        "horizon": int(cfg.get("eval_horizon", 100)),
         "exact": np.array([[float(r[f"eval/exact/seed_{s}"]) for s in seeds] for r in rows]),
         "mc": np.array([[float(r[f"eval/mc/seed_{s}"]) for s in seeds] for r in rows]),
         "tabular": tab,
     }
+
+
+REACH = (0.5, 0.9)
+
+
+def first_reach(x: np.ndarray, scores: np.ndarray, level: float) -> np.ndarray:
+    """Per seed, the first ``x`` at which ``scores [n, S]`` reaches ``level`` (inf: never)."""
+    hit = scores >= level
+    first = np.where(hit.any(axis=0), hit.argmax(axis=0), -1)
+    return np.array([x[i] if i >= 0 else np.inf for i in first])
+
+
+def numbers(runs: list[dict]) -> dict:
+    """What the verdicts on Fig. 9's two claims rest on, per task: the optimum of the exact
+    score (:func:`kspin.deep.tabular.optimal_finite_horizon_return`), per algorithm the final
+    exact score, the stability measure ("shock": largest drop between consecutive
+    evaluations, fraction of evaluations below the seed's running best; mean over seeds with
+    BCa 95% CIs) and, per seed, the first transitions learned / env steps at which the exact
+    score reaches 50% and 90% of the optimum; and DHN minus DQN for the stability measures
+    (bootstrap 95% CIs, seeds resampled independently)."""
+    from kspin.deep.stats import compare
+    from kspin.deep.tabular import optimal_finite_horizon_return, tabular_model
+
+    out: dict = {}
+    for task in TASKS:
+        group = {r["algo"]: r for r in runs if r["task"] == task}
+        if not group:
+            continue
+        any_run = next(iter(group.values()))
+        mdp = tabular_model(any_run["env_id"], any_run["env_kwargs"])
+        best = optimal_finite_horizon_return(mdp.P, mdp.R, mdp.d0, any_run["horizon"])
+        t: dict = {"optimum": best, "horizon": any_run["horizon"], "algos": {}}
+        for algo, r in sorted(group.items()):
+            a: dict = {"n_seeds": len(r["seeds"]), "dir": r["dir"]}
+            if r["tabular"] is not None:
+                a["final_exact"] = r["tabular"]["exact"]
+                a["final_exact_of_optimum"] = r["tabular"]["exact"]["mean"] / best
+                a["stability"] = {k: {kk: v[kk] for kk in ("mean", "ci95", "per_seed")
+                                      if kk in v}
+                                  for k, v in r["tabular"]["stability"].items()}
+            for level in REACH:
+                for axis in ("transitions", "env_steps"):
+                    f = first_reach(r[axis], r["exact"], level * best)
+                    a[f"reach_{int(level * 100)}pct_{axis}"] = {
+                        "per_seed": [None if not np.isfinite(v) else float(v) for v in f],
+                        "reached": int(np.isfinite(f).sum()),
+                        "median": float(np.median(f)) if np.isfinite(np.median(f)) else None}
+            t["algos"][algo] = a
+        if {"dqn", "dhn"} <= set(group) and all(group[k]["tabular"] for k in ("dqn", "dhn")):
+            t["dhn_minus_dqn"] = {}
+            for k in ("max_drop", "frac_below_best"):
+                c = compare(np.array(group["dqn"]["tabular"]["stability"][k]["per_seed"]),
+                            np.array(group["dhn"]["tabular"]["stability"][k]["per_seed"]),
+                            rng=0)
+                t["dhn_minus_dqn"][k] = {"mean_diff": c.mean_diff,
+                                         "ci95": [c.mean_diff_ci.low, c.mean_diff_ci.high]}
+        out[task] = t
+    return out
 
 
 def draw(runs: list[dict], out: Path, x: str) -> Path:
@@ -99,7 +160,9 @@ def draw(runs: list[dict], out: Path, x: str) -> Path:
     summary = [{k: r[k] for k in ("dir", "algo", "task", "env_id", "env_kwargs", "seeds")}
                | {"final": None if r["tabular"] is None else
                   {k: r["tabular"][k] for k in ("exact", "mc", "stability")}} for r in runs]
-    (out.parent / "fig9_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    doc = {"runs": summary, "numbers": numbers(runs)}
+    (out.parent / "fig9_summary.json").write_text(
+        json.dumps(doc, indent=2, default=lambda v: None) + "\n")
     return out
 
 

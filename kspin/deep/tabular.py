@@ -100,6 +100,29 @@ def finite_horizon_return(P: np.ndarray, R: np.ndarray, d0: np.ndarray, pi: np.n
     return total
 
 
+def optimal_finite_horizon_return(P: np.ndarray, R: np.ndarray, d0: np.ndarray,
+                                  horizon: int) -> float:
+    """``max_pi E[sum_{t < horizon} R(s_t, a_t)]`` over all (time-dependent) policies, by
+    backward induction ``V_h = max_a (R + P V_{h-1})``, ``V_0 = 0``: the ceiling of
+    :func:`finite_horizon_return` for the same ``d0`` and ``horizon`` (a stationary policy,
+    such as a network's tabular policy, can only reach it or stay below it).
+
+    Args:
+        P: ``[S, A, S]``; R: ``[S, A]``; d0: ``[S]``; horizon: steps (>= 0).
+
+    Returns:
+        The optimal expected undiscounted reward of the first ``horizon`` steps.
+    """
+    P = np.asarray(P, dtype=np.float64)
+    R = np.asarray(R, dtype=np.float64)
+    if int(horizon) < 0:
+        raise invalid("horizon", horizon, "an int >= 0")
+    v = np.zeros(P.shape[0])
+    for _ in range(int(horizon)):
+        v = (R + P @ v).max(axis=1)
+    return float(np.asarray(d0, dtype=np.float64) @ v)
+
+
 # ---------------------------------------------------------------------------------- policies
 def greedy_table(q: np.ndarray) -> np.ndarray:
     """``pi[..., s, a]`` of the greedy policy of ``q [..., S, A]``: probability split evenly

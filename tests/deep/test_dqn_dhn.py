@@ -23,6 +23,7 @@ from kspin.deep.tabular import (
     mean_interval,
     monte_carlo_score,
     net_of_seed,
+    optimal_finite_horizon_return,
     stability,
     stacked_net,
     tabular_model,
@@ -155,6 +156,32 @@ def test_finite_horizon_return_is_minus_the_k_step_hamiltonian() -> None:
         pi = rng.dirichlet(np.ones(4), size=mdp.n_states)
         got = finite_horizon_return(mdp.P, mdp.R, mdp.d0, pi, 100)
         assert got == pytest.approx(-ex.hamiltonian(mdp, pi, 100, method="dp"), rel=1e-10)
+
+
+def test_optimal_finite_horizon_return_is_the_ceiling() -> None:
+    # a 2-state chain: from state 0, 'stay' pays 1 per step, 'go' pays 0 now and moves to
+    # the absorbing state 1 that pays 3 per step: over H steps the best is 3 (H - 1), or H
+    # when H = 1
+    P = np.zeros((2, 2, 2))
+    P[0, 0, 0] = P[0, 1, 1] = P[1, :, 1] = 1.0
+    R = np.array([[1.0, 0.0], [3.0, 3.0]])
+    d0 = np.array([1.0, 0.0])
+    assert optimal_finite_horizon_return(P, R, d0, 0) == 0.0
+    assert optimal_finite_horizon_return(P, R, d0, 1) == 1.0
+    assert optimal_finite_horizon_return(P, R, d0, 5) == 12.0
+    rng = np.random.default_rng(1)
+    for mdp in (ex.frozenlake("8x8", True, gamma=1.0), ex.gridworld(gamma=1.0)):
+        best = optimal_finite_horizon_return(mdp.P, mdp.R, mdp.d0, 100)
+        for _ in range(5):
+            pi = rng.dirichlet(np.ones(4), size=mdp.n_states)
+            assert finite_horizon_return(mdp.P, mdp.R, mdp.d0, pi, 100) <= best + 1e-12
+        disc = ex.frozenlake("8x8", True, gamma=0.999) if "lake" in mdp.name.lower() else None
+        if disc is not None:  # a near-optimal stationary policy comes close to the ceiling
+            _, pi = ex.bellman_optimality(disc, ex.value_iteration(disc).V)
+            got = finite_horizon_return(mdp.P, mdp.R, mdp.d0, pi, 100)
+            assert 0.8 * best <= got <= best + 1e-12
+    with pytest.raises(ValueError, match="horizon: got -1"):
+        optimal_finite_horizon_return(P, R, d0, -1)
 
 
 def test_exact_success_probability_inside_the_monte_carlo_ci() -> None:
@@ -296,7 +323,19 @@ def test_fig9_quick_mode(tmp_path: Path) -> None:
     spec.loader.exec_module(mod)
     assert mod.main(["--quick", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "fig9_dhn_vs_dqn.png").stat().st_size > 0
-    summary = json.loads((tmp_path / "fig9_summary.json").read_text())
+    doc = json.loads((tmp_path / "fig9_summary.json").read_text())
+    summary, numbers = doc["runs"], doc["numbers"]
+    assert numbers["FrozenLake"]["optimum"] == pytest.approx(0.6407, abs=1e-4)
+    for task in ("FrozenLake", "Gridworld"):
+        t = numbers[task]
+        assert set(t["algos"]) == {"dqn", "dhn"}
+        assert set(t["dhn_minus_dqn"]) == {"max_drop", "frac_below_best"}
+        r = t["algos"]["dhn"]["reach_50pct_transitions"]
+        assert len(r["per_seed"]) == 10 and 0 <= r["reached"] <= 10
+    assert mod.first_reach(np.array([1.0, 2.0, 3.0]), np.array([[0.1, 0.0], [0.6, 0.0],
+                                                                 [0.4, 0.7]]), 0.5).tolist() \
+        == [2.0, 3.0]
+    assert np.isinf(mod.first_reach(np.array([1.0]), np.array([[0.0]]), 0.5)).all()
     assert {(r["algo"], r["task"]) for r in summary} == {
         ("dqn", "FrozenLake"), ("dhn", "FrozenLake"), ("dqn", "Gridworld"), ("dhn", "Gridworld")}
     assert all(len(r["seeds"]) == 10 for r in summary)
