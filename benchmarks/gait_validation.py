@@ -83,7 +83,9 @@ def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     return (max(0.0, c - h), min(1.0, c + h))
 
 
-def report(outs: list[Path]) -> dict:
+def report(outs: list[Path], only: str | None = None) -> dict:
+    """Rules vs eye; ``only`` (a split) leaves the other split out, e.g. ``tune`` while the
+    rules are being revised, so that the held-out agreement is not seen before it counts."""
     key, eye = {}, {}
     for out in outs:
         k = json.loads((out / "key.json").read_text())
@@ -102,12 +104,14 @@ def report(outs: list[Path]) -> dict:
         if e not in labels:
             raise SystemExit(f"error: eye.json[{sid}].label: got {e!r}, accepted: one of "
                              f"{list(labels)}")
+        if only is not None and item["split"] != only:
+            continue
         g = label_features(item["env_id"], item["features"])
         rows.append({"id": sid, "task": task_of(item["env_id"]), "split": item["split"],
                      "run": item["run"], "seed": item["seed"], "eye": e, "rules": g.label,
                      "margin": g.margin, "rule": g.rule, "note": eye[sid].get("note", "")})
     result: dict = {"rows": rows, "summary": {}}
-    for split in (*SPLITS, "all"):
+    for split in (*SPLITS, "all") if only is None else (only,):
         sel = [r for r in rows if split in ("all", r["split"])]
         k = sum(r["eye"] == r["rules"] for r in sel)
         lo, hi = wilson(k, len(sel))
@@ -172,6 +176,8 @@ def main(argv: list[str] | None = None) -> int:
     r = sub.add_parser("report", help="rules vs eye: confusion tables")
     r.add_argument("--out", type=Path, nargs="+", default=[Path("runs/gait_validation")],
                    help="one or more directories of strips (key.json + eye.json)")
+    r.add_argument("--split", choices=SPLITS, default=None,
+                   help="only this split (e.g. tune, while revising the rules)")
     r.add_argument("--md", type=Path, default=None)
     r.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
@@ -179,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         make_strips(args.runs, args.out, args.episode, args.frames, args.burst, args.columns,
                     args.width, args.height, args.shuffle_seed, args.prefix)
         return 0
-    res = report(args.out)
+    res = report(args.out, args.split)
     md = markdown(res)
     print(md)
     if args.md:
