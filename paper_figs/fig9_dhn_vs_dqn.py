@@ -15,7 +15,9 @@ the paper's "number of transitions fed to the network"; DQN: batch size per upda
 B x K per update), or with ``--x env_steps`` the environment steps per seed. Curves: mean
 over seeds, band: mean +- one std over seeds (ddof 1). The figure's seed count is in the
 legend (the paper's Fig. 9 does not say; use >= 10). ``fig9_summary.json`` beside the
-figure holds each run's final scores and the stability measure (eval.json ``tabular``).
+figure holds each run's final scores and the stability measure (eval.json ``tabular``) and
+the numbers the verdicts on the two claims rest on (:func:`numbers`), ``fig9_summary.md``
+the same as a table.
 
 ``--quick`` trains the four tiny runs first (10 seeds each, a few hundred steps, small
 networks) in ``--out`` (a temporary directory by default) and draws from them: a check that
@@ -126,6 +128,44 @@ def numbers(runs: list[dict]) -> dict:
     return out
 
 
+def _ci(v: dict, digits: int = 3) -> str:
+    lo, hi = v["ci95"]
+    return f"{v['mean']:.{digits}f} ({lo:.{digits}f} to {hi:.{digits}f})"
+
+
+def _reach(v: dict, n: int) -> str:
+    med = v["median"]
+    return f"{'never' if med is None else f'{med:,.0f}'} ({v['reached']}/{n})"
+
+
+def markdown(nums: dict) -> str:
+    """The table of :func:`numbers` (one row per task and algorithm)."""
+    lines = ["| task | algorithm | seeds | final exact score, mean (95% CI) | of the optimum | "
+             "largest drop, mean (95% CI) | evaluations below running best, mean (95% CI) | "
+             "transitions to 50% of the optimum: median (seeds reaching) | to 90% | "
+             "env steps to 50% |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for task, t in nums.items():
+        for algo, a in t["algos"].items():
+            n = a["n_seeds"]
+            st = a.get("stability", {})
+            lines.append(
+                f"| {task} (optimum {t['optimum']:.4g}) | {algo.upper()} | {n} | "
+                f"{_ci(a['final_exact'])} | {100 * a['final_exact_of_optimum']:.0f}% | "
+                f"{_ci(st['max_drop'])} | {_ci(st['frac_below_best'], 2)} | "
+                f"{_reach(a['reach_50pct_transitions'], n)} | "
+                f"{_reach(a['reach_90pct_transitions'], n)} | "
+                f"{_reach(a['reach_50pct_env_steps'], n)} |")
+    diff = [f"{task}: largest drop {d['max_drop']['mean_diff']:+.3f} "
+            f"({d['max_drop']['ci95'][0]:+.3f} to {d['max_drop']['ci95'][1]:+.3f}), fraction "
+            f"below best {d['frac_below_best']['mean_diff']:+.2f} "
+            f"({d['frac_below_best']['ci95'][0]:+.2f} to {d['frac_below_best']['ci95'][1]:+.2f})"
+            for task, t in nums.items() if (d := t.get("dhn_minus_dqn"))]
+    if diff:
+        lines += ["", "DHN minus DQN (95% bootstrap CI): " + "; ".join(diff) + "."]
+    return "\n".join(lines) + "\n"
+
+
 def draw(runs: list[dict], out: Path, x: str) -> Path:
     import matplotlib
 
@@ -163,6 +203,9 @@ def draw(runs: list[dict], out: Path, x: str) -> Path:
     doc = {"runs": summary, "numbers": numbers(runs)}
     (out.parent / "fig9_summary.json").write_text(
         json.dumps(doc, indent=2, default=lambda v: None) + "\n")
+    if all("stability" in a and "final_exact" in a for t in doc["numbers"].values()
+           for a in t["algos"].values()):
+        (out.parent / "fig9_summary.md").write_text(markdown(doc["numbers"]))
     return out
 
 

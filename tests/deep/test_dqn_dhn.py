@@ -336,6 +336,8 @@ def test_fig9_quick_mode(tmp_path: Path) -> None:
                                                                  [0.4, 0.7]]), 0.5).tolist() \
         == [2.0, 3.0]
     assert np.isinf(mod.first_reach(np.array([1.0]), np.array([[0.0]]), 0.5)).all()
+    md = (tmp_path / "fig9_summary.md").read_text()
+    assert md.count("| FrozenLake (optimum 0.6407) |") == 2 and "DHN minus DQN" in md
     assert {(r["algo"], r["task"]) for r in summary} == {
         ("dqn", "FrozenLake"), ("dhn", "FrozenLake"), ("dqn", "Gridworld"), ("dhn", "Gridworld")}
     assert all(len(r["seeds"]) == 10 for r in summary)
