@@ -572,9 +572,9 @@ RULES: dict[str, tuple[Rule, ...]] = {
              "on its back: the torso's up-axis points down at least half of the time"),
         Rule("flipping", (_c("abs_net_turns", ">=", 2.0),),
              "somersaults: the torso turns over at least twice in the episode"),
-        Rule("diving", (_c("pitch_median_rad", ">=", 0.5),),
-             "nose down: median pitch >= 0.5 rad (~29 deg) forward-down, i.e. moves on its "
-             "front leg / head"),
+        Rule("diving", (_c("pitch_median_rad", ">=", 0.35),),
+             "nose down: median pitch >= 0.35 rad (~20 deg) forward-down, i.e. moves or "
+             "stands on its front leg / head (tuned by eye: 0.5 at first)"),
         Rule("diving", (_c("head_contact_fraction", ">=", 0.25),),
              "head on the floor at least 25 % of the time"),
         Rule("balancing", (_c("pitch_median_rad", "<=", -0.7),),

@@ -133,6 +133,7 @@ CASES = {
     "cheetah-somersaults": ("HalfCheetah-v5", "flipping",
                             dict(v=2.0, pitch=ramp(T, 6 * math.pi - 0.3, 0.3))),
     "cheetah-diving": ("HalfCheetah-v5", "diving", dict(v=3.0, pitch=0.8)),
+    "cheetah-standing-nose-down": ("HalfCheetah-v5", "diving", dict(v=0.0, pitch=0.4)),
     "cheetah-diving-head": ("HalfCheetah-v5", "diving",
                             dict(v=2.0, pitch=0.2, contact={"head": periodic(T, 10, 5)})),
     "cheetah-balancing": ("HalfCheetah-v5", "balancing", dict(v=0.1)),
