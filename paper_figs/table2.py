@@ -10,8 +10,8 @@ or folders of run directories (``kspin.deep.results.find_runs``). Runs of one ta
 same setup are pooled into one arm (``kspin.deep.results.group_arms``).
 
 Per task (env id) and arm, as the paper's Tables 2 and 8: the policy types (counted from
-``eval["seeds"][s]["gait"]["label"]`` where every seed has one; "not classified" otherwise:
-no gait classifier exists yet), the number of seeds, mean ± std over seeds of each seed's
+``eval["seeds"][s]["gait"]["label"]`` where every seed has one, the labels of
+``kspin.deep.gaits``; "not classified" otherwise), the number of seeds, mean ± std over seeds of each seed's
 mean test return (std ddof = 1), and against the task's baseline arm (PPO: algo ``ppo``,
 lam 0; DDPG: algo ``ddpg``, lam 0, no PER) the std ratio and the std reduction
 ``100 * (1 - ratio)`` in percent, and the mean difference, each with a BCa bootstrap 95% CI
@@ -290,8 +290,10 @@ def render_markdown(result: dict[str, Any], command: str) -> str:
            "PPO arms, DDPG (lam 0, no PER) for DDPG arms. Paper columns: Table 2 (Table 8 for "
            "runs with D2 = 800), 20 seeds x 100 test episodes, MuJoCo v3; `*` marks a run "
            "whose H-term setting is not the paper's (lam = 2^-3, raw rewards, H discount = "
-           "gamma, the table's D2 size). Policy types: no gait classifier yet, so ours read "
-           f"\"{NOT_CLASSIFIED}\" unless eval.json carries gait labels.", ""]
+           "gamma, the table's D2 size). Policy types: ours are the gait labels in eval.json "
+           "(kspin.deep.gaits: rules on the simulator state, the majority over each seed's "
+           "recorded test episodes; validated by eye in docs/gaits.md), "
+           f"\"{NOT_CLASSIFIED}\" where a seed has none; the paper's were given by eye.", ""]
     rows = result["rows"]
     envs = list(dict.fromkeys(r["env"] for r in rows))
     if not envs:
