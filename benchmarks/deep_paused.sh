@@ -2,8 +2,8 @@
 # Run a command with this project's own background training runs stopped (SIGSTOP) and
 # continue them afterwards (SIGCONT), so that a throughput benchmark does not compete with
 # them for the CPU. Touches the pids listed in runs/*/*.pid whose command line is a
-# `kspin.deep.train` process or a launcher of them (benchmarks/bench_*_quality.py chains),
-# and every descendant of those. Usage: benchmarks/deep_paused.sh CMD ARGS...
+# `kspin.deep.train` or `kspin.deep.sweep` process or a launcher of them
+# (benchmarks/bench_*_quality.py chains, a shell script), and every descendant of those. Usage: benchmarks/deep_paused.sh CMD ARGS...
 set -u
 descendants() {
   local c
@@ -14,7 +14,7 @@ for f in runs/*/*.pid; do
   [ -f "$f" ] || continue
   p=$(cat "$f")
   [ -r "/proc/$p/cmdline" ] || continue  # stale pid file: that run has ended
-  if tr '\0' ' ' < "/proc/$p/cmdline" 2>/dev/null | grep -qE "kspin.deep.train|_quality.py"; then
+  if tr '\0' ' ' < "/proc/$p/cmdline" 2>/dev/null | grep -qE "kspin\.deep\.(train|sweep)|_quality\.py|\.sh( |$)"; then
     pids="$pids $p $(descendants "$p" | tr '\n' ' ')"
   fi
 done
