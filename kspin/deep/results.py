@@ -209,7 +209,8 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
                 columns: Iterable[str] = ARCHIVE_COLUMNS, digits: int = 6) -> Path:
     """Copy a run's summary to ``dest``: ``config.json`` and ``eval.json`` as they are, and
     a compact ``metrics.csv`` with every row but only ``columns`` (each with its per-seed
-    columns ``<name>/seed_<s>``), numbers to ``digits`` significant digits. The copy is a
+    columns ``<name>/seed_<s>``), numbers to ``digits`` significant digits (missing values
+    as ``nan``, as a run writes them). The copy is a
     run directory that :func:`load_run` / :func:`find_runs` (and ``paper_figs/``) read
     like the original: how finished results are kept in the repository without policies,
     checkpoints or replay buffers. Files are written atomically.
@@ -239,7 +240,7 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
             cells = []
             for c in cols:
                 v = float(metrics[c][i])
-                cells.append("" if v != v else f"{v:.{digits}g}")
+                cells.append(f"{v:.{digits}g}")  # NaN -> "nan", as the runs write it
             lines.append(",".join(cells))
         atomic_write_text(out / "metrics.csv", "\n".join(lines) + "\n")
     return out

@@ -185,6 +185,9 @@ lam = [0.0, 0.015625]
         assert "losses/value_loss" not in a.metrics
         for col in ("global_step", "charts/episodic_return/seed_1", "charts/hvalue/seed_0"):
             np.testing.assert_allclose(a.metrics[col], o.metrics[col], rtol=1e-5)
+        with open(a.path / "metrics.csv") as f:  # every cell a number, as in a run's file
+            assert all(float(v) == float(v) or v == "nan" for r in csv.DictReader(f)
+                       for v in r.values())
 
 
 def test_a_killed_sweep_resumes_and_ends_like_an_uninterrupted_one(tmp_path: Path) -> None:
