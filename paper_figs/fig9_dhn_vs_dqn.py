@@ -86,10 +86,11 @@ def numbers(runs: list[dict]) -> dict:
     exact score, the stability measure ("shock": largest drop between consecutive
     evaluations, fraction of evaluations below the seed's running best; mean over seeds with
     BCa 95% CIs) and, per seed, the first transitions learned / env steps at which the exact
-    score reaches 50% and 90% of the optimum; and DHN minus DQN for the stability measures
+    score reaches 50% and 90% of the optimum; the stability measure of the Monte Carlo score
+    (how much "shock" the paper's 50-agent evaluation adds); and DHN minus DQN for the stability measures
     (bootstrap 95% CIs, seeds resampled independently)."""
     from kspin.deep.stats import compare
-    from kspin.deep.tabular import optimal_finite_horizon_return, tabular_model
+    from kspin.deep.tabular import optimal_finite_horizon_return, stability, tabular_model
 
     out: dict = {}
     for task in TASKS:
@@ -108,6 +109,10 @@ def numbers(runs: list[dict]) -> dict:
                 a["stability"] = {k: {kk: v[kk] for kk in ("mean", "ci95", "per_seed")
                                       if kk in v}
                                   for k, v in r["tabular"]["stability"].items()}
+            if r["mc"].size:  # the same measure on the paper's 50-agent Monte Carlo score
+                st_mc = stability(r["mc"])
+                a["stability_mc"] = {k: {kk: v[kk] for kk in ("mean", "ci95") if kk in v}
+                                     for k, v in st_mc.items()}
             for level in REACH:
                 for axis in ("transitions", "env_steps"):
                     f = first_reach(r[axis], r["exact"], level * best)
@@ -141,10 +146,11 @@ def _reach(v: dict, n: int) -> str:
 def markdown(nums: dict) -> str:
     """The table of :func:`numbers` (one row per task and algorithm)."""
     lines = ["| task | algorithm | seeds | final exact score, mean (95% CI) | of the optimum | "
-             "largest drop, mean (95% CI) | evaluations below running best, mean (95% CI) | "
+             "largest drop, mean (95% CI) | largest drop of the Monte Carlo score | "
+             "evaluations below running best, mean (95% CI) | "
              "transitions to 50% of the optimum: median (seeds reaching) | to 90% | "
              "env steps to 50% |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for task, t in nums.items():
         for algo, a in t["algos"].items():
             n = a["n_seeds"]
@@ -152,7 +158,9 @@ def markdown(nums: dict) -> str:
             lines.append(
                 f"| {task} (optimum {t['optimum']:.4g}) | {algo.upper()} | {n} | "
                 f"{_ci(a['final_exact'])} | {100 * a['final_exact_of_optimum']:.0f}% | "
-                f"{_ci(st['max_drop'])} | {_ci(st['frac_below_best'], 2)} | "
+                f"{_ci(st['max_drop'])} | "
+                f"{_ci(a['stability_mc']['max_drop']) if 'stability_mc' in a else '-'} | "
+                f"{_ci(st['frac_below_best'], 2)} | "
                 f"{_reach(a['reach_50pct_transitions'], n)} | "
                 f"{_reach(a['reach_90pct_transitions'], n)} | "
                 f"{_reach(a['reach_50pct_env_steps'], n)} |")
