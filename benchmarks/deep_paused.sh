@@ -18,7 +18,25 @@ for f in runs/*/*.pid; do
     pids="$pids $p $(descendants "$p" | tr '\n' ' ')"
   fi
 done
-for p in $pids; do kill -STOP "$p" 2>/dev/null; done
-"$@"; rc=$?
-for p in $pids; do kill -CONT "$p" 2>/dev/null; done
+# never stop this script or a process it runs under (a launcher that calls it)
+ancestors=" $$ "
+a=$$
+while [ "$a" -gt 1 ] 2>/dev/null; do
+  a=$(ps -o ppid= -p "$a" 2>/dev/null | tr -d ' ')
+  [ -n "$a" ] || break
+  ancestors="$ancestors$a "
+done
+stopped=""
+for p in $pids; do
+  case "$ancestors" in *" $p "*) continue ;; esac
+  kill -STOP "$p" 2>/dev/null && stopped="$stopped $p"
+done
+resume() { for p in $stopped; do kill -CONT "$p" 2>/dev/null; done; }
+trap resume EXIT
+# the command runs as a child we wait for, so that INT / TERM reach the traps at once
+# (and the runs continue) instead of after the command ends
+trap 'kill -TERM "$child" 2>/dev/null; exit 130' INT TERM
+"$@" &
+child=$!
+wait "$child"; rc=$?
 exit $rc

@@ -97,6 +97,9 @@ def numbers(runs: list[dict]) -> dict:
         group = {r["algo"]: r for r in runs if r["task"] == task}
         if not group:
             continue
+        if len(group) < sum(r["task"] == task for r in runs):
+            raise ValueError(f"runs: got two runs of one algorithm on {task}, accepted: one "
+                             "dqn and one dhn run per task")
         any_run = next(iter(group.values()))
         mdp = tabular_model(any_run["env_id"], any_run["env_kwargs"])
         best = optimal_finite_horizon_return(mdp.P, mdp.R, mdp.d0, any_run["horizon"])
@@ -105,7 +108,8 @@ def numbers(runs: list[dict]) -> dict:
             a: dict = {"n_seeds": len(r["seeds"]), "dir": r["dir"]}
             if r["tabular"] is not None:
                 a["final_exact"] = r["tabular"]["exact"]
-                a["final_exact_of_optimum"] = r["tabular"]["exact"]["mean"] / best
+                a["final_exact_of_optimum"] = (r["tabular"]["exact"]["mean"] / best
+                                               if best > 0 else None)
                 a["stability"] = {k: {kk: v[kk] for kk in ("mean", "ci95", "per_seed")
                                       if kk in v}
                                   for k, v in r["tabular"]["stability"].items()}
@@ -134,8 +138,14 @@ def numbers(runs: list[dict]) -> dict:
 
 
 def _ci(v: dict, digits: int = 3) -> str:
+    if "mean" not in v:  # fewer than two evaluations: no drop to measure
+        return "-"
     lo, hi = v["ci95"]
     return f"{v['mean']:.{digits}f} ({lo:.{digits}f} to {hi:.{digits}f})"
+
+
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{100 * v:.0f}%"
 
 
 def _reach(v: dict, n: int) -> str:
@@ -157,7 +167,7 @@ def markdown(nums: dict) -> str:
             st = a.get("stability", {})
             lines.append(
                 f"| {task} (optimum {t['optimum']:.4g}) | {algo.upper()} | {n} | "
-                f"{_ci(a['final_exact'])} | {100 * a['final_exact_of_optimum']:.0f}% | "
+                f"{_ci(a['final_exact'])} | {_pct(a['final_exact_of_optimum'])} | "
                 f"{_ci(st['max_drop'])} | "
                 f"{_ci(a['stability_mc']['max_drop']) if 'stability_mc' in a else '-'} | "
                 f"{_ci(st['frac_below_best'], 2)} | "

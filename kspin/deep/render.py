@@ -162,9 +162,13 @@ def filmstrip(frames: Sequence[np.ndarray], times: Sequence[float],
     h, w = frames[0].shape[:2]
     if stamps is None:
         stamps = [f"t = {t:.2f} s" for t in times]
-    if len(stamps) != len(frames) or len(times) != len(frames):
-        raise invalid("stamps", len(stamps), f"one per frame ({len(frames)})")
-    cols = len(frames) if columns is None else max(1, min(int(columns), len(frames)))
+    if len(times) != len(frames):
+        raise invalid("times", len(times), f"one time per frame ({len(frames)})")
+    if len(stamps) != len(frames):
+        raise invalid("stamps", len(stamps), f"one stamp per frame ({len(frames)})")
+    if columns is not None and (not isinstance(columns, int) or columns < 1):
+        raise invalid("columns", columns, "a positive int or None")
+    cols = len(frames) if columns is None else min(columns, len(frames))
     n_rows = -(-len(frames) // cols)
     lines = [title] if isinstance(title, str) else list(title)
     lines = [s for s in lines if s]
@@ -330,8 +334,9 @@ def render_run(run_dir: str | Path, seed: int, gif: str | Path | None,
         raise invalid("episode", episode, "an int >= 0")
     torch.set_num_threads(1)
     policy = load_policy(run_dir, seed)
-    title = kwargs.pop("title", None) or (f"{cfg.env_id}  {run_dir.name}  algo={cfg.algo}  "
-                                          f"seed {seed}  test episode {episode}")
+    title = kwargs.pop("title", None) or (
+        cfg.env_id if kwargs.get("blind")  # blind: nothing that names the run or the seed
+        else f"{cfg.env_id}  {run_dir.name}  algo={cfg.algo}  seed {seed}  test episode {episode}")
     return render_rollout(cfg.env_id, policy, derive_seed(seed, STREAM_EVAL, episode), gif,
                           strip, env_kwargs=cfg.env_kwargs,
                           max_steps=kwargs.pop("max_steps", None)

@@ -209,8 +209,8 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
                 columns: Iterable[str] = ARCHIVE_COLUMNS, digits: int = 6) -> Path:
     """Copy a run's summary to ``dest``: ``config.json`` and ``eval.json`` as they are, and
     a compact ``metrics.csv`` with every row but only ``columns`` (each with its per-seed
-    columns ``<name>/seed_<s>``), numbers to ``digits`` significant digits (missing values
-    as ``nan``, as a run writes them). The copy is a
+    columns ``<name>/seed_<s>``), whole numbers (steps, updates) exactly, other numbers to
+    ``digits`` significant digits, missing values as ``nan`` (as a run writes them). The copy is a
     run directory that :func:`load_run` / :func:`find_runs` (and ``paper_figs/``) read
     like the original: how finished results are kept in the repository without policies,
     checkpoints or replay buffers. Files are written atomically.
@@ -225,12 +225,18 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
         raise invalid("run_dir", str(src), _RUN_ACCEPTED)
     if not isinstance(digits, int) or not 1 <= digits <= 17:
         raise invalid("digits", digits, "an int in [1, 17]")
+    if isinstance(columns, str) or not all(isinstance(c, str) for c in columns):
+        raise invalid("columns", columns, "an iterable of column names (strings)")
     keep = set(columns)
     out = Path(dest)
+    if out.resolve() == src.resolve():
+        raise invalid("dest", str(out), "a directory other than the run directory itself")
     out.mkdir(parents=True, exist_ok=True)
     for name in ("config.json", "eval.json"):
         if (src / name).is_file():
             atomic_write_text(out / name, (src / name).read_text())
+        elif (out / name).is_file():  # a stale copy from an earlier archive
+            (out / name).unlink()
     metrics = _read_metrics(src / "metrics.csv")
     cols = [c for c in metrics if c in keep or c.rsplit("/seed_", 1)[0] in keep]
     if cols:
@@ -240,7 +246,10 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
             cells = []
             for c in cols:
                 v = float(metrics[c][i])
-                cells.append(f"{v:.{digits}g}")  # NaN -> "nan", as the runs write it
+                if v == v and v.is_integer() and abs(v) < 2.0**53:
+                    cells.append(str(int(v)))  # counters (steps, updates) exactly
+                else:
+                    cells.append(f"{v:.{digits}g}")  # NaN -> "nan", as the runs write it
             lines.append(",".join(cells))
         atomic_write_text(out / "metrics.csv", "\n".join(lines) + "\n")
     return out

@@ -113,14 +113,19 @@ def optimal_finite_horizon_return(P: np.ndarray, R: np.ndarray, d0: np.ndarray,
     Returns:
         The optimal expected undiscounted reward of the first ``horizon`` steps.
     """
+    if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 0:
+        raise invalid("horizon", horizon, "an int >= 0")
     P = np.asarray(P, dtype=np.float64)
     R = np.asarray(R, dtype=np.float64)
-    if int(horizon) < 0:
-        raise invalid("horizon", horizon, "an int >= 0")
+    d0 = np.asarray(d0, dtype=np.float64)
+    n_s = P.shape[0] if P.ndim == 3 else -1
+    if P.ndim != 3 or P.shape[2] != n_s or R.shape != P.shape[:2] or d0.shape != (n_s,):
+        raise invalid("P, R, d0", f"shapes {P.shape}, {R.shape}, {d0.shape}",
+                      "[S, A, S], [S, A], [S]")
     v = np.zeros(P.shape[0])
     for _ in range(int(horizon)):
         v = (R + P @ v).max(axis=1)
-    return float(np.asarray(d0, dtype=np.float64) @ v)
+    return float(d0 @ v)
 
 
 # ---------------------------------------------------------------------------------- policies

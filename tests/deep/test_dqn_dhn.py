@@ -182,6 +182,10 @@ def test_optimal_finite_horizon_return_is_the_ceiling() -> None:
             assert 0.8 * best <= got <= best + 1e-12
     with pytest.raises(ValueError, match="horizon: got -1"):
         optimal_finite_horizon_return(P, R, d0, -1)
+    with pytest.raises(ValueError, match="horizon: got 2.5"):
+        optimal_finite_horizon_return(P, R, d0, 2.5)
+    with pytest.raises(ValueError, match=r"P, R, d0: got .*accepted: \[S, A, S\]"):
+        optimal_finite_horizon_return(P, R[:, :1], d0, 3)
 
 
 def test_exact_success_probability_inside_the_monte_carlo_ci() -> None:

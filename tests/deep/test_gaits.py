@@ -375,6 +375,61 @@ def test_gait_validation_strips_then_report(tiny_run, tmp_path):
     assert r.returncode != 0 and "eye.json[h0].label: got 'flying'" in r.stderr
 
 
+def test_filmstrip_grid_and_burst_without_opengl():
+    from kspin.deep.render import burst_steps, filmstrip
+
+    h, w = 40, 60
+    frames = [np.full((h, w, 3), i * 20, dtype=np.uint8) for i in range(5)]
+    img = filmstrip(frames, [0.1 * i for i in range(5)], ["a", "b"], columns=2,
+                    stamps=[f"s{i}" for i in range(5)])
+    rows = 3
+    assert img.size[0] == 2 * (w + 2) + 2 and img.size[1] > rows * (h + 2)
+    # frame 3 (row 1, column 1) is pasted where the grid puts it (its bottom-right corner,
+    # away from the stamp in the top-left)
+    header = img.size[1] - rows * (h + 2) - 2
+    x, y = 2 + 1 * (w + 2), header + 2 + 1 * (h + 2)
+    assert img.getpixel((x + w - 1, y + h - 1)) == (60, 60, 60)
+    assert img.getpixel((2 + w - 1, header + 2 + 2 * (h + 2) + h - 1)) == (80, 80, 80)
+    with pytest.raises(ValueError, match="columns: got 0"):
+        filmstrip(frames, [0.0] * 5, columns=0)
+    with pytest.raises(ValueError, match="times: got 4"):
+        filmstrip(frames, [0.0] * 4)
+    env_id, _, kw = CASES["hopper-hopping"]
+    trace = synth(env_id, **kw)  # 1000 steps of 0.008 s
+    steps = burst_steps(trace, 5, span_s=1.0)
+    assert steps == [438, 469, 500, 532, 563]  # 125 steps (1 s) around step 500
+    short = synth(env_id, steps=50, v=1.0)
+    assert burst_steps(short, 3) == [0, 25, 50]  # clipped to the episode
+
+
+def test_gait_report_from_a_handwritten_key(tmp_path):
+    """The report alone (no rendering): the rules relabel stored features."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "gait_validation.py"
+    spec = importlib.util.spec_from_file_location("gait_validation", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    key, eye = {}, {}
+    for i, case in enumerate(("hopper-hopping", "hopper-diving", "cheetah-running",
+                              "cheetah-flipping")):
+        env_id, label, kw = CASES[case]
+        feats = classify(env_id, synth(env_id, **kw)).features
+        key[f"t{i}"] = {"run": "r", "env_id": env_id, "seed": i, "split": mod.SPLITS[i % 2],
+                        "features": {k: float(v) for k, v in feats.items()}}
+        eye[f"t{i}"] = {"label": label if i != 3 else "running", "note": ""}
+    (tmp_path / "key.json").write_text(json.dumps(key))
+    (tmp_path / "eye.json").write_text(json.dumps(eye))
+    res = mod.report([tmp_path])
+    assert res["summary"]["tune"]["agree"] == 2 and res["summary"]["tune"]["n"] == 2
+    assert res["summary"]["held-out"]["agree"] == 1 and res["summary"]["held-out"]["n"] == 2
+    hc = res["summary"]["all"]["confusion"]["HalfCheetah"]
+    assert hc["counts"][hc["labels"].index("running")][hc["labels"].index("flipping")] == 1
+    only = mod.report([tmp_path], "tune")
+    assert set(only["summary"]) == {"tune"} and {r["split"] for r in only["rows"]} == {"tune"}
+    assert "| t3 | held-out | HalfCheetah |" in mod.markdown(res)
+
+
 def test_wilson_interval_known_answers():
     import importlib.util
 

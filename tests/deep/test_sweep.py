@@ -183,11 +183,30 @@ lam = [0.0, 0.015625]
         assert a.config == o.config and a.eval == o.eval
         assert not (a.path / "policy.pt").exists() and not (a.path / "checkpoint.pt").exists()
         assert "losses/value_loss" not in a.metrics
-        for col in ("global_step", "charts/episodic_return/seed_1", "charts/hvalue/seed_0"):
+        for col in ("update", "global_step"):  # counters exactly
+            np.testing.assert_array_equal(a.metrics[col], o.metrics[col])
+        for col in ("charts/episodic_return/seed_1", "charts/hvalue/seed_0"):
             np.testing.assert_allclose(a.metrics[col], o.metrics[col], rtol=1e-5)
         with open(a.path / "metrics.csv") as f:  # every cell a number, as in a run's file
-            assert all(float(v) == float(v) or v == "nan" for r in csv.DictReader(f)
-                       for v in r.values())
+            cells = [v for r in csv.DictReader(f) for v in r.values()]
+        assert cells and all(v.strip() for v in cells)
+        [float(v) for v in cells]
+    from kspin.deep.results import archive_run
+
+    first = original[0].path
+    with pytest.raises(ValueError, match="dest: got"):
+        archive_run(first, first)
+    with pytest.raises(ValueError, match="columns: got"):
+        archive_run(first, tmp_path / "x", columns="global_step")
+    # whole numbers past 6 digits stay exact
+    big = tmp_path / "big"
+    big.mkdir()
+    (big / "config.json").write_text((first / "config.json").read_text())
+    (big / "metrics.csv").write_text("update,global_step,charts/episodic_return\n"
+                                     "1,1001472,123.4567891\n")
+    rec = find_runs([archive_run(big, tmp_path / "big_archive")])[0]
+    assert rec.metrics["global_step"][0] == 1001472
+    assert rec.metrics["charts/episodic_return"][0] == pytest.approx(123.457, abs=1e-9)
 
 
 def test_a_killed_sweep_resumes_and_ends_like_an_uninterrupted_one(tmp_path: Path) -> None:
