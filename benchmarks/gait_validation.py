@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from kspin.deep.checkpoint import atomic_write_json, atomic_write_text
-from kspin.deep.gaits import OTHER, label_features, labels_of, task_of
+from kspin.deep.gaits import label_features, labels_of, task_of
 
 SPLITS = ("tune", "held-out")
 
@@ -72,15 +72,15 @@ def make_strips(runs: list[Path], out: Path, episode: int, frames: int, burst: i
     return list(key)
 
 
-def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion k/n (95% by default)."""
+def wilson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k/n (``scipy.stats.binomtest``);
+    NaNs when ``n == 0``."""
     if n == 0:
         return (math.nan, math.nan)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, c - h), min(1.0, c + h))
+    from scipy.stats import binomtest
+
+    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return (float(ci.low), float(ci.high))
 
 
 def report(outs: list[Path], only: str | None = None) -> dict:
@@ -117,7 +117,7 @@ def report(outs: list[Path], only: str | None = None) -> dict:
         lo, hi = wilson(k, len(sel))
         tables = {}
         for task in sorted({r["task"] for r in sel}):
-            labels = [lab for lab in labels_of(task) if lab != OTHER] + [OTHER]
+            labels = list(labels_of(task))  # the task's labels, then other
             c = Counter((r["eye"], r["rules"]) for r in sel if r["task"] == task)
             tables[task] = {"labels": labels,
                             "counts": [[c[(a, b)] for b in labels] for a in labels]}
