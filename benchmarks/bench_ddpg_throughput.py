@@ -29,7 +29,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness import add_worker_args, barrier, machine, ratio_table, run_workers
+from harness import (
+    add_kspin_args,
+    add_worker_args,
+    barrier,
+    kinds_of,
+    machine,
+    ratio_table,
+    run_workers,
+)
 
 from kspin.deep.checkpoint import atomic_write_text
 
@@ -39,11 +47,12 @@ LEARNING_STARTS = 100
 
 
 def worker_kspin(seeds: int, steps: int, lam: float, threads: int, ready: Path, go: Path,
-                 result: Path) -> None:
+                 result: Path, first_seed: int = 0, precision: str = "fp32") -> None:
     from kspin.deep import DDPGConfig
     from kspin.deep.run import Run
 
-    cfg = DDPGConfig(env_id=ENV, seeds=tuple(range(seeds)), total_steps=steps, lam=lam,
+    cfg = DDPGConfig(env_id=ENV, seeds=tuple(range(first_seed, first_seed + seeds)),
+                    precision=precision, total_steps=steps, lam=lam,
                      k=16, learning_starts=LEARNING_STARTS, steps_per_iteration=steps,
                      eval_episodes=0, quiet=True, torch_threads=threads).validate()
     with tempfile.TemporaryDirectory() as tmp:
@@ -85,10 +94,12 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=1, help="repetitions (median ratios)")
     p.add_argument("--kspin-threads", type=int, default=2,
                    help="kspin's torch_threads (0 = all CPUs)")
+    add_kspin_args(p)
     add_worker_args(p)
     a = p.parse_args()
     if a.worker == "kspin":
-        worker_kspin(a.seeds, a.steps, a.lam, a.kspin_threads, a.ready, a.go, a.result)
+        worker_kspin(a.seeds, a.steps, a.lam, a.kspin_threads, a.ready, a.go, a.result,
+                     a.seed, a.precision)
         return
     if a.worker == "sb3":
         worker_sb3(a.seed, a.steps, a.ready, a.go, a.result)
@@ -104,13 +115,15 @@ def main() -> None:
     rows = []
     for rep in range(a.repeats):
         for s in a.seed_counts:
-            for kind in ("kspin", "sb3"):
-                r = run_workers(__file__, kind, s, a.steps, threads=a.kspin_threads)
+            for kind in kinds_of(a):
+                r = run_workers(__file__, kind, s, a.steps, threads=a.kspin_threads,
+                                groups=a.kspin_groups, precision=a.kspin_precision)
                 r["repeat"] = rep
                 rows.append(r)
-                print(f"[{rep}] {kind:5s} S={s:2d}: {r['wall_s']:7.1f} s, "
+                print(f"[{rep}] {kind:12s} S={s:2d}: {r['wall_s']:7.1f} s, "
                       f"{r['aggregate_sps']:7.0f} steps/s", flush=True)
-        h8 = run_workers(__file__, "kspin", 8, a.steps, lam=0.125, threads=a.kspin_threads)
+        h8 = run_workers(__file__, "kspin", 8, a.steps, lam=0.125, threads=a.kspin_threads,
+                         precision=a.kspin_precision)
         h8["repeat"] = rep
         rows.append(h8)
         print(f"[{rep}] kspin DDPG+H S=8: {h8['wall_s']:.1f} s", flush=True)
@@ -124,8 +137,9 @@ def main() -> None:
         "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "settings": f"{ENV}, 3x256 ReLU actor and critic, batch 64, Adam 5e-4, tau 1e-3, "
                     f"gamma 0.995, noise 0.1, learning_starts {LEARNING_STARTS}, 1 gradient "
-                    f"step per env step; kspin torch_threads {a.kspin_threads}, SB3 1 torch "
-                    "thread per process",
+                    f"step per env step; kspin torch_threads {a.kspin_threads}, precision "
+                    f"{a.kspin_precision}, seed groups {a.kspin_groups}, SB3 1 torch thread "
+                    "per process",
         "repeats": a.repeats,
         "runs": rows,
         "table": table,

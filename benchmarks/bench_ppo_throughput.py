@@ -30,7 +30,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness import add_worker_args, machine, ratio_table, run_workers
+from harness import add_kspin_args, add_worker_args, kinds_of, machine, ratio_table, run_workers
 from harness import barrier as _barrier
 
 from kspin.deep.checkpoint import atomic_write_text
@@ -39,11 +39,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def worker_kspin(seeds: int, steps: int, lam: float, threads: int, ready: Path, go: Path,
-                 result: Path) -> None:
+                 result: Path, first_seed: int = 0, precision: str = "fp32") -> None:
     from kspin.deep import PPOConfig
     from kspin.deep.run import Run
 
-    cfg = PPOConfig(env_id="Hopper-v5", seeds=tuple(range(seeds)), total_steps=steps, lam=lam,
+    cfg = PPOConfig(env_id="Hopper-v5", seeds=tuple(range(first_seed, first_seed + seeds)),
+                    precision=precision, total_steps=steps, lam=lam,
                     k=16, eval_episodes=0, quiet=True, torch_threads=threads).validate()
     with tempfile.TemporaryDirectory() as tmp:
         tr = Run(cfg.resolved(tmp), Path(tmp))
@@ -76,9 +77,11 @@ def worker_sb3(seed: int, steps: int, ready: Path, go: Path, result: Path) -> No
     result.write_text(json.dumps({"start": t0, "end": t1, "steps": steps}))
 
 
-def run_group(kind: str, seeds: int, steps: int, lam: float = 0.0, threads: int = 1) -> dict:
-    """One measurement: kspin in one process, or SB3 in one process per seed."""
-    return run_workers(__file__, kind, seeds, steps, lam, threads)
+def run_group(kind: str, seeds: int, steps: int, lam: float = 0.0, threads: int = 1,
+              groups: int = 1, precision: str = "fp32") -> dict:
+    """One measurement: kspin in one process (or in seed groups), or SB3 in one process
+    per seed."""
+    return run_workers(__file__, kind, seeds, steps, lam, threads, groups, precision)
 
 
 def main() -> None:
@@ -89,10 +92,12 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=1, help="repetitions (median ratios)")
     p.add_argument("--kspin-threads", type=int, default=2,
                    help="kspin's torch_threads (intra-op threads of the update; 0 = all CPUs)")
+    add_kspin_args(p)
     add_worker_args(p)
     a = p.parse_args()
     if a.worker == "kspin":
-        worker_kspin(a.seeds, a.steps, a.lam, a.kspin_threads, a.ready, a.go, a.result)
+        worker_kspin(a.seeds, a.steps, a.lam, a.kspin_threads, a.ready, a.go, a.result,
+                     a.seed, a.precision)
         return
     if a.worker == "sb3":
         worker_sb3(a.seed, a.steps, a.ready, a.go, a.result)
@@ -110,13 +115,15 @@ def main() -> None:
     rows = []
     for rep in range(a.repeats):
         for s in a.seed_counts:
-            for kind in ("kspin", "sb3"):
-                r = run_group(kind, s, a.steps, threads=a.kspin_threads)
+            for kind in kinds_of(a):
+                r = run_group(kind, s, a.steps, threads=a.kspin_threads, groups=a.kspin_groups,
+                              precision=a.kspin_precision)
                 r["repeat"] = rep
                 rows.append(r)
-                print(f"[{rep}] {kind:5s} S={s:2d}: {r['wall_s']:7.1f} s, "
+                print(f"[{rep}] {kind:12s} S={s:2d}: {r['wall_s']:7.1f} s, "
                       f"{r['aggregate_sps']:7.0f} steps/s", flush=True)
-        h8 = run_group("kspin", 8, a.steps, lam=0.125, threads=a.kspin_threads)
+        h8 = run_group("kspin", 8, a.steps, lam=0.125, threads=a.kspin_threads,
+                       precision=a.kspin_precision)
         h8["repeat"] = rep
         rows.append(h8)
         print(f"[{rep}] kspin PPO+H S=8: {h8['wall_s']:.1f} s", flush=True)
@@ -130,7 +137,8 @@ def main() -> None:
         "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "settings": "Hopper-v5, 3x256 tanh actor and critic, n_steps 2048, minibatch 32, "
                     f"10 epochs, obs+reward normalisation; kspin torch_threads "
-                    f"{a.kspin_threads}, SB3 1 torch thread per process",
+                    f"{a.kspin_threads}, precision {a.kspin_precision}, seed groups "
+                    f"{a.kspin_groups}, SB3 1 torch thread per process",
         "repeats": a.repeats,
         "runs": rows,
         "table": table,

@@ -26,12 +26,27 @@ def add_worker_args(p) -> None:  # noqa: ANN001 - an argparse.ArgumentParser
     import argparse
 
     p.add_argument("--worker", choices=["kspin", "sb3"], help=argparse.SUPPRESS)
+    p.add_argument("--precision", default="fp32", help=argparse.SUPPRESS)
     p.add_argument("--seeds", type=int, help=argparse.SUPPRESS)
     p.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument("--lam", type=float, default=0.0, help=argparse.SUPPRESS)
     p.add_argument("--ready", type=Path, help=argparse.SUPPRESS)
     p.add_argument("--go", type=Path, help=argparse.SUPPRESS)
     p.add_argument("--result", type=Path, help=argparse.SUPPRESS)
+
+
+def add_kspin_args(p) -> None:  # noqa: ANN001 - an argparse.ArgumentParser
+    """The flags that choose how kspin is measured besides its one-process run."""
+    p.add_argument("--kspin-groups", type=int, default=1,
+                   help="also measure kspin with the seeds in this many groups, one process "
+                        "each with kspin-threads // groups threads (seed_groups); 1 = not")
+    p.add_argument("--kspin-precision", default="fp32", choices=["fp32", "bf16"],
+                   help="kspin's update precision")
+
+
+def kinds_of(a) -> list[str]:  # noqa: ANN001 - parsed arguments
+    """The kinds one repetition measures, in order."""
+    return ["kspin", *(["kspin-groups"] if a.kspin_groups > 1 else []), "sb3"]
 
 
 def barrier(ready: Path, go: Path) -> float:
@@ -43,25 +58,39 @@ def barrier(ready: Path, go: Path) -> float:
 
 
 def run_workers(script: str, kind: str, seeds: int, steps: int, lam: float = 0.0,
-                threads: int = 1) -> dict:
-    """Start the workers of one measurement (kspin: one process for all seeds; any other
-    kind: one process per seed with one torch thread), release the barrier, return the
-    timing: wall time and aggregate env steps/s."""
+                threads: int = 1, groups: int = 1, precision: str = "fp32") -> dict:
+    """Start the workers of one measurement, release the barrier, return the timing: wall
+    time and aggregate env steps/s.
+
+    Kinds: ``kspin`` (one process for all seeds, ``threads`` update threads),
+    ``kspin-groups`` (what ``seed_groups = groups`` runs: the seeds cut into ``groups``
+    contiguous groups, one process each with ``max(1, threads // groups)`` threads), any
+    other (one process per seed with one torch thread)."""
+    if kind == "kspin-groups":
+        import numpy as np
+
+        sizes = [len(g) for g in np.array_split(np.arange(seeds), groups)]
+        w_threads = max(1, threads // groups)
+    elif kind == "kspin":
+        sizes, w_threads = [seeds], threads
+    else:
+        sizes, w_threads = [1] * seeds, 1
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         go = d / "go"
         procs, results = [], []
-        n_workers = 1 if kind == "kspin" else seeds
-        for i in range(n_workers):
+        for i, size in enumerate(sizes):
             ready, res = d / f"ready{i}", d / f"res{i}.json"
-            args = [sys.executable, script, "--worker", kind, "--seeds", str(seeds),
-                    "--steps", str(steps), "--lam", str(lam), "--seed", str(i),
-                    "--kspin-threads", str(threads),
+            first = sum(sizes[:i]) if kind.startswith("kspin") else i  # kspin: first seed
+            args = [sys.executable, script, "--worker",
+                    "kspin" if kind.startswith("kspin") else kind, "--seeds", str(size),
+                    "--steps", str(steps), "--lam", str(lam), "--seed", str(first),
+                    "--kspin-threads", str(w_threads), "--precision", precision,
                     "--ready", str(ready), "--go", str(go), "--result", str(res)]
             env = {**os.environ, "PYTHONPATH": str(ROOT)}
             env.pop("OMP_NUM_THREADS", None)
-            if kind != "kspin" or threads > 0:
-                env["OMP_NUM_THREADS"] = str(threads if kind == "kspin" else 1)
+            if w_threads > 0:
+                env["OMP_NUM_THREADS"] = str(w_threads)
             procs.append(subprocess.Popen(args, env=env))
             results.append((ready, res))
         while not all(r.exists() for r, _ in results):
@@ -76,7 +105,8 @@ def run_workers(script: str, kind: str, seeds: int, steps: int, lam: float = 0.0
     wall = max(r["end"] for r in rs) - min(r["start"] for r in rs)
     total = sum(r["steps"] for r in rs)
     return {"kind": kind, "seeds": seeds, "lam": lam, "steps_per_seed": steps,
-            "torch_threads": threads if kind == "kspin" else 1,
+            "torch_threads": w_threads, "processes": len(sizes),
+            "precision": precision if kind.startswith("kspin") else "fp32",
             "wall_s": wall, "aggregate_sps": total / wall}
 
 
@@ -95,8 +125,9 @@ def machine() -> str:
 
 def ratio_table(rows: list[dict], seed_counts: list[int], repeats: int,
                 h_lam: float = 0.125, h_seeds: int = 8) -> tuple[list[dict], list[float]]:
-    """kspin/baseline aggregate steps/s per seed count (each ratio within one repetition),
-    and the ``h_lam`` run's time over the plain kspin run's at ``h_seeds`` seeds."""
+    """kspin/baseline aggregate steps/s per seed count (each ratio within one repetition;
+    with ``kspin-groups`` rows, their ratios too), and the ``h_lam`` run's time over the
+    plain kspin run's at ``h_seeds`` seeds."""
     import statistics
 
     def pick(kind: str, s: int, lam: float, rep: int) -> dict | None:
@@ -108,8 +139,17 @@ def ratio_table(rows: list[dict], seed_counts: list[int], repeats: int,
         ks = [pick("kspin", s, 0.0, i)["aggregate_sps"] for i in range(repeats)]
         bs = [pick("sb3", s, 0.0, i)["aggregate_sps"] for i in range(repeats)]
         ratios = [k / b for k, b in zip(ks, bs, strict=True)]
-        table.append({"seeds": s, "kspin_sps": ks, "sb3_sps": bs, "ratios": ratios,
-                      "ratio_median": statistics.median(ratios), "ratio_min": min(ratios)})
+        entry = {"seeds": s, "kspin_sps": ks, "sb3_sps": bs, "ratios": ratios,
+                 "ratio_median": statistics.median(ratios), "ratio_min": min(ratios)}
+        if pick("kspin-groups", s, 0.0, 0) is not None:
+            gs = [pick("kspin-groups", s, 0.0, i)["aggregate_sps"] for i in range(repeats)]
+            g_ratios = [g / b for g, b in zip(gs, bs, strict=True)]
+            entry.update({"groups_sps": gs, "groups_ratios": g_ratios,
+                          "groups_ratio_median": statistics.median(g_ratios),
+                          "groups_ratio_min": min(g_ratios),
+                          "groups_over_one_process": [g / k for g, k in zip(gs, ks,
+                                                                             strict=True)]})
+        table.append(entry)
     h_ratios = [h["wall_s"] / k["wall_s"] for i in range(repeats)
                 if (h := pick("kspin", h_seeds, h_lam, i)) is not None
                 and (k := pick("kspin", h_seeds, 0.0, i)) is not None]

@@ -53,6 +53,8 @@ class RunConfig:
     """Name of the algorithm (``--algo``); set by each config class."""
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {"paper": {}}
     """Preset name -> field overrides; ``paper`` (the class defaults) first."""
+    BF16: ClassVar[bool] = False
+    """Whether the algorithm's updates take ``precision = "bf16"``."""
 
     # --- task and seeds ---------------------------------------------------------------------
     env_id: str = "Hopper-v5"
@@ -89,6 +91,16 @@ class RunConfig:
     :meth:`resolved`; a resumed run keeps the recorded count). 2 threads gave the same
     parameters as 1 (within 1e-6) in the tests here, but reductions may round differently
     with other counts or machines; measure with ``benchmarks/time_update_phases.py``."""
+    seed_groups: int = 1
+    """Train the seeds in this many groups at once, each group a process of its own with
+    ``torch_threads // seed_groups`` update threads (at least 1), so that while one group
+    rolls out, another updates on another core (``kspin/deep/seed_groups.py``). 1 = every
+    seed in this process. A seed's result equals its result in one process up to float32
+    round-off (a batched matmul may round differently for another batch size)."""
+    precision: str = "fp32"
+    """Matmuls of the gradient updates: ``fp32``, or ``bf16`` (the hidden layers' matmuls in
+    bfloat16, for CPUs with AVX512-BF16 or AMX; the output layers, losses, gradients'
+    accumulation and Adam stay float32; the forwards that pick actions stay float32)."""
     out: str | None = None
     """Run directory; ``None`` -> ``runs/<env>-<algo>-lam<lam>-k<k>``."""
     quiet: bool = False
@@ -168,6 +180,21 @@ class RunConfig:
                   "an int >= 0 (0 = all CPUs this process may use)")
         self.need(isinstance(self.device, str) and _device_ok(self.device), "device",
                   "a torch device string that exists here, e.g. 'cpu', 'cuda' or 'cuda:0'")
+        self.need(is_int(self.seed_groups) and 1 <= self.seed_groups <= max(1, len(self.seeds)),
+                  "seed_groups", f"an int in [1, number of seeds = {len(self.seeds)}]")
+        if self.seed_groups != 1 and self.algo:
+            from kspin.deep.run import Algorithm, algorithm_for
+
+            self.need(algorithm_for(self.algo).final_evaluation is Algorithm.final_evaluation,
+                      "seed_groups", f"1 for --algo {self.algo} (its final evaluation needs "
+                      "every seed in one process)")
+        self.need(self.precision in PRECISIONS, "precision", f"one of {list(PRECISIONS)}")
+        if self.precision == "bf16":
+            self.need(self.BF16, "precision", f"'fp32' for --algo {self.algo} (bf16 is an "
+                      "option of the PPO and DDPG updates)")
+            why = bf16_unsupported(self.device)
+            if why:
+                raise invalid("precision", self.precision, f"'fp32' on this machine ({why})")
         self.need(isinstance(self.env_kwargs, dict)
                   and all(isinstance(k, str) and k.isidentifier() for k in self.env_kwargs)
                   and _json_plain(self.env_kwargs), "env_kwargs",
@@ -360,6 +387,25 @@ class HTermConfig:
     def _hterm_resolved_fields(self) -> dict[str, Any]:
         return {"windows_per_minibatch": self.resolved_windows_per_minibatch,
                 "h_gamma": self.resolved_h_gamma}
+
+
+PRECISIONS = ("fp32", "bf16")
+"""Accepted values of ``precision``."""
+
+
+def bf16_unsupported(device: str) -> str:
+    """Why bfloat16 matmuls would not run natively on ``device`` here ("" if they would)."""
+    import torch
+
+    if device.startswith("cuda"):
+        return "" if torch.cuda.is_bf16_supported() else "this GPU has no bfloat16 support"
+    cpu = torch.cpu
+    avx = getattr(cpu, "_is_avx512_bf16_supported", lambda: False)()
+    amx = getattr(cpu, "_is_amx_tile_supported", lambda: False)()
+    if avx or amx:
+        return ""
+    return ("this CPU has neither AVX512-BF16 nor AMX: bfloat16 matmuls would be emulated, "
+            "slower than float32")
 
 
 def available_cpus() -> int:

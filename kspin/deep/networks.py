@@ -13,6 +13,8 @@ from the same weights.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import torch
 from torch import nn
@@ -74,12 +76,19 @@ class StackedMLP(nn.Module):
         )
         self.act = torch.tanh if activation == "tanh" else torch.relu
         self.gains = [math.sqrt(2.0)] * len(hidden) + [out_gain]
+        self.hidden_dtype: torch.dtype | None = None
+        """Set by :func:`update_precision`: the hidden layers' compute dtype (None: float32)."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """``x [S, B, in] -> [S, B, out]``."""
-        for layer in self.layers[:-1]:
-            x = self.act(layer(x))
-        return self.layers[-1](x)
+        """``x [S, B, in] -> [S, B, out]`` (float32 out, whatever :attr:`hidden_dtype`)."""
+        dt = self.hidden_dtype
+        if dt is None:
+            for layer in self.layers[:-1]:
+                x = self.act(layer(x))
+            return self.layers[-1](x)
+        for layer in self.layers[:-1]:  # weights cast per call: the gradient reaches float32
+            x = self.act(torch.baddbmm(layer.bias.to(dt), x.to(dt), layer.weight.to(dt)))
+        return self.layers[-1](x.float())
 
     def init_seed(self, s: int, generator: torch.Generator) -> None:
         for layer, gain in zip(self.layers, self.gains, strict=True):
@@ -213,6 +222,27 @@ class StackedQCritic(nn.Module):
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """``obs [S, B, obs_dim], act [S, B, act_dim] -> Q [S, B]``."""
         return self.net(torch.cat([obs, act], dim=-1)).squeeze(-1)
+
+
+PRECISION_DTYPES: dict[str, torch.dtype | None] = {"fp32": None, "bf16": torch.bfloat16}
+"""``precision`` -> the hidden layers' compute dtype."""
+
+
+@contextmanager
+def update_precision(precision: str, *modules: nn.Module) -> Iterator[None]:
+    """Within the block, every :class:`StackedMLP` in ``modules`` computes its hidden layers in
+    ``precision`` (``"bf16"``: inputs, weights and biases cast to bfloat16 per call, matmul
+    and activation in bfloat16); the output layer, everything after it and the parameters'
+    gradients and optimiser stay float32. ``"fp32"`` changes nothing."""
+    dt = PRECISION_DTYPES[precision]
+    mlps = [m for mod in modules for m in mod.modules() if isinstance(m, StackedMLP)]
+    for m in mlps:
+        m.hidden_dtype = dt
+    try:
+        yield
+    finally:
+        for m in mlps:
+            m.hidden_dtype = None
 
 
 @torch.no_grad()

@@ -327,7 +327,7 @@ def train(
                              "accepted: no config (or the same one) with resume")
         cfg.validate()
         state = load_checkpoint(run_dir) if (run_dir / CHECKPOINT).exists() else None
-        if state is not None and state.get("config") != cfg.to_dict():
+        if state is not None and _saved_config(state.get("config")) != cfg.to_dict():
             raise ValueError(f"resume: {run_dir / CHECKPOINT} was written with another config "
                              f"than {run_dir / CONFIG}; accepted: an unmodified run directory")
     else:
@@ -355,6 +355,8 @@ def train(
         state = None
     if quiet is None:
         quiet = cfg.quiet
+    if cfg.seed_groups > 1:
+        return _train_grouped(cfg, run_dir, quiet, new=resume is None)
 
     run = Run(cfg, run_dir)
     if state is not None:
@@ -428,6 +430,25 @@ def train(
     return run_dir
 
 
+def _saved_config(d: Any) -> Any:
+    """A checkpoint's config dict with the fields added since it was written at their
+    defaults (as ``config.json`` reads), for comparison with the run's config."""
+    try:
+        return config_from_dict(d).to_dict()
+    except (ValueError, TypeError):
+        return d
+
+
+def _train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool, new: bool) -> Path:
+    """``seed_groups > 1``: the groups train in processes of their own
+    (``kspin/deep/seed_groups.py``)."""
+    from kspin.deep.seed_groups import train_grouped
+
+    if new:
+        atomic_write_text(run_dir / CONFIG, cfg.to_json() + "\n")
+    return train_grouped(cfg, run_dir, quiet)
+
+
 def load_policy(run_dir: str | Path, seed: int) -> Policy:
     """The trained deterministic policy of run seed ``seed`` in ``run_dir``, any algorithm.
 
@@ -450,5 +471,11 @@ def load_policy(run_dir: str | Path, seed: int) -> Policy:
     obs_dim, encode = obs_encoder(env.observation_space)
     low, high, act_dim = action_bounds(env.action_space)
     env.close()
-    act = algorithm_for(cfg.algo).policy_act(cfg, state, cfg.seeds.index(seed), obs_dim, act_dim)
+    if cfg.seed_groups > 1:
+        from kspin.deep.seed_groups import policy_act
+
+        act = policy_act(cfg, state, seed, obs_dim, act_dim)
+    else:
+        act = algorithm_for(cfg.algo).policy_act(cfg, state, cfg.seeds.index(seed), obs_dim,
+                                                 act_dim)
     return Policy(act, low, high, encode)

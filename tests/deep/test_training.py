@@ -20,6 +20,7 @@ import torch
 import kspin.deep.algos.ppo as ppo_algo_mod
 import kspin.deep.ppo_update as ppo_mod
 from kspin.deep import PPOConfig, load_policy, train
+from kspin.deep.config import bf16_unsupported
 from kspin.deep.d2_buffer import D2Buffer
 from kspin.deep.run import TIME_COLUMNS, Run
 
@@ -154,13 +155,16 @@ def _wait_rows(path: Path, n: int, proc: subprocess.Popen, timeout: float = 120.
     raise AssertionError("timeout waiting for metrics rows")
 
 
-def test_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> None:
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_resume_after_sigkill_equals_uninterrupted(precision: str, tmp_path: Path) -> None:
     # checkpoints every 3 updates: the rows logged after the last one are dropped on resume
     # and computed again
+    if precision == "bf16" and bf16_unsupported("cpu"):
+        pytest.skip(bf16_unsupported("cpu"))
     args = ["--env", "Hopper-v5", "--seeds", "0", "3", "--total-steps", "1920",
             "--n-steps", "64", "--update-epochs", "2", "--hidden-sizes", "16", "16",
             "--k", "4", "--lam", "0.125", "--eval-episodes", "2", "--checkpoint-every", "3",
-            "--quiet"]
+            "--precision", precision, "--quiet"]
     cmd = [sys.executable, "-m", "kspin.deep.train", *args]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     full, killed = tmp_path / "full", tmp_path / "killed"

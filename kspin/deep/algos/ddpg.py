@@ -55,6 +55,7 @@ from kspin.deep.networks import (
     StackedQCritic,
     gaussian_log_prob,
     soft_update,
+    update_precision,
 )
 from kspin.deep.prioritized import PrioritizedSampler, beta_schedule
 from kspin.deep.replay import ReplayBuffer, replay_nbytes
@@ -92,6 +93,7 @@ class DDPGConfig(HTermConfig, RunConfig):
     """
 
     algo: ClassVar[str] = "ddpg"
+    BF16: ClassVar[bool] = True
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
         "cleanrl": {"learning_rate": 3e-4, "tau": 0.005, "gamma": 0.99, "batch_size": 256,
@@ -453,8 +455,10 @@ class DDPG(Algorithm):
             self.raw_obs = next_raw[:, 0]
             self.t += 1
             if self.t >= cfg.learning_starts and self.t % cfg.train_freq == 0:
-                for _ in range(cfg.gradient_steps):
-                    self._update(stats)
+                with update_precision(cfg.precision, self.actor, self.critic,
+                                      self.actor_target, self.critic_target):
+                    for _ in range(cfg.gradient_steps):
+                        self._update(stats)
         n_c = stats.pop("n_critic").cpu().numpy()
         n_a = stats.pop("n_actor").cpu().numpy()
 

@@ -25,7 +25,7 @@ from kspin.deep.config import HTermConfig, RunConfig, is_int, is_num
 from kspin.deep.d2_buffer import D2Buffer, EpisodeTracker, HBatch
 from kspin.deep.envs import STREAM_INIT, STREAM_POLICY, derive_seed
 from kspin.deep.gae import compute_gae
-from kspin.deep.networks import StackedActorCritic
+from kspin.deep.networks import StackedActorCritic, update_precision
 from kspin.deep.normalize import ObsNormalizer, RewardNormalizer
 from kspin.deep.ppo_update import STAT_NAMES, RolloutBatch, ppo_update
 from kspin.deep.run import ActFn, Algorithm, register
@@ -46,6 +46,7 @@ class PPOConfig(HTermConfig, RunConfig):
     """
 
     algo: ClassVar[str] = "ppo"
+    BF16: ClassVar[bool] = True
     H_REWARD_NORMS: ClassVar[tuple[str, ...]] = ("none", "minmax", "scaled")
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
@@ -321,11 +322,12 @@ class PPO(Algorithm):
         hb = None
         if cfg.lam > 0:
             hb = self.h_batch(cfg.update_epochs * (n // cfg.minibatch_size))
-        stats = ppo_update(
-            self.model, self.optimizer, batch, perms, cfg.minibatch_size, cfg.clip_coef,
-            cfg.clip_vloss, cfg.ent_coef, cfg.vf_coef, cfg.max_grad_norm, cfg.norm_adv,
-            lam=cfg.lam, hbatch=hb,
-        )
+        with update_precision(cfg.precision, self.model):
+            stats = ppo_update(
+                self.model, self.optimizer, batch, perms, cfg.minibatch_size, cfg.clip_coef,
+                cfg.clip_vloss, cfg.ent_coef, cfg.vf_coef, cfg.max_grad_norm, cfg.norm_adv,
+                lam=cfg.lam, hbatch=hb,
+            )
         with torch.no_grad():
             y = batch.returns
             var_y = y.var(1)

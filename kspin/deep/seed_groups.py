@@ -1,0 +1,289 @@
+"""A run's seeds trained in groups, each group a process of its own (``seed_groups > 1``).
+
+One process alternates a rollout, which steps the environments on one thread, with an
+update, which is all the CPU has. With ``seed_groups = G`` the seeds are split into ``G``
+contiguous groups of sizes differing by at most one (``numpy.array_split``), and each group
+trains as an ordinary run of its own in ``RUN_DIR/groups/<g>/``, in a process of its own
+with ``max(1, torch_threads // G)`` update threads. The groups are not synchronised, so
+while one rolls out another updates, and on ``G`` cores every core is busy all the time.
+
+The parent process (:func:`train_grouped`) starts the groups, shows their progress, and
+writes the run's own files from theirs:
+
+* ``metrics.csv``: rows merged as the groups finish iterations (a row appears once every
+  group has reached it): the per-seed columns are the groups' own, each mean-over-seeds
+  column is recomputed over all seeds (as one process computes it), ``env_steps_total``
+  counts all seeds, ``time/elapsed_s`` is the slowest group's, ``charts/SPS`` the sum of
+  the groups' (the aggregate rate) and any other scalar column the groups' common value
+  (their seed-weighted mean where they differ);
+* ``policy.pt``: ``{"config": ..., "groups": [policy state of group 0, ...]}``, tensors and
+  plain containers only, read by :func:`kspin.deep.run.load_policy` like any policy file;
+* ``eval.json``: the final evaluation, run here over all seeds once every group has
+  trained (the groups themselves evaluate nothing), then the gait labels.
+
+Randomness and results: each seed keeps its own streams (``kspin/deep/run.py``), so seed
+``s`` trains as it does in one process, up to float32 round-off of batched matmuls of
+another batch size. Resume (``--resume RUN_DIR``) resumes every unfinished group from its
+own checkpoint; a finished group is not started again. A group process is killed with its
+parent (Linux ``PR_SET_PDEATHSIG``), so a killed run leaves no orphan to race a resumed one.
+TensorBoard logs, when asked, are the groups' own (``RUN_DIR/groups/<g>/tb``;
+``tensorboard --logdir RUN_DIR`` shows them side by side).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kspin.deep.checkpoint import (
+    CONFIG,
+    EVAL,
+    METRICS,
+    POLICY,
+    atomic_torch_save,
+    atomic_write_json,
+    atomic_write_text,
+    load_policy_file,
+)
+from kspin.deep.config import RunConfig
+
+GROUPS_DIR = "groups"
+GROUP_CONFIG = "group_config.json"
+"""The group's config, written by the parent before the group's first start."""
+GROUP_LOG = "group.log"
+"""The group process's stderr."""
+
+
+def split_seeds(seeds: tuple[int, ...], n_groups: int) -> list[tuple[int, ...]]:
+    """``seeds`` cut into ``n_groups`` contiguous groups whose sizes differ by at most one."""
+    if not 1 <= n_groups <= len(seeds):
+        raise ValueError(f"seed_groups: got {n_groups}, accepted: an int in [1, number of "
+                         f"seeds = {len(seeds)}]")
+    return [tuple(int(s) for s in g) for g in np.array_split(np.array(seeds), n_groups)]
+
+
+def group_dir(run_dir: Path, g: int) -> Path:
+    return Path(run_dir) / GROUPS_DIR / str(g)
+
+
+def group_config(cfg: RunConfig, run_dir: Path, g: int) -> RunConfig:
+    """Group ``g``'s config: the run's with the group's seeds, ``seed_groups = 1``, its share
+    of the threads, its own directory, and no final evaluation (the parent runs it)."""
+    seeds = split_seeds(cfg.seeds, cfg.seed_groups)[g]
+    return dataclasses.replace(
+        cfg, seeds=seeds, seed_groups=1,
+        torch_threads=max(1, cfg.resolved_torch_threads // cfg.seed_groups),
+        out=str(group_dir(run_dir, g)), eval_episodes=0, gait_episodes=0, quiet=True)
+
+
+def locate(cfg: RunConfig, seed: int) -> tuple[int, int]:
+    """``(group, index within the group)`` of run seed ``seed``."""
+    for g, seeds in enumerate(split_seeds(cfg.seeds, cfg.seed_groups)):
+        if seed in seeds:
+            return g, seeds.index(seed)
+    raise ValueError(f"seed: got {seed}, accepted: one of the run's seeds {list(cfg.seeds)}")
+
+
+# ---------------------------------------------------------------------------------- metrics
+def _read_rows(path: Path) -> list[dict[str, str]]:
+    if not path.exists():
+        return []
+    with open(path, newline="") as fh:
+        return [row for row in csv.DictReader(fh) if row.get("update")]
+
+
+def merge_metrics(cfg: RunConfig, groups: list[list[dict[str, str]]]) -> list[dict[str, str]]:
+    """The run's metrics rows from its groups' (the first ``min`` rows of every group)."""
+    from kspin.deep.run import TIME_COLUMNS, _fmt, _nanmean, algorithm_for, metric_columns
+
+    algo = algorithm_for(cfg.algo)
+    cols = metric_columns(algo, cfg.seeds)
+    sizes = [len(split) for split in split_seeds(cfg.seeds, cfg.seed_groups)]
+    n_rows = min(len(rows) for rows in groups)
+    out = []
+    for i in range(n_rows):
+        rs = [rows[i] for rows in groups]
+        row: dict[str, Any] = {
+            "update": rs[0]["update"],
+            "global_step": rs[0]["global_step"],
+            "env_steps_total": int(rs[0]["global_step"]) * len(cfg.seeds),
+            TIME_COLUMNS[0]: max(float(r[TIME_COLUMNS[0]]) for r in rs),
+            TIME_COLUMNS[1]: sum(float(r[TIME_COLUMNS[1]]) for r in rs),
+        }
+        for name in algo.scalar_metrics:
+            vals = [r[name] for r in rs]
+            row[name] = vals[0] if len(set(vals)) == 1 else float(
+                np.average([float(v) for v in vals], weights=sizes))
+        for name in algo.per_seed_metrics:
+            per = {}
+            for r in rs:
+                per.update({k: r[k] for k in r if k.startswith(name + "/seed_")})
+            keys = [f"{name}/seed_{s}" for s in cfg.seeds]
+            row.update({k: per[k] for k in keys})
+            row[name] = _nanmean(np.array([float(per[k]) for k in keys]))
+        out.append({c: row[c] if isinstance(row[c], str) else _fmt(row[c]) for c in cols})
+    return out
+
+
+def _write_metrics(cfg: RunConfig, run_dir: Path) -> int:
+    from kspin.deep.run import algorithm_for, metric_columns
+
+    rows = merge_metrics(cfg, [_read_rows(group_dir(run_dir, g) / METRICS)
+                               for g in range(cfg.seed_groups)])
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=metric_columns(algorithm_for(cfg.algo), cfg.seeds),
+                       lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    path = run_dir / METRICS
+    if not path.exists() or path.read_text() != buf.getvalue():
+        atomic_write_text(path, buf.getvalue())
+    return len(rows)
+
+
+# ---------------------------------------------------------------------------------- processes
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass  # not Linux: the parent's finally-clause still stops its groups
+
+
+def _start(gdir: Path, threads: int) -> subprocess.Popen:
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
+    log = open(gdir / GROUP_LOG, "ab")  # noqa: SIM115 - handed to the child
+    try:
+        return subprocess.Popen([sys.executable, "-m", "kspin.deep.seed_groups", str(gdir)],
+                                env=env, stdout=subprocess.DEVNULL, stderr=log,
+                                preexec_fn=_die_with_parent if sys.platform == "linux"
+                                else None)
+    finally:
+        log.close()
+
+
+def _tail(path: Path, n: int = 12) -> str:
+    try:
+        return "\n".join(path.read_text(errors="replace").splitlines()[-n:])
+    except OSError:
+        return ""
+
+
+def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
+    """Train (or resume) the groups of a validated, resolved config with ``seed_groups > 1``
+    whose ``config.json`` is written; then merge, evaluate and label (module docstring)."""
+    from tqdm import tqdm
+
+    from kspin.deep.run import algorithm_for
+
+    algo_cls = algorithm_for(cfg.algo)
+    n_g = cfg.seed_groups
+    gcfgs = [group_config(cfg, run_dir, g) for g in range(n_g)]
+    procs: dict[int, subprocess.Popen] = {}
+    for g, gc in enumerate(gcfgs):
+        gdir = group_dir(run_dir, g)
+        gdir.mkdir(parents=True, exist_ok=True)
+        if not (gdir / CONFIG).exists():
+            atomic_write_json(gdir / GROUP_CONFIG, gc.to_dict())
+        if not (gdir / POLICY).exists():
+            procs[g] = _start(gdir, gc.torch_threads)
+    total = cfg.num_iterations * cfg.iteration_steps
+    bar = tqdm(total=total, unit="step", disable=quiet, dynamic_ncols=True,
+               desc=f"{cfg.env_id} {cfg.algo} x{len(cfg.seeds)} seeds in {n_g} groups")
+    try:
+        while procs:
+            time.sleep(0.5)
+            for g, proc in list(procs.items()):
+                rc = proc.poll()
+                if rc is None:
+                    continue
+                del procs[g]
+                if rc != 0:
+                    log = group_dir(run_dir, g) / GROUP_LOG
+                    raise RuntimeError(
+                        f"seed group {g} (seeds {list(gcfgs[g].seeds)}) exited with status "
+                        f"{rc}; its log {log} ends:\n{_tail(log)}\nresume the run with "
+                        f"--resume {run_dir}")
+            done = _write_metrics(cfg, run_dir)
+            bar.n = done * cfg.iteration_steps
+            bar.refresh()
+    finally:
+        for proc in procs.values():  # an error or an interrupt: stop the other groups
+            proc.send_signal(signal.SIGTERM)
+        for proc in procs.values():
+            proc.wait()
+        bar.close()
+    _write_metrics(cfg, run_dir)
+    if not (run_dir / POLICY).exists():
+        states = [load_policy_file(group_dir(run_dir, g) / POLICY) for g in range(n_g)]
+        for st in states:
+            st.pop("config", None)
+        atomic_torch_save(run_dir / POLICY, {"config": cfg.to_dict(), "groups": states})
+    if not (run_dir / EVAL).exists():
+        _evaluate(cfg, run_dir, algo_cls, quiet)
+    return run_dir
+
+
+def policy_act(cfg: RunConfig, state: dict[str, Any], seed: int, obs_dim: int,
+               act_dim: int) -> Any:
+    """The deterministic policy of run seed ``seed`` from a grouped run's ``policy.pt``."""
+    from kspin.deep.run import algorithm_for
+
+    g, i = locate(cfg, seed)
+    groups = state.get("groups")
+    if not isinstance(groups, list) or len(groups) != cfg.seed_groups:
+        raise ValueError(f"policy: a run of {cfg.seed_groups} seed groups needs a policy.pt "
+                         "with one state per group under 'groups'; accepted: the policy.pt "
+                         "that run wrote")
+    gcfg = dataclasses.replace(cfg, seeds=split_seeds(cfg.seeds, cfg.seed_groups)[g],
+                               seed_groups=1)
+    return algorithm_for(cfg.algo).policy_act(gcfg, groups[g], i, obs_dim, act_dim)
+
+
+def _evaluate(cfg: RunConfig, run_dir: Path, algo_cls: Any, quiet: bool) -> None:
+    import torch
+
+    from kspin.deep.evaluate import evaluate
+    from kspin.deep.gaits import has_rules, label_run
+    from kspin.deep.run import load_policy
+
+    torch.set_num_threads(1)
+    acts = [load_policy(run_dir, s).act for s in cfg.seeds]
+
+    def act(raw_obs: np.ndarray) -> np.ndarray:  # [S, B, d] -> [S, B, a], one seed at a time
+        return np.concatenate([a(raw_obs[i : i + 1]) for i, a in enumerate(acts)])
+
+    result = evaluate(act, cfg, cfg.eval_episodes, description=algo_cls.policy_description)
+    atomic_write_json(run_dir / EVAL, result)
+    if cfg.gait_episodes > 0 and has_rules(cfg.env_id):
+        result = label_run(run_dir, episodes=cfg.gait_episodes)
+    if not quiet and cfg.eval_episodes > 0:
+        print(f"eval ({cfg.eval_episodes} episodes per seed): mean of seed means "
+              f"{result['mean_of_seed_means']:.1f}, std {result['std_of_seed_means']:.1f}"
+              f" -> {run_dir / EVAL}")
+
+
+def _group_main(gdir: Path) -> None:
+    """Train one group (a new run from its ``group_config.json``, else resumed)."""
+    from kspin.deep.run import config_from_dict, train
+
+    if (gdir / CONFIG).exists():
+        train(resume=gdir, quiet=True)
+    else:
+        train(config_from_dict(json.loads((gdir / GROUP_CONFIG).read_text())), quiet=True)
+
+
+if __name__ == "__main__":
+    _group_main(Path(sys.argv[1]))

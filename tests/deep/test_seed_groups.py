@@ -1,0 +1,233 @@
+"""Seeds trained in groups of processes (``seed_groups``): the same results as one process up
+to float32 round-off, resume after SIGKILL exact, the merged run directory, bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from kspin.deep import DDPGConfig, load_policy, train
+from kspin.deep.checkpoint import load_policy_file
+from kspin.deep.run import TIME_COLUMNS
+from kspin.deep.seed_groups import group_config, merge_metrics, split_seeds
+
+from .deep_helpers import tiny_config
+from .test_training import read_metrics
+
+ROOT = Path(__file__).resolve().parents[2]
+RTOL, ATOL = 1e-5, 1e-6
+"""Grouped vs one process: float32 round-off of batched matmuls of another batch size."""
+
+
+def _rows(run_dir: Path) -> list[dict[str, str]]:
+    with open(run_dir / "metrics.csv") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_split_seeds_is_contiguous_and_balanced() -> None:
+    assert split_seeds((0, 1, 2, 3, 4), 2) == [(0, 1, 2), (3, 4)]
+    assert split_seeds((7, 3, 5), 3) == [(7,), (3,), (5,)]
+    with pytest.raises(ValueError, match=r"seed_groups: got 4, accepted: an int in \[1"):
+        split_seeds((0, 1, 2), 4)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "ddpg"])
+def test_grouped_run_equals_one_process_up_to_round_off(algo: str, tmp_path: Path) -> None:
+    if algo == "ppo":
+        def make(**kw: object):  # noqa: ANN202
+            return tiny_config(seeds=(0, 1, 2), eval_episodes=2, **kw)
+    else:
+        def make(**kw: object):  # noqa: ANN202
+            return DDPGConfig(env_id="Pendulum-v1", seeds=(0, 1, 2), total_steps=400,
+                              steps_per_iteration=100, learning_starts=100, batch_size=16,
+                              hidden_sizes=(16, 16), lam=0.125, k=4, eval_episodes=2,
+                              checkpoint_every=0, quiet=True, **kw)
+    one = train(make(out=str(tmp_path / "one")))
+    grp = train(make(out=str(tmp_path / "grp"), seed_groups=2))
+    assert (grp / "groups" / "0").is_dir() and (grp / "groups" / "1").is_dir()
+    ra, rb = _rows(one), _rows(grp)
+    assert len(ra) == len(rb) > 0 and list(ra[0]) == list(rb[0])
+    for x, y in zip(ra, rb, strict=True):
+        for col in x:
+            if col in TIME_COLUMNS:
+                continue
+            np.testing.assert_allclose(float(y[col]), float(x[col]), rtol=1e-4, atol=1e-5,
+                                       err_msg=col)
+    # the grouped parameters: group 0 holds seeds 0, 1; group 1 seed 2
+    a, b = load_policy_file(one / "policy.pt"), load_policy_file(grp / "policy.pt")
+    assert len(b["groups"]) == 2
+    key = "model" if algo == "ppo" else "actor"
+    for name, full in a[key].items():
+        if full.dim() == 0 or full.shape[0] != 3:
+            continue  # a buffer without the seed axis (DDPG's action scale)
+        got = torch.cat([b["groups"][0][key][name], b["groups"][1][key][name]])
+        np.testing.assert_allclose(got.numpy(), full.numpy(), rtol=RTOL, atol=ATOL,
+                                   err_msg=name)
+    ea, eb = (json.loads((d / "eval.json").read_text()) for d in (one, grp))
+    for s in ("0", "1", "2"):
+        np.testing.assert_allclose(eb["seeds"][s]["returns"], ea["seeds"][s]["returns"],
+                                   rtol=1e-4)
+    obs = np.linspace(-0.5, 0.5, 11 if algo == "ppo" else 3)
+    for s in (0, 2):
+        np.testing.assert_allclose(load_policy(grp, s)(obs), load_policy(one, s)(obs),
+                                   rtol=RTOL, atol=ATOL)
+
+
+def test_merge_metrics_sums_rates_and_recomputes_means() -> None:
+    cfg = tiny_config(seeds=(0, 1, 2), seed_groups=2)
+    base = {"update": "1", "global_step": "64", "env_steps_total": "0"}
+
+    def row(sps: float, elapsed: float, lr: str, returns: dict[int, float]) -> dict[str, str]:
+        r = {**base, "time/elapsed_s": repr(elapsed), "charts/SPS": repr(sps),
+             "charts/learning_rate": lr}
+        for name in ("charts/episodic_return",):
+            r.update({f"{name}/seed_{s}": repr(v) for s, v in returns.items()})
+        return r
+
+    from kspin.deep.algos.ppo import PPO
+
+    def full(r: dict[str, str], seeds: tuple[int, ...]) -> dict[str, str]:
+        for name in PPO.per_seed_metrics:
+            for s in seeds:
+                r.setdefault(f"{name}/seed_{s}", "nan")
+        return r
+
+    g0 = full(row(100.0, 2.0, "0.001", {0: 1.0, 1: float("nan")}), (0, 1))
+    g1 = full(row(50.0, 3.0, "0.002", {2: 4.0}), (2,))
+    (merged,) = merge_metrics(cfg, [[g0], [g1]])
+    assert merged["env_steps_total"] == "192"
+    assert float(merged["charts/SPS"]) == 150.0
+    assert float(merged["time/elapsed_s"]) == 3.0
+    assert float(merged["charts/learning_rate"]) == pytest.approx((2 * 0.001 + 0.002) / 3)
+    assert float(merged["charts/episodic_return"]) == 2.5  # nan-mean over all three seeds
+    assert merged["charts/episodic_return/seed_2"] == "4.0"
+    assert merge_metrics(cfg, [[g0], []]) == []  # a row appears once every group has it
+
+
+def test_group_config_shares_threads_and_skips_the_evaluation(tmp_path: Path) -> None:
+    cfg = tiny_config(seeds=(0, 1, 2, 3), seed_groups=2, torch_threads=4).validate()
+    g1 = group_config(cfg, tmp_path, 1)
+    assert g1.seeds == (2, 3) and g1.seed_groups == 1 and g1.torch_threads == 2
+    assert (g1.eval_episodes, g1.gait_episodes) == (0, 0)
+    assert Path(g1.out) == tmp_path / "groups" / "1"
+    assert group_config(tiny_config(seeds=(0, 1, 2), seed_groups=3, torch_threads=2)
+                        .validate(), tmp_path, 0).torch_threads == 1
+
+
+def test_bad_seed_groups_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"seed_groups: got 3, accepted: an int in \[1, "
+                                         r"number of seeds = 2\]"):
+        tiny_config(seeds=(0, 1), seed_groups=3).validate()
+    with pytest.raises(ValueError, match="seed_groups: got 0"):
+        tiny_config(seed_groups=0).validate()
+    from kspin.deep.algos.dqn import DQNConfig
+
+    cfg = DQNConfig(seeds=(0, 1), seed_groups=2, total_steps=1000, quiet=True,
+                    out=str(tmp_path / "dqn"))
+    with pytest.raises(ValueError, match="seed_groups: got 2, accepted: 1 for --algo dqn"):
+        train(cfg)
+    assert not (tmp_path / "dqn").exists()  # refused before any work
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie (killed, not yet reaped by init) counts as gone
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="groups die with their parent on Linux")
+def test_grouped_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> None:
+    args = ["--env", "Hopper-v5", "--seeds", "0", "3", "5", "--seed-groups", "2",
+            "--total-steps", "1280", "--n-steps", "64", "--update-epochs", "2",
+            "--hidden-sizes", "16", "16", "--k", "4", "--eval-episodes", "1",
+            "--checkpoint-every", "3", "--quiet"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+    def cli(out: Path) -> list[str]:
+        return [sys.executable, "-m", "kspin.deep.train", *args, "--out", str(out)]
+
+    full, killed = tmp_path / "full", tmp_path / "killed"
+    subprocess.run(cli(full), check=True, env=env, timeout=300, capture_output=True)
+    proc = subprocess.Popen(cli(killed), env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    t0 = time.time()
+    while len(_rows_if(killed / "groups" / "0" / "metrics.csv")) < 7:
+        assert proc.poll() is None, "run finished before it could be killed"
+        assert time.time() - t0 < 180, "timeout waiting for metrics rows"
+        time.sleep(0.02)
+    children = _children(proc.pid)
+    assert len(children) == 2
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    t0 = time.time()
+    while any(_pid_alive(c) for c in children) and time.time() - t0 < 10:
+        time.sleep(0.05)
+    assert not any(_pid_alive(c) for c in children), "a group outlived its killed parent"
+    assert not (killed / "eval.json").exists()
+    res = subprocess.run([sys.executable, "-m", "kspin.deep.train", "--resume", str(killed),
+                          "--quiet"], env=env, timeout=300, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert len(read_metrics(full)) == 20
+    assert read_metrics(killed) == read_metrics(full)
+    assert (json.loads((killed / "eval.json").read_text())
+            == json.loads((full / "eval.json").read_text()))
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _rows_if(path: Path) -> list[str]:
+    try:
+        return path.read_text().splitlines()[1:]
+    except OSError:
+        return []
+
+
+def test_a_run_written_before_these_fields_existed_resumes(tmp_path: Path) -> None:
+    """A checkpoint and config.json without ``seed_groups`` and ``precision`` (written by an
+    earlier version) resume with the defaults, as config.json reads."""
+    from kspin.deep.checkpoint import CHECKPOINT, load_checkpoint
+
+    out = tmp_path / "old"
+    cfg = tiny_config(total_steps=192, checkpoint_every=1, out=str(out))
+    full = train(tiny_config(total_steps=192, out=str(tmp_path / "full")))
+    run_dir = train(cfg)
+    (run_dir / "eval.json").unlink()
+    (run_dir / "policy.pt").unlink()
+    state = load_checkpoint(run_dir)
+    for d in (state["config"],):
+        d.pop("seed_groups")
+        d.pop("precision")
+    torch.save(state, run_dir / CHECKPOINT)
+    saved = json.loads((run_dir / "config.json").read_text())
+    saved.pop("seed_groups")
+    saved.pop("precision")
+    (run_dir / "config.json").write_text(json.dumps(saved))
+    train(resume=run_dir)
+    assert read_metrics(run_dir) == read_metrics(full)
+    assert (json.loads((run_dir / "eval.json").read_text())
+            == json.loads((full / "eval.json").read_text()))
