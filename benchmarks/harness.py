@@ -45,7 +45,10 @@ def add_kspin_args(p) -> None:  # noqa: ANN001 - an argparse.ArgumentParser
 
 
 def kinds_of(a) -> list[str]:  # noqa: ANN001 - parsed arguments
-    """The kinds one repetition measures, in order."""
+    """The kinds one repetition measures, in order (``--kspin-groups`` checked here)."""
+    if not 1 <= a.kspin_groups <= min(a.seed_counts):
+        raise SystemExit(f"--kspin-groups: got {a.kspin_groups}, accepted: an int in [1, "
+                         f"smallest --seed-counts = {min(a.seed_counts)}]")
     return ["kspin", *(["kspin-groups"] if a.kspin_groups > 1 else []), "sb3"]
 
 
@@ -70,7 +73,7 @@ def run_workers(script: str, kind: str, seeds: int, steps: int, lam: float = 0.0
         import numpy as np
 
         sizes = [len(g) for g in np.array_split(np.arange(seeds), groups)]
-        w_threads = max(1, threads // groups)
+        w_threads = max(1, (threads or os.cpu_count() or 1) // groups)  # as seed_groups
     elif kind == "kspin":
         sizes, w_threads = [seeds], threads
     else:

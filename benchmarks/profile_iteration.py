@@ -76,10 +76,16 @@ def main() -> None:
                    help="config fields (JSON values), e.g. precision='\"bf16\"' lam=0.125")
     p.add_argument("--out", type=Path, default=None, help="also write the table as JSON")
     a = p.parse_args()
-    if a.seeds < 1 or a.iterations < 1 or a.warmup < 0 or a.threads < 1:
-        raise SystemExit("--seeds, --iterations, --threads: ints >= 1; --warmup: int >= 0")
-    cls = algorithm_for(a.algo).config_class
-    fields: dict[str, Any] = {k: json.loads(v) for k, v in (s.split("=", 1) for s in a.set)}
+    for name, val, lo in (("--seeds", a.seeds, 1), ("--iterations", a.iterations, 1),
+                          ("--threads", a.threads, 1), ("--warmup", a.warmup, 0)):
+        if val < lo:
+            raise SystemExit(f"{name}: got {val}, accepted: an int >= {lo}")
+    try:
+        cls = algorithm_for(a.algo).config_class
+        fields: dict[str, Any] = {k: json.loads(v) for k, v in (s.split("=", 1) for s in a.set)}
+    except (ValueError, json.JSONDecodeError) as exc:
+        raise SystemExit(f"--algo / --set: {exc}; accepted: a kspin.deep algorithm and "
+                         "FIELD=JSON_VALUE pairs") from None
     fields = {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
     if a.algo != "ppo" and a.iteration_steps:
         fields["steps_per_iteration"] = a.iteration_steps

@@ -389,6 +389,10 @@ class HTermConfig:
                 "h_gamma": self.resolved_h_gamma}
 
 
+ADDED_FIELDS: dict[str, Any] = {"seed_groups": 1, "precision": "fp32"}
+"""Fields added after runs were written (config.json, checkpoints, archives), with the value
+a config without them means: a run written before them resumes and pools with newer ones."""
+
 PRECISIONS = ("fp32", "bf16")
 """Accepted values of ``precision``."""
 

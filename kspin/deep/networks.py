@@ -235,6 +235,9 @@ def update_precision(precision: str, *modules: nn.Module) -> Iterator[None]:
     and activation in bfloat16); the output layer, everything after it and the parameters'
     gradients and optimiser stay float32. ``"fp32"`` changes nothing."""
     dt = PRECISION_DTYPES[precision]
+    if dt is None:
+        yield
+        return
     mlps = [m for mod in modules for m in mod.modules() if isinstance(m, StackedMLP)]
     for m in mlps:
         m.hidden_dtype = dt

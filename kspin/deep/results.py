@@ -39,10 +39,12 @@ from typing import Any
 
 import numpy as np
 
+from kspin.deep.config import ADDED_FIELDS
 from kspin.deep.stats import STD_DDOF
 from kspin.validation import invalid
 
 __all__ = [
+    "ADDED_KEYS",
     "BOOKKEEPING_KEYS",
     "HTERM_KEYS",
     "RunRecord",
@@ -67,7 +69,11 @@ _PATHS_ACCEPTED = ("run directories (config.json), sweep directories (index.json
 #: Config keys that do not change what a run computes (where it writes, how it reports, which
 #: seeds it ran): ignored when runs are pooled into one arm.
 BOOKKEEPING_KEYS: frozenset[str] = frozenset(
-    {"out", "quiet", "seeds", "device", "torch_threads", "tensorboard", "checkpoint_every"})
+    {"out", "quiet", "seeds", "device", "torch_threads", "seed_groups", "tensorboard",
+     "checkpoint_every"})
+
+#: Config keys added after runs were archived, with the value a config without them means.
+ADDED_KEYS: dict[str, Any] = dict(ADDED_FIELDS)
 
 #: Config keys of the H-term and D2 (``HTermConfig``): irrelevant when ``lam == 0``.
 HTERM_KEYS: frozenset[str] = frozenset(
@@ -424,6 +430,7 @@ def comparison_key(config: Mapping[str, Any]) -> tuple[tuple[str, str], ...]:
     are the same training setup on different seeds.
     """
     skip = BOOKKEEPING_KEYS | (HTERM_KEYS if _lam(config) == 0.0 else frozenset())
+    config = {**ADDED_KEYS, **config}  # an archived run without a later key has its default
     return tuple((k, json.dumps(v, sort_keys=True)) for k, v in sorted(config.items())
                  if k not in skip)
 

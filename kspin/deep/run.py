@@ -44,9 +44,10 @@ from kspin.deep.checkpoint import (
     load_checkpoint,
     load_policy_file,
 )
-from kspin.deep.config import RunConfig
+from kspin.deep.config import ADDED_FIELDS, RunConfig
 from kspin.deep.envs import EnvSet, action_bounds, make_env, obs_encoder
 from kspin.deep.evaluate import Policy, evaluate
+from kspin.deep.seed_groups import GROUPS_DIR
 
 TIME_COLUMNS = ("time/elapsed_s", "charts/SPS")
 """Wall-clock columns of metrics.csv: the only ones that differ between identical runs."""
@@ -341,7 +342,8 @@ def train(
         run_dir = Path(cfg.out if cfg.out is not None else cfg.default_out())
         if run_dir.exists() and not run_dir.is_dir():
             raise ValueError(f"out: {run_dir} is a file; accepted: a directory path")
-        held = [n for n in (CONFIG, CHECKPOINT, METRICS, POLICY, EVAL) if (run_dir / n).exists()]
+        held = [n for n in (CONFIG, CHECKPOINT, METRICS, POLICY, EVAL, GROUPS_DIR)
+                if (run_dir / n).exists()]
         if held:
             raise ValueError(f"out: {run_dir} already holds a run ({', '.join(held)}); "
                              f"accepted: a new directory, or resume={str(run_dir)!r} to "
@@ -362,13 +364,11 @@ def train(
     if state is not None:
         run.load_state_dict(state)
     if resume is None:
-        try:  # the env state must pickle, or the first checkpoint would fail mid-run
-            run.algo.envs.get_state()
-        except Exception as exc:
+        try:
+            _check_env_state(run.algo.envs, cfg.env_id)
+        except ValueError:
             run.close()
-            raise ValueError(f"env_id: the state of {cfg.env_id!r} cannot be saved in a "
-                             f"checkpoint ({type(exc).__name__}: {exc}); accepted: MuJoCo "
-                             "envs, or envs whose attributes pickle") from None
+            raise
         atomic_write_text(run_dir / CONFIG, cfg.to_json() + "\n")
     cols = run.columns
     metrics_path = run_dir / METRICS
@@ -431,12 +431,20 @@ def train(
 
 
 def _saved_config(d: Any) -> Any:
-    """A checkpoint's config dict with the fields added since it was written at their
-    defaults (as ``config.json`` reads), for comparison with the run's config."""
+    """A checkpoint's config dict with the fields added since it was written
+    (:data:`kspin.deep.config.ADDED_FIELDS`) at the value they mean, for comparison with the
+    run's config; any other difference still counts."""
+    return {**ADDED_FIELDS, **d} if isinstance(d, dict) else d
+
+
+def _check_env_state(envs: EnvSet, env_id: str) -> None:
+    """The env state must pickle, or the first checkpoint would fail mid-run."""
     try:
-        return config_from_dict(d).to_dict()
-    except (ValueError, TypeError):
-        return d
+        envs.get_state()
+    except Exception as exc:
+        raise ValueError(f"env_id: the state of {env_id!r} cannot be saved in a checkpoint "
+                         f"({type(exc).__name__}: {exc}); accepted: MuJoCo envs, or envs "
+                         "whose attributes pickle") from None
 
 
 def _train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool, new: bool) -> Path:
@@ -444,7 +452,14 @@ def _train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool, new: bool) -> Pat
     (``kspin/deep/seed_groups.py``)."""
     from kspin.deep.seed_groups import train_grouped
 
-    if new:
+    if new:  # what a group would find wrong only after this run's config.json exists
+        envs = EnvSet(cfg.env_id, cfg.seeds[:1], cfg.num_envs, cfg.resolved_max_episode_steps(),
+                      cfg.env_kwargs)
+        try:
+            envs.reset_all()
+            _check_env_state(envs, cfg.env_id)
+        finally:
+            envs.close()
         atomic_write_text(run_dir / CONFIG, cfg.to_json() + "\n")
     return train_grouped(cfg, run_dir, quiet)
 

@@ -97,10 +97,16 @@ def locate(cfg: RunConfig, seed: int) -> tuple[int, int]:
 
 # ---------------------------------------------------------------------------------- metrics
 def _read_rows(path: Path) -> list[dict[str, str]]:
-    if not path.exists():
+    """The complete rows of a group's ``metrics.csv`` (which its process may be appending
+    to: a last line without its newline is not read)."""
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
         return []
-    with open(path, newline="") as fh:
-        return [row for row in csv.DictReader(fh) if row.get("update")]
+    if not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    return [row for row in csv.DictReader(io.StringIO(text))
+            if row.get("update") and None not in row.values()]
 
 
 def merge_metrics(cfg: RunConfig, groups: list[list[dict[str, str]]]) -> list[dict[str, str]]:
@@ -153,25 +159,30 @@ def _write_metrics(cfg: RunConfig, run_dir: Path) -> int:
 
 
 # ---------------------------------------------------------------------------------- processes
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
-    try:
-        import ctypes
+PARENT_ENV = "KSPIN_SEED_GROUPS_PARENT"
+"""Environment variable holding the parent's pid, for the group to check it is alive."""
 
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass  # not Linux: the parent's finally-clause still stops its groups
+
+def _die_with_parent() -> None:
+    """In a group process: be killed when the parent dies (Linux ``PR_SET_PDEATHSIG``), and
+    exit at once if it died before that was set."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass  # the parent's finally-clause still stops its groups on an error
+    parent = os.environ.get(PARENT_ENV)
+    if parent is not None and os.getppid() != int(parent):
+        raise SystemExit("seed group: the parent process is gone")
 
 
 def _start(gdir: Path, threads: int) -> subprocess.Popen:
-    env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
-    log = open(gdir / GROUP_LOG, "ab")  # noqa: SIM115 - handed to the child
-    try:
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), PARENT_ENV: str(os.getpid())}
+    with open(gdir / GROUP_LOG, "ab") as log:
         return subprocess.Popen([sys.executable, "-m", "kspin.deep.seed_groups", str(gdir)],
-                                env=env, stdout=subprocess.DEVNULL, stderr=log,
-                                preexec_fn=_die_with_parent if sys.platform == "linux"
-                                else None)
-    finally:
-        log.close()
+                                env=env, stdout=subprocess.DEVNULL, stderr=log)
 
 
 def _tail(path: Path, n: int = 12) -> str:
@@ -191,18 +202,20 @@ def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
     algo_cls = algorithm_for(cfg.algo)
     n_g = cfg.seed_groups
     gcfgs = [group_config(cfg, run_dir, g) for g in range(n_g)]
-    procs: dict[int, subprocess.Popen] = {}
     for g, gc in enumerate(gcfgs):
-        gdir = group_dir(run_dir, g)
-        gdir.mkdir(parents=True, exist_ok=True)
-        if not (gdir / CONFIG).exists():
-            atomic_write_json(gdir / GROUP_CONFIG, gc.to_dict())
-        if not (gdir / POLICY).exists():
-            procs[g] = _start(gdir, gc.torch_threads)
+        _check_group(gc, group_dir(run_dir, g))
+    procs: dict[int, subprocess.Popen] = {}
     total = cfg.num_iterations * cfg.iteration_steps
     bar = tqdm(total=total, unit="step", disable=quiet, dynamic_ncols=True,
                desc=f"{cfg.env_id} {cfg.algo} x{len(cfg.seeds)} seeds in {n_g} groups")
     try:
+        for g, gc in enumerate(gcfgs):
+            gdir = group_dir(run_dir, g)
+            gdir.mkdir(parents=True, exist_ok=True)
+            if not (gdir / CONFIG).exists():
+                atomic_write_json(gdir / GROUP_CONFIG, gc.to_dict())
+            if not (gdir / POLICY).exists():
+                procs[g] = _start(gdir, gc.torch_threads)
         while procs:
             time.sleep(0.5)
             for g, proc in list(procs.items()):
@@ -211,11 +224,16 @@ def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
                     continue
                 del procs[g]
                 if rc != 0:
-                    log = group_dir(run_dir, g) / GROUP_LOG
+                    gdir = group_dir(run_dir, g)
+                    log = gdir / GROUP_LOG
+                    how = f"was killed by signal {-rc}" if rc < 0 else f"exited with status {rc}"
+                    if not (gdir / CONFIG).exists():  # it failed setting up: bad input
+                        raise ValueError(f"seed_groups: group {g} (seeds "
+                                         f"{list(gcfgs[g].seeds)}) {how} before training: "
+                                         f"{_tail(log, 1)} (log: {log})")
                     raise RuntimeError(
-                        f"seed group {g} (seeds {list(gcfgs[g].seeds)}) exited with status "
-                        f"{rc}; its log {log} ends:\n{_tail(log)}\nresume the run with "
-                        f"--resume {run_dir}")
+                        f"seed group {g} (seeds {list(gcfgs[g].seeds)}) {how}; its log {log} "
+                        f"ends:\n{_tail(log)}\nresume the run with --resume {run_dir}")
             done = _write_metrics(cfg, run_dir)
             bar.n = done * cfg.iteration_steps
             bar.refresh()
@@ -236,6 +254,24 @@ def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
     return run_dir
 
 
+def _check_group(gc: RunConfig, gdir: Path) -> None:
+    """Refuse a group directory that holds another run than group config ``gc``'s."""
+    from kspin.deep.run import read_config
+
+    for name, read in ((CONFIG, lambda: read_config(gdir, "resume").to_dict()),
+                       (GROUP_CONFIG, lambda: json.loads((gdir / GROUP_CONFIG).read_text()))):
+        if not (gdir / name).exists():
+            continue
+        held = read()
+        want = gc.to_dict()
+        if name == CONFIG:  # the group's resolved config.json
+            want = dataclasses.replace(gc, **gc._resolved_fields()).to_dict()
+        if {**held, "out": None} != {**want, "out": None}:
+            raise ValueError(f"resume: {gdir / name} is not group {gdir.name} of this run's "
+                             f"config.json; accepted: an unmodified run directory")
+        return
+
+
 def policy_act(cfg: RunConfig, state: dict[str, Any], seed: int, obs_dim: int,
                act_dim: int) -> Any:
     """The deterministic policy of run seed ``seed`` from a grouped run's ``policy.pt``."""
@@ -244,9 +280,10 @@ def policy_act(cfg: RunConfig, state: dict[str, Any], seed: int, obs_dim: int,
     g, i = locate(cfg, seed)
     groups = state.get("groups")
     if not isinstance(groups, list) or len(groups) != cfg.seed_groups:
-        raise ValueError(f"policy: a run of {cfg.seed_groups} seed groups needs a policy.pt "
-                         "with one state per group under 'groups'; accepted: the policy.pt "
-                         "that run wrote")
+        got = len(groups) if isinstance(groups, list) else "none"
+        raise ValueError(f"policy: got {got} group states under 'groups', accepted: "
+                         f"{cfg.seed_groups} (one per seed group: the policy.pt the run "
+                         "wrote)")
     gcfg = dataclasses.replace(cfg, seeds=split_seeds(cfg.seeds, cfg.seed_groups)[g],
                                seed_groups=1)
     return algorithm_for(cfg.algo).policy_act(gcfg, groups[g], i, obs_dim, act_dim)
@@ -277,6 +314,7 @@ def _evaluate(cfg: RunConfig, run_dir: Path, algo_cls: Any, quiet: bool) -> None
 
 def _group_main(gdir: Path) -> None:
     """Train one group (a new run from its ``group_config.json``, else resumed)."""
+    _die_with_parent()
     from kspin.deep.run import config_from_dict, train
 
     if (gdir / CONFIG).exists():

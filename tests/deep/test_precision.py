@@ -36,7 +36,6 @@ def test_bf16_is_refused_where_the_cpu_lacks_it(monkeypatch: pytest.MonkeyPatch)
     tiny_config(precision="fp32").validate()  # float32 needs nothing
 
 
-@needs_bf16
 def test_bf16_is_refused_for_dqn() -> None:
     from kspin.deep.algos.dqn import DQNConfig
 
@@ -99,8 +98,48 @@ def test_bf16_trains_near_fp32_and_keeps_float32_state(algo: str, tmp_path: Path
     nets = [getattr(b, n) for n in mods]
     assert all(m.hidden_dtype is None for n in nets for m in n.modules()
                if isinstance(m, StackedMLP))
-    actor = b.model.actor_mean if algo == "ppo" else b.actor
-    x = torch.randn(2, 4, b.envs.obs_dim)
-    with update_precision("fp32", actor):
-        ref = actor(x)
-    assert torch.equal(actor(x), ref)
+
+
+@needs_bf16
+@pytest.mark.parametrize("algo", ["ppo", "ddpg"])
+def test_bf16_runs_only_inside_the_update(algo: str, tmp_path: Path,
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every forward while acting (PPO's rollout, DDPG's exploration, the deterministic
+    policy) is float32; the update's forwards are bfloat16."""
+    seen: list[tuple[str, torch.dtype | None]] = []
+    phase = ["update"]
+    plain_forward = StackedMLP.forward
+
+    def forward(self, x):  # noqa: ANN001, ANN202
+        seen.append((phase[0], self.hidden_dtype))
+        return plain_forward(self, x)
+
+    monkeypatch.setattr(StackedMLP, "forward", forward)
+    if algo == "ppo":
+        cfg = tiny_config(seeds=(0, 1), precision="bf16").validate()
+        acting = "rollout"
+    else:
+        cfg = DDPGConfig(env_id="Pendulum-v1", seeds=(0, 1), total_steps=200,
+                         steps_per_iteration=100, learning_starts=50, batch_size=16,
+                         hidden_sizes=(16, 16), k=4, eval_episodes=1, checkpoint_every=0,
+                         quiet=True, precision="bf16").validate()
+        acting = "_explore"
+    run = Run(cfg.resolved(str(tmp_path)), tmp_path)
+    plain_acting = getattr(run.algo, acting)
+
+    def in_acting(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        phase[0] = "acting"
+        try:
+            return plain_acting(*args, **kwargs)
+        finally:
+            phase[0] = "update"
+
+    setattr(run.algo, acting, in_acting)
+    for _ in range(2):
+        run.step()
+    phase[0] = "acting"
+    run.algo.act(np.zeros((2, 3, run.algo.envs.obs_dim)))
+    acting_dtypes = {dt for ph, dt in seen if ph == "acting"}
+    update_dtypes = {dt for ph, dt in seen if ph == "update"}
+    assert acting_dtypes == {None}
+    assert torch.bfloat16 in update_dtypes

@@ -4,6 +4,7 @@ to float32 round-off, resume after SIGKILL exact, the merged run directory, bad 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import signal
@@ -153,7 +154,7 @@ def _pid_alive(pid: int) -> bool:
 @pytest.mark.skipif(sys.platform != "linux", reason="groups die with their parent on Linux")
 def test_grouped_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> None:
     args = ["--env", "Hopper-v5", "--seeds", "0", "3", "5", "--seed-groups", "2",
-            "--total-steps", "1280", "--n-steps", "64", "--update-epochs", "2",
+            "--total-steps", "3200", "--n-steps", "64", "--update-epochs", "2",
             "--hidden-sizes", "16", "16", "--k", "4", "--eval-episodes", "1",
             "--checkpoint-every", "3", "--quiet"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -165,8 +166,9 @@ def test_grouped_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> No
     subprocess.run(cli(full), check=True, env=env, timeout=300, capture_output=True)
     proc = subprocess.Popen(cli(killed), env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
+    groups = [killed / "groups" / g for g in ("0", "1")]
     t0 = time.time()
-    while len(_rows_if(killed / "groups" / "0" / "metrics.csv")) < 7:
+    while min(len(_rows_if(g / "metrics.csv")) for g in groups) < 4:  # both well under way
         assert proc.poll() is None, "run finished before it could be killed"
         assert time.time() - t0 < 180, "timeout waiting for metrics rows"
         time.sleep(0.02)
@@ -178,14 +180,91 @@ def test_grouped_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> No
     while any(_pid_alive(c) for c in children) and time.time() - t0 < 10:
         time.sleep(0.05)
     assert not any(_pid_alive(c) for c in children), "a group outlived its killed parent"
+    rows = [len(_rows_if(g / "metrics.csv")) for g in groups]
+    time.sleep(2.0)  # an orphan would go on logging (an iteration takes ~0.1 s)
+    assert [len(_rows_if(g / "metrics.csv")) for g in groups] == rows
+    assert max(rows) < 50 and not any((g / "policy.pt").exists() for g in groups)
     assert not (killed / "eval.json").exists()
     res = subprocess.run([sys.executable, "-m", "kspin.deep.train", "--resume", str(killed),
                           "--quiet"], env=env, timeout=300, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
-    assert len(read_metrics(full)) == 20
+    assert len(read_metrics(full)) == 50
     assert read_metrics(killed) == read_metrics(full)
     assert (json.loads((killed / "eval.json").read_text())
             == json.loads((full / "eval.json").read_text()))
+
+
+def test_resume_after_the_groups_finished_merges_and_evaluates(tmp_path: Path) -> None:
+    """The parent killed after its groups trained: resume starts no group, merges, evaluates."""
+    run_dir = train(tiny_config(seeds=(0, 1), seed_groups=2, out=str(tmp_path / "r")))
+    want = {n: (run_dir / n).read_bytes() for n in ("metrics.csv", "eval.json")}
+    for n in ("metrics.csv", "policy.pt", "eval.json"):
+        (run_dir / n).unlink()
+    mtimes = [(run_dir / "groups" / g / "checkpoint.pt").stat().st_mtime_ns for g in "01"]
+    train(resume=run_dir)
+    assert [(run_dir / "groups" / g / "checkpoint.pt").stat().st_mtime_ns
+            for g in "01"] == mtimes  # no group trained again
+    assert read_metrics(run_dir) == [
+        {k: v for k, v in r.items() if k not in TIME_COLUMNS} for r in
+        csv.DictReader(io.StringIO(want["metrics.csv"].decode()))]
+    assert json.loads((run_dir / "eval.json").read_bytes()) == json.loads(want["eval.json"])
+
+
+def test_stale_or_edited_groups_are_refused(tmp_path: Path) -> None:
+    out = tmp_path / "r"
+    (out / "groups" / "0").mkdir(parents=True)
+    with pytest.raises(ValueError, match=r"already holds a run \(groups\)"):
+        train(tiny_config(seeds=(0, 1), seed_groups=2, out=str(out)))
+    run_dir = train(tiny_config(seeds=(0, 1), seed_groups=2, out=str(tmp_path / "ok")))
+    (run_dir / "eval.json").unlink()
+    gcfg = run_dir / "groups" / "1" / "config.json"
+    d = json.loads(gcfg.read_text())
+    d["learning_rate"] = 1e-3  # the group trained with another config than the run's
+    gcfg.write_text(json.dumps(d))
+    with pytest.raises(ValueError, match="groups/1/config.json is not group 1 of this run"):
+        train(resume=run_dir)
+
+
+def test_a_group_failing_at_setup_is_a_clear_error(tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    import kspin.deep.seed_groups as sg
+
+    started: list[subprocess.Popen] = []
+
+    def start(gdir: Path, threads: int) -> subprocess.Popen:
+        code = ("import sys, time; sys.exit('OSError: not enough disk space')" if
+                gdir.name == "0" else "import time; time.sleep(60)")
+        with open(gdir / sg.GROUP_LOG, "ab") as log:
+            p = subprocess.Popen([sys.executable, "-c", code], stderr=log)
+        started.append(p)
+        return p
+
+    monkeypatch.setattr(sg, "_start", start)
+    with pytest.raises(ValueError, match=r"seed_groups: group 0 \(seeds \[0\]\) exited "
+                                         r"with status 1 before training: OSError: not "
+                                         r"enough disk space"):
+        train(tiny_config(seeds=(0, 1), seed_groups=2, out=str(tmp_path / "r")))
+    assert all(p.poll() is not None for p in started)  # the other group was stopped
+
+
+def test_partial_last_rows_are_not_read(tmp_path: Path) -> None:
+    from kspin.deep.seed_groups import _read_rows
+
+    path = tmp_path / "metrics.csv"
+    path.write_text("update,global_step,x\n1,64,0.5\n2,128,0.2")  # row 2 still being written
+    assert _read_rows(path) == [{"update": "1", "global_step": "64", "x": "0.5"}]
+    path.write_text("update,global_step,x\n1,64,0.5\n2,12\n")  # a row short of fields
+    assert len(_read_rows(path)) == 1
+
+
+def test_runs_pool_across_groups_and_with_runs_from_before_the_new_fields() -> None:
+    from kspin.deep.results import comparison_key
+
+    new = tiny_config(seed_groups=2).to_dict()
+    old = {k: v for k, v in tiny_config().to_dict().items()
+           if k not in ("seed_groups", "precision")}
+    assert comparison_key(new) == comparison_key(old)
+    assert comparison_key(tiny_config(precision="bf16").to_dict()) != comparison_key(old)
 
 
 def _children(pid: int) -> list[int]:

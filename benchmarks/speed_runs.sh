@@ -1,0 +1,24 @@
+# The speed measurements of docs/benchmarks.md ("Seed groups, bfloat16, and where one
+# iteration's time goes"), in the order they ran. Run it paused:
+#   benchmarks/deep_paused.sh bash benchmarks/speed_runs.sh
+set -ex
+cd "$(dirname "$0")/.."
+P=.venv/bin/python
+$P benchmarks/bench_ppo_throughput.py --seed-counts 8 20 --steps 4096 --repeats 2 --kspin-groups 2 --out docs/results/throughput_groups.json
+$P benchmarks/bench_ddpg_throughput.py --seed-counts 8 20 --steps 1000 --repeats 2 --kspin-groups 2 --out docs/results/throughput_ddpg_groups.json
+R=docs/results/profile
+$P benchmarks/profile_iteration.py --algo ppo --seeds 20 --threads 2 --out $R/ppo_20seeds_one_process.json > $R/ppo_20seeds_one_process.txt 2>&1
+taskset -c 0 $P benchmarks/profile_iteration.py --algo ppo --seeds 10 --threads 1 --out $R/ppo_20seeds_group0.json > $R/ppo_20seeds_group0.txt 2>&1 &
+taskset -c 1 $P benchmarks/profile_iteration.py --algo ppo --seeds 10 --threads 1 --out $R/ppo_20seeds_group1.json > $R/ppo_20seeds_group1.txt 2>&1
+wait
+taskset -c 0 $P benchmarks/profile_iteration.py --algo ppo --seeds 10 --threads 1 --set 'precision="bf16"' --out $R/ppo_20seeds_group0_bf16.json > $R/ppo_20seeds_group0_bf16.txt 2>&1 &
+taskset -c 1 $P benchmarks/profile_iteration.py --algo ppo --seeds 10 --threads 1 --set 'precision="bf16"' --out $R/ppo_20seeds_group1_bf16.json > $R/ppo_20seeds_group1_bf16.txt 2>&1
+wait
+$P benchmarks/profile_iteration.py --algo ddpg --env HalfCheetah-v5 --seeds 8 --threads 2 --iteration-steps 200 --out $R/ddpg_8seeds_one_process.json > $R/ddpg_8seeds_one_process.txt 2>&1
+taskset -c 0 $P benchmarks/profile_iteration.py --algo ddpg --env HalfCheetah-v5 --seeds 4 --threads 1 --iteration-steps 200 --out $R/ddpg_8seeds_group0.json > $R/ddpg_8seeds_group0.txt 2>&1 &
+taskset -c 1 $P benchmarks/profile_iteration.py --algo ddpg --env HalfCheetah-v5 --seeds 4 --threads 1 --iteration-steps 200 --out $R/ddpg_8seeds_group1.json > $R/ddpg_8seeds_group1.txt 2>&1
+wait
+taskset -c 0 $P benchmarks/profile_iteration.py --algo ddpg --env HalfCheetah-v5 --seeds 4 --threads 1 --iteration-steps 200 --set 'precision="bf16"' --out $R/ddpg_8seeds_group0_bf16.json > $R/ddpg_8seeds_group0_bf16.txt 2>&1 &
+taskset -c 1 $P benchmarks/profile_iteration.py --algo ddpg --env HalfCheetah-v5 --seeds 4 --threads 1 --iteration-steps 200 --set 'precision="bf16"' --out $R/ddpg_8seeds_group1_bf16.json > $R/ddpg_8seeds_group1_bf16.txt 2>&1
+wait
+echo CHAIN DONE
