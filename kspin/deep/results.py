@@ -44,7 +44,6 @@ from kspin.deep.stats import STD_DDOF
 from kspin.validation import invalid
 
 __all__ = [
-    "ADDED_KEYS",
     "BOOKKEEPING_KEYS",
     "HTERM_KEYS",
     "RunRecord",
@@ -71,9 +70,6 @@ _PATHS_ACCEPTED = ("run directories (config.json), sweep directories (index.json
 BOOKKEEPING_KEYS: frozenset[str] = frozenset(
     {"out", "quiet", "seeds", "device", "torch_threads", "seed_groups", "tensorboard",
      "checkpoint_every"})
-
-#: Config keys added after runs were archived, with the value a config without them means.
-ADDED_KEYS: dict[str, Any] = dict(ADDED_FIELDS)
 
 #: Config keys of the H-term and D2 (``HTermConfig``): irrelevant when ``lam == 0``.
 HTERM_KEYS: frozenset[str] = frozenset(
@@ -430,7 +426,7 @@ def comparison_key(config: Mapping[str, Any]) -> tuple[tuple[str, str], ...]:
     are the same training setup on different seeds.
     """
     skip = BOOKKEEPING_KEYS | (HTERM_KEYS if _lam(config) == 0.0 else frozenset())
-    config = {**ADDED_KEYS, **config}  # an archived run without a later key has its default
+    config = {**ADDED_FIELDS, **config}  # an archived run without a later key has its default
     return tuple((k, json.dumps(v, sort_keys=True)) for k, v in sorted(config.items())
                  if k not in skip)
 

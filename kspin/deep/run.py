@@ -413,21 +413,30 @@ def train(
     if not (run_dir / POLICY).exists() or not (run_dir / EVAL).exists():
         atomic_torch_save(run_dir / POLICY, {"config": cfg.to_dict(),
                                              **run.algo.policy_state()})
-        torch.set_num_threads(1)  # lockstep test episodes: small forwards, as in a rollout
-        result = evaluate(run.algo.act, cfg, cfg.eval_episodes,
-                          description=run.algo.policy_description)
-        result.update(run.algo.final_evaluation())
-        atomic_write_json(run_dir / EVAL, result)
-        from kspin.deep.gaits import has_rules, label_run
-
-        if cfg.gait_episodes > 0 and has_rules(cfg.env_id):  # policy types (Table 2)
-            result = label_run(run_dir, episodes=cfg.gait_episodes)
-        if not quiet and cfg.eval_episodes > 0:
-            print(f"eval ({cfg.eval_episodes} episodes per seed): mean of seed means "
-                  f"{result['mean_of_seed_means']:.1f}, std {result['std_of_seed_means']:.1f}"
-                  f" -> {run_dir / EVAL}")
+        write_evaluation(run.algo.act, cfg, run_dir, run.algo.policy_description, quiet,
+                         run.algo.final_evaluation)
     run.close()
     return run_dir
+
+
+def write_evaluation(act: ActFn, cfg: RunConfig, run_dir: Path, description: str,
+                     quiet: bool, extra: Callable[[], dict[str, Any]] | None = None) -> None:
+    """The final evaluation of a trained run: ``cfg.eval_episodes`` test episodes per seed of
+    ``act``, the sections ``extra()`` adds, written to ``eval.json``; then the gait labels
+    (policy types, Table 2) for tasks that have gait rules, read from ``run_dir``'s policy."""
+    torch.set_num_threads(1)  # lockstep test episodes: small forwards, as in a rollout
+    result = evaluate(act, cfg, cfg.eval_episodes, description=description)
+    if extra is not None:
+        result.update(extra())
+    atomic_write_json(run_dir / EVAL, result)
+    from kspin.deep.gaits import has_rules, label_run
+
+    if cfg.gait_episodes > 0 and has_rules(cfg.env_id):
+        result = label_run(run_dir, episodes=cfg.gait_episodes)
+    if not quiet and cfg.eval_episodes > 0:
+        print(f"eval ({cfg.eval_episodes} episodes per seed): mean of seed means "
+              f"{result['mean_of_seed_means']:.1f}, std {result['std_of_seed_means']:.1f}"
+              f" -> {run_dir / EVAL}")
 
 
 def _saved_config(d: Any) -> Any:

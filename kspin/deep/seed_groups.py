@@ -53,7 +53,6 @@ from kspin.deep.checkpoint import (
     POLICY,
     atomic_torch_save,
     atomic_write_json,
-    atomic_write_text,
     load_policy_file,
 )
 from kspin.deep.config import RunConfig
@@ -142,19 +141,16 @@ def merge_metrics(cfg: RunConfig, groups: list[list[dict[str, str]]]) -> list[di
     return out
 
 
-def _write_metrics(cfg: RunConfig, run_dir: Path) -> int:
+def _write_metrics(cfg: RunConfig, run_dir: Path, written: int = -1) -> int:
+    """Merge the groups' rows into the run's ``metrics.csv`` unless it holds ``written`` rows
+    already; returns the number of merged rows."""
+    from kspin.deep.run import _write_metrics as write
     from kspin.deep.run import algorithm_for, metric_columns
 
     rows = merge_metrics(cfg, [_read_rows(group_dir(run_dir, g) / METRICS)
                                for g in range(cfg.seed_groups)])
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=metric_columns(algorithm_for(cfg.algo), cfg.seeds),
-                       lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    path = run_dir / METRICS
-    if not path.exists() or path.read_text() != buf.getvalue():
-        atomic_write_text(path, buf.getvalue())
+    if len(rows) != written:
+        write(run_dir / METRICS, rows, metric_columns(algorithm_for(cfg.algo), cfg.seeds))
     return len(rows)
 
 
@@ -205,6 +201,7 @@ def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
     for g, gc in enumerate(gcfgs):
         _check_group(gc, group_dir(run_dir, g))
     procs: dict[int, subprocess.Popen] = {}
+    done = -1  # merged rows in the run's metrics.csv so far (-1: not written yet)
     total = cfg.num_iterations * cfg.iteration_steps
     bar = tqdm(total=total, unit="step", disable=quiet, dynamic_ncols=True,
                desc=f"{cfg.env_id} {cfg.algo} x{len(cfg.seeds)} seeds in {n_g} groups")
@@ -234,7 +231,7 @@ def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
                     raise RuntimeError(
                         f"seed group {g} (seeds {list(gcfgs[g].seeds)}) {how}; its log {log} "
                         f"ends:\n{_tail(log)}\nresume the run with --resume {run_dir}")
-            done = _write_metrics(cfg, run_dir)
+            done = _write_metrics(cfg, run_dir, done)
             bar.n = done * cfg.iteration_steps
             bar.refresh()
     finally:
@@ -290,26 +287,14 @@ def policy_act(cfg: RunConfig, state: dict[str, Any], seed: int, obs_dim: int,
 
 
 def _evaluate(cfg: RunConfig, run_dir: Path, algo_cls: Any, quiet: bool) -> None:
-    import torch
+    from kspin.deep.run import load_policy, write_evaluation
 
-    from kspin.deep.evaluate import evaluate
-    from kspin.deep.gaits import has_rules, label_run
-    from kspin.deep.run import load_policy
-
-    torch.set_num_threads(1)
     acts = [load_policy(run_dir, s).act for s in cfg.seeds]
 
     def act(raw_obs: np.ndarray) -> np.ndarray:  # [S, B, d] -> [S, B, a], one seed at a time
         return np.concatenate([a(raw_obs[i : i + 1]) for i, a in enumerate(acts)])
 
-    result = evaluate(act, cfg, cfg.eval_episodes, description=algo_cls.policy_description)
-    atomic_write_json(run_dir / EVAL, result)
-    if cfg.gait_episodes > 0 and has_rules(cfg.env_id):
-        result = label_run(run_dir, episodes=cfg.gait_episodes)
-    if not quiet and cfg.eval_episodes > 0:
-        print(f"eval ({cfg.eval_episodes} episodes per seed): mean of seed means "
-              f"{result['mean_of_seed_means']:.1f}, std {result['std_of_seed_means']:.1f}"
-              f" -> {run_dir / EVAL}")
+    write_evaluation(act, cfg, run_dir, algo_cls.policy_description, quiet)
 
 
 def _group_main(gdir: Path) -> None:
