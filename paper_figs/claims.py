@@ -1,11 +1,15 @@
 #!/usr/bin/env python3
-"""Audit every theoretical claim of the paper; write docs/claims.md and docs/claims.json.
+"""Audit every claim of the paper; write docs/claims.md and docs/claims.json.
 
-    python paper_figs/claims.py            # full run
+    python paper_figs/claims.py            # full run of the theoretical checks
     python paper_figs/claims.py --quick    # smaller grids, under a minute
     python paper_figs/claims.py --out DIR  # write DIR/claims.md and DIR/claims.json
+    python paper_figs/claims.py --results docs/results/table2/*   # and the empirical rows
 
-The checks live in kspin.exact.claims (importable, used by tests/test_claims.py).
+The theoretical checks live in kspin.exact.claims (importable, used by tests/test_claims.py);
+the empirical rows (Table 2's spread and gaits per task, Fig. 4's DDPG family, Fig. 6's H
+values) in ``paper_figs/empirical_claims.py``, computed from the run or sweep directories
+given to ``--results``.
 """
 
 from __future__ import annotations
@@ -15,7 +19,12 @@ import sys
 import time
 from pathlib import Path
 
-from kspin.exact.claims import run_claims, write_reports
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # empirical_claims, as a script
+
+from empirical_claims import empirical_rows  # noqa: E402
+
+from kspin.deep.results import find_runs  # noqa: E402
+from kspin.exact.claims import run_claims, write_reports  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -26,11 +35,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "docs",
                     help="output folder for claims.md and claims.json (default: docs/)")
     ap.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    ap.add_argument("--results", nargs="+", type=Path, default=None, metavar="PATH",
+                    help="run or sweep directories (or folders of them) for the empirical "
+                         "rows, e.g. docs/results/table2/* (default: theoretical rows only)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
+    records = find_runs(args.results) if args.results else None  # bad paths fail first
     result = run_claims(quick=args.quick, seed=args.seed)
+    if records is not None:
+        result["rows"] += [{**r, "kind": "empirical"} for r in empirical_rows(records)]
+    shown = [str(p.resolve().relative_to(ROOT)) if p.resolve().is_relative_to(ROOT)
+             else str(p) for p in args.results or []]
     cmd = "python paper_figs/claims.py" + (" --quick" if args.quick else "") + (
-        f" --seed {args.seed}" if args.seed else "")
+        f" --seed {args.seed}" if args.seed else "") + (
+        " --results " + " ".join(shown) if shown else "")
     write_reports(result, args.out / "claims.md", args.out / "claims.json", cmd)
     for r in result["rows"]:
         v = r["verdict"] if r["status"] == "computed" else r["status"]

@@ -326,3 +326,101 @@ def test_all_quick_runs_a_tiny_sweep_and_writes_every_table_and_figure(tmp_path:
         png = (tmp_path / "figures" / name).read_bytes()
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000, name
     assert mod.main([]) == 2  # no inputs: a clear error
+
+
+# ---------------------------------------------------------------------------------------
+# paper_figs/empirical_claims.py: verdicts on synthetic run directories of known numbers
+
+PPO_CFG = {"algo": "ppo", "env_id": "Hopper-v5", "lam": 0.0, "k": 16, "h_gamma": 0.99,
+           "h_reward_norm": "none", "gamma": 0.99, "total_steps": 1000,
+           "hidden_sizes": [64, 64], "activation": "tanh"}
+PPH_CFG = {**PPO_CFG, "lam": 2.0 ** -9, "h_reward_norm": "minmax", "h_gamma": 0.8}
+
+
+def _fake_run(path: Path, config: dict, seed_means: list[float], gaits: list[str],
+              h_first: list[float], h_last: list[float]) -> Path:
+    """A finished run directory: config.json, eval.json (one test episode per seed, its gait
+    label) and a metrics.csv whose charts/hvalue goes from ``h_first`` to ``h_last``."""
+    path.mkdir(parents=True)
+    seeds = list(range(len(seed_means)))
+    (path / "config.json").write_text(json.dumps({**config, "seeds": seeds}))
+    (path / "eval.json").write_text(json.dumps({"seeds": {
+        str(s): {"returns": [m], "mean": m, "gait": {"label": g}}
+        for s, m, g in zip(seeds, seed_means, gaits, strict=True)}}))
+    cols = ["update", "global_step"] + [f"charts/hvalue/seed_{s}" for s in seeds]
+    lines = [",".join(cols)]
+    for t in range(20):  # the first and last 2 rows (10% each) are h_first and h_last
+        vals = [h_first[s] if t < 10 else h_last[s] for s in seeds]
+        lines.append(",".join(str(v) for v in [t, 50 * (t + 1), *vals]))
+    (path / "metrics.csv").write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _rows_by_id(paths: list[Path]) -> dict[str, dict]:
+    ec = _script("empirical_claims")
+    return {r["id"]: r for r in ec.empirical_rows(find_runs(paths), n_resamples=999)}
+
+
+def test_empirical_claims_verdicts_follow_the_intervals(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    ppo = (3000 + 500 * rng.standard_normal(20)).tolist()
+    tight = (3000 + 50 * rng.standard_normal(20)).tolist()  # ratio ~0.1, CI below 1
+    wide = (3000 + 2500 * rng.standard_normal(20)).tolist()  # ratio ~5, CI above 1
+    hop, dive = ["hopping"] * 20, ["hopping"] * 10 + ["diving"] * 10
+    falls = ([-1.0] * 20, [-5.0] * 20)
+    _fake_run(tmp_path / "a" / "ppo", PPO_CFG, ppo, dive, *falls)
+    b = _fake_run(tmp_path / "a" / "pph", PPH_CFG, tight, hop, *falls)
+    rows = _rows_by_id([tmp_path / "a"])
+    r = rows["table2_std_hopper"]
+    assert r["status"] == "computed" and r["verdict"].startswith("holds")
+    assert r["numbers"]["ppo_h"]["std_ratio_ci"]["high"] < 1
+    assert rows["table2_gaits_hopper"]["verdict"] == "holds (20/20 hopping)"
+    assert rows["fig6_hvalue"]["verdict"].startswith("holds (in every seed")
+    for task in ("halfcheetah", "ant", "humanoid", "swimmer", "walker"):
+        assert rows[f"table2_std_{task}"]["status"].startswith("not computed: no finished")
+    assert rows["fig4_ddpg_hopper"]["status"].startswith("not computed")
+    # PPO's hopping seeds have the lower final H (-5 against -5: equal): no difference shown
+    assert rows["sec53_stationary_low_h"]["verdict"].startswith("not shown")
+
+    shutil.rmtree(b)
+    _fake_run(b, PPH_CFG, wide, dive, [-1.0] * 20, [-0.5] * 20)  # spread grows, H rises
+    rows = _rows_by_id([tmp_path / "a"])
+    assert rows["table2_std_hopper"]["verdict"].startswith("does not hold: the spread grows")
+    assert rows["table2_gaits_hopper"]["verdict"].startswith("does not hold: 10/20")
+    assert rows["fig6_hvalue"]["verdict"].startswith("does not hold: the H value rises")
+
+    shutil.rmtree(b)  # the same spread as PPO: CI contains 1 and the paper's ratio 0.20 is
+    _fake_run(b, PPH_CFG, ppo, hop, *falls)  # below it (20 seeds of ratio 1 exclude 0.2)
+    r = _rows_by_id([tmp_path / "a"])["table2_std_hopper"]
+    assert r["verdict"].startswith("does not hold: no reduction shown"), r["verdict"]
+    assert r["numbers"]["paper_std_ratio"] == pytest.approx(184.2 / 905.3, rel=1e-3)
+
+
+def test_empirical_claims_stationary_h_and_the_command_line(tmp_path: Path) -> None:
+    gaits = ["hopping"] * 10 + ["diving"] * 10
+    h_last = [-6.0 + 0.01 * s for s in range(10)] + [-3.0 + 0.01 * s for s in range(10)]
+    _fake_run(tmp_path / "r" / "ppo", PPO_CFG, [3000.0 + s for s in range(20)], gaits,
+              [-1.0] * 20, h_last)
+    rows = _rows_by_id([tmp_path / "r"])
+    r = rows["sec53_stationary_low_h"]
+    assert r["verdict"].startswith("holds (in all 1 arms"), r["verdict"]
+    (key, got), = r["numbers"].items()
+    assert got["diff"] == pytest.approx(-3.0) and got["diff_ci"]["high"] < 0
+    assert rows["fig6_hvalue"]["status"].startswith("not computed")  # no H-term arm
+
+    out = tmp_path / "claims"
+    subprocess.run([sys.executable, str(FIGS / "claims.py"), "--quick", "--out", str(out),
+                    "--results", str(tmp_path / "r")], check=True, cwd=ROOT,
+                   capture_output=True, timeout=300,
+                   env={**os.environ, "PYTHONPATH": str(ROOT)})
+    md = (out / "claims.md").read_text()
+    assert "## The paper's empirical claims, against this project's runs" in md
+    assert "--results" in md.splitlines()[2]
+    js = json.loads((out / "claims.json").read_text())
+    emp = [x for x in js["rows"] if x.get("kind") == "empirical"]
+    assert {x["id"] for x in emp} >= {"table2_std_hopper", "fig6_hvalue", "fig4_ddpg_hopper"}
+    bad = subprocess.run([sys.executable, str(FIGS / "claims.py"), "--quick", "--out",
+                          str(out), "--results", str(tmp_path / "nothing")], cwd=ROOT,
+                         capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert bad.returncode != 0 and "paths" in bad.stderr

@@ -45,6 +45,7 @@ from .values import value
 
 __all__ = [
     "VERDICTS",
+    "claim_row",
     "run_claims",
     "write_reports",
     "regularized_table",
@@ -52,7 +53,9 @@ __all__ = [
     "EXAMPLES",
 ]
 
-VERDICTS = ("holds", "does not hold", "holds only when")
+VERDICTS = ("holds", "does not hold", "holds only when", "not shown")
+"""How a verdict starts. "not shown": the data neither confirm nor exclude the claim (an
+empirical row whose confidence interval contains both the claimed effect and no effect)."""
 G = DISCOUNTED_GAMMA  # 0.9, the discount of the gamma < 1 examples
 EXAMPLES: dict[str, Callable[..., TabularMDP]] = {
     "shortest_path": shortest_path,
@@ -67,8 +70,10 @@ def start_grid(quick: bool) -> np.ndarray:
     return np.linspace(-5.0, 5.0, 11 if quick else 41)
 
 
-def _row(cid: str, section: str, paper: str, computed: str, numbers: dict, summary: str,
-         verdict: str, status: str = "computed") -> dict:
+def claim_row(cid: str, section: str, paper: str, computed: str, numbers: dict, summary: str,
+              verdict: str, status: str = "computed") -> dict:
+    """One audit row (the module docstring's format); a computed row's verdict must start
+    with one of :data:`VERDICTS`."""
     if not any(verdict.startswith(v) for v in VERDICTS) and status == "computed":
         raise invalid("verdict", verdict, f"a text starting with one of {VERDICTS}")
     return {"id": cid, "section": section, "paper": paper, "computed": computed,
@@ -111,7 +116,7 @@ def claim_fig1a(quick: bool) -> dict:
                "holds only when ties are broken toward 'go': every start V0(1) <= b ends at "
                "V(1) = b, where stay and go are both greedy" if ok else
                "does not hold")
-    return _row("fig1a", "Sec. 1, Fig. 1(a)",
+    return claim_row("fig1a", "Sec. 1, Fig. 1(a)",
                 "shortest path, gamma = 1: any V(1) >= b solves V(1) = max{V(1), b}; V0(1) >= "
                 "b gives 'stay', otherwise 'go'",
                 "value iteration from a grid of starts (fixed_points), greedy sets with ties "
@@ -148,7 +153,7 @@ def claim_fig1b(quick: bool) -> dict:
                "(0, 1] is not attained): with a smallest demand a_min > 0 the only fixed "
                "point is V(1) = 1, every demand is greedy there, and the operator contracts "
                "with factor 1 - a_min" if ok else "does not hold")
-    return _row("fig1b", "Sec. 1, Fig. 1(b)",
+    return claim_row("fig1b", "Sec. 1, Fig. 1(b)",
                 "blackmailer, gamma = 1: any V(1) >= 1 solves V(1) = max_a {a + (1-a) V(1)}; "
                 "V0(1) > 1 gives a -> 0, otherwise a = 1",
                 "fixed_points on the 20-demand grid of kspin.exact.blackmailer; sympy "
@@ -185,7 +190,7 @@ def claim_fig1c(quick: bool) -> dict:
     verdict = ("holds (a continuum of fixed points indexed by V(x -> 0) >= -c, and "
                "start-dependent policies; the continuation region is inside radius "
                "(1 - alpha) c)" if ok else "does not hold")
-    return _row("fig1c", "Sec. 1, Fig. 1(c)",
+    return claim_row("fig1c", "Sec. 1, Fig. 1(c)",
                 "optimal stopping, gamma = 1: many fixed points of V(x) = max{-c, -||x|| + "
                 "V(alpha x)}; optimal policy continues inside radius (1 - alpha) c",
                 "fixed_points on the discretised problem (8 rings x 12 rays + limit point, "
@@ -231,7 +236,7 @@ def claim_appA_a(quick: bool) -> dict:
             f"contraction {nums['contraction_sup_ratio']:.4f} <= gamma = {G}, per-iteration "
             f"ratio <= {nums['max_iteration_ratio']:.4f}")
     ok = fp.n_distinct == 1 and nums["contraction_sup_ratio"] <= G + 1e-9 and len(sol) == 1
-    return _row("appA_a", "App. A (a), Fig. 5(a)",
+    return claim_row("appA_a", "App. A (a), Fig. 5(a)",
                 "shortest path, gamma < 1, c > (1-gamma) b: any V(1) >= (b-c)/gamma solves "
                 "V(1) = max{c + gamma V(1), b}; V0(1) >= b gives 'stay', otherwise 'go'",
                 "fixed_points, measured max-norm contraction factor, sympy solveset "
@@ -253,7 +258,7 @@ def claim_appA_b(quick: bool) -> dict:
             f"{nums['limit_V1']:.6f}, greedy {prof}; solveset {sol_sup} (sup over (0,1]) and "
             f"{sol_grid} (grid); contraction {nums['contraction_sup_ratio']:.4f} <= gamma")
     ok = fp.n_distinct == 1 and sol_sup == sp.FiniteSet(1)
-    return _row("appA_b", "App. A (b), Fig. 5(b)",
+    return claim_row("appA_b", "App. A (b), Fig. 5(b)",
                 "blackmailer, gamma < 1: any V(1) >= 1 solves V(1) = max_a {a + gamma (1-a) "
                 "V(1)}", "fixed_points, contraction factor, sympy solveset", nums, summ,
                 "does not hold: V(1) = 1 is the only solution (also with the sup over "
@@ -289,7 +294,7 @@ def claim_appA_b_K0(quick: bool) -> dict:
                f"one less than the paper's K0 = {math.ceil(L)}; with a_min = 0.05 it is "
                f"{out['grid a_min=0.05']['steps_with_smallest_demand']}; either way the limit "
                f"is the same V(1) = 1")
-    return _row("appA_b_K0", "App. A (b), text",
+    return claim_row("appA_b_K0", "App. A (b), text",
                 "blackmailer, gamma < 1, V0(1) = c > 1: demand a -> 0 for k <= K0 = "
                 "-floor(log_gamma c) steps, then a = 1",
                 "greedy set at every value-iteration iterate from V0 = 5", nums, summ, verdict)
@@ -303,7 +308,7 @@ def claim_appA_c(quick: bool) -> dict:
             f"profile; V(x->0) = {sol}; contraction {nums['contraction_sup_ratio']:.4f} <= "
             f"gamma, per-iteration ratio <= {nums['max_iteration_ratio']:.4f}")
     ok = fp.n_distinct == 1
-    return _row("appA_c", "App. A (c), Fig. 5(c)",
+    return claim_row("appA_c", "App. A (c), Fig. 5(c)",
                 "optimal stopping, gamma < 1: multiple fixed points / a second policy "
                 "(jump to 0 in the cone C)",
                 "fixed_points, contraction factor, sympy solveset at the limit point",
@@ -332,7 +337,7 @@ def claim_appA_c_threshold(quick: bool) -> dict:
             f"{thr_paper:g}; with a ring at 0.52 the discounted MDP continues up to "
             f"{max(cont):g}, the undiscounted one up to {max(cont1):g}")
     ok = max(cont) > thr_paper and max(cont1) <= thr_paper
-    return _row("appA_c_threshold", "App. A (c), text",
+    return claim_row("appA_c_threshold", "App. A (c), text",
                 "gamma < 1: the optimal policy continues inside the sphere of radius "
                 "(1 - alpha) c and stops outside", "sympy threshold of the continuous "
                 "problem; value iteration on a ray with a ring placed at 0.52", nums, summ,
@@ -346,7 +351,7 @@ def claim_appA_eq19(quick: bool) -> dict:
     want = 0.5 / (1 - G)
     nums = {"V*(1)=c/(1-gamma)": want, "limits_from_V0=1,3,50,-50,0": lims}
     ok = all(abs(v - want) < 1e-7 for v in lims)
-    return _row("appA_eq19", "App. A eq. (19)",
+    return claim_row("appA_eq19", "App. A eq. (19)",
                 "shortest path, gamma < 1, V0(1) >= b: V_k(1) -> V*(1) = c/(1-gamma) > b",
                 "value iteration from starts above and below b", nums,
                 f"every start converges to c/(1-gamma) = {want:g}: {lims}",
@@ -387,7 +392,7 @@ def claim_sec33_H_values(quick: bool) -> dict:
             f"limit -1 for every a (a=0.05: K=16 -> {Hbm['a=0.05']['K=16']:.4f}); stopping: "
             f"never stopping has H in [{Hc.min():.3g}, {Hc.max():.3g}], stopping H = "
             f"{Hs.max():g} (= -V = +c, the paper writes -c)")
-    return _row("sec33_H", "Sec. 3.3 (a)-(c)",
+    return claim_row("sec33_H", "Sec. 3.3 (a)-(c)",
                 "gamma = 1: shortest path H(1) = -sum b = -inf; blackmailer H(1) = -inf; "
                 "stopping: infinite-step policies H = -inf, direct jump H = -c",
                 "state_hamiltonian (eq. (7) with d0 = delta_s) at K = 1, 16, 256 and the "
@@ -413,7 +418,7 @@ def claim_appA_H_values(quick: bool) -> dict:
     ok = all(v <= out[n]["bound_R_max/(1-gamma)"] + 1e-9 for n in out for v in out[n].values())
     summ = "; ".join(f"{n}: max|H| " + ", ".join(f"{k} {v:.4g}" for k, v in d.items())
                      for n, d in out.items())
-    return _row("appA_H", "App. A eqs. (20), (22), (23)",
+    return claim_row("appA_H", "App. A eqs. (20), (22), (23)",
                 "gamma < 1: H(1) = -inf for the shortest path and the blackmailer, "
                 "H(x) = -inf for every infinite-step stopping policy",
                 "state_hamiltonian limits per policy at gamma = 0.9", out, summ,
@@ -579,7 +584,7 @@ def claim_sec33_regularized(quick: bool, table: list[dict]) -> list[dict]:
             nums["paper_H(1)=-inf_given"] = pr["profiles"]
             verdict += (f"; with the paper's (untrue) H(1) = -inf the argument works: "
                         f"{pr['profiles']}")
-        out.append(_row(f"sec33_reg_{name}", "Sec. 3.3, App. A (H-term fixes)",
+        out.append(claim_row(f"sec33_reg_{name}", "Sec. 3.3, App. A (H-term fixes)",
                         f"{name}: {claim[name]}",
                         "regularized_fixed_points over the start grid, readings 'greedy' "
                         "(H of the current greedy policy) and 'min' (H = -V*_K), several lam "
@@ -606,7 +611,7 @@ def claim_eq7(quick: bool, seed: int) -> dict:
     nums = {"n_mdps": n, "max|H_K(dp) - H_K(enumerate)|, K<=5": err_enum,
             "max|H_400 - (-d0.V)|": err_lim}
     ok = err_enum < 1e-12 and err_lim < 1e-9
-    return _row("eq7", "Sec. 3.2 eq. (7), App. C eq. (24)",
+    return claim_row("eq7", "Sec. 3.2 eq. (7), App. C eq. (24)",
                 "H(theta) = -E[Q(S0, A0)] = -lim_K sum over all paths of L pi...pi",
                 "literal path sum vs forward recursion vs -d0.V^pi on random MDPs", nums,
                 f"{n} random MDPs: path sum = recursion to {err_enum:.1e}; H_400 = -d0.V to "
@@ -631,7 +636,7 @@ def claim_truncation(quick: bool, seed: int) -> dict:
     nums = {"n_cases": tot, "max (|H_K - H|/|H|) / gamma^K": worst_rel,
             "cases_relative_error_above_gamma^K": n_exceed,
             "max |H_K - H| / (gamma^K R_max/(1-gamma))": worst_abs}
-    return _row("truncation", "Sec. 3.2, end",
+    return claim_row("truncation", "Sec. 3.2, end",
                 "the K terms form a geometric sequence with truncation error ratio 1 - gamma^K; "
                 "K >= log_gamma(eps) suffices", "relative and absolute truncation error on "
                 "random MDPs (gamma = 0.9, K = 4, 16, 32)", nums,
@@ -660,7 +665,7 @@ def claim_theorem1(quick: bool, seed: int) -> dict:
     nums = {"n_mdps": n, "max|score - autodiff| (K=16)": e_auto,
             "max|score - path sum| (K=4)": e_enum, "max|score - finite diff| (K=16)": e_fd}
     ok = e_auto < 1e-10 and e_enum < 1e-10 and e_fd < 1e-6
-    return _row("theorem1", "Sec. 4.2 eq. (15), App. D Theorem 1 eq. (26)",
+    return claim_row("theorem1", "Sec. 4.2 eq. (15), App. D Theorem 1 eq. (26)",
                 "grad H_K = -E[sum_k gamma^k R(mu_k) grad log(pi(mu_0)...pi(mu_k))]",
                 "the expectation computed exactly vs torch autodiff of H_K vs the literal "
                 "path sum vs central differences, softmax policies on random MDPs", nums,
@@ -682,7 +687,7 @@ def claim_corollary1(quick: bool, seed: int) -> dict:
             "all_below_bound": bool(np.all(err <= bound)), "fitted_log_rate_of_err/K": slope,
             "log_gamma": math.log(G)}
     ok = bool(np.all(err <= bound)) and err[-1] < 1e-4 * err[0]
-    return _row("corollary1", "App. D Corollary 1 eq. (27)",
+    return claim_row("corollary1", "App. D Corollary 1 eq. (27)",
                 "lim_K grad H = -grad J = -E[Q grad log pi]",
                 "||grad H_K + grad J||_1 (policy-gradient theorem) for K = 5..120 on a random "
                 "MDP, against the K gamma^K tail bound", nums,
@@ -697,7 +702,7 @@ def claim_corollary1(quick: bool, seed: int) -> dict:
 # ---------------------------------------------------------------------------------------
 
 def _missing(cid: str, section: str, paper: str, why: str) -> dict:
-    return _row(cid, section, paper, "-", {}, "-", "-", status=f"not computed: {why}")
+    return claim_row(cid, section, paper, "-", {}, "-", "-", status=f"not computed: {why}")
 
 
 def _module(name: str):
@@ -732,7 +737,7 @@ def claim_theorem2(quick: bool, seed: int) -> dict:
     z = (est - exact) / se
     nums = {"system": repr(sys), "theta": theta, "K": K, "closed_form": exact,
             "mc_estimate": est, "mc_std_error": se, "z": z, "n_traj": n}
-    return _row("theorem2", sec, paper, "Monte Carlo estimator of eq. (16) on the scalar LQ "
+    return claim_row("theorem2", sec, paper, "Monte Carlo estimator of eq. (16) on the scalar LQ "
                 "system vs the closed form of dH_K/dtheta", nums,
                 f"closed form {exact:.5f}, MC {est:.5f} +- {se:.5f} (z = {z:.2f}, {n} "
                 f"trajectories)", "holds (inside the 99% interval)" if abs(z) < 2.576
@@ -760,7 +765,7 @@ def claim_corollary2(quick: bool, seed: int) -> dict:
             "|dH_K/dtheta + DPG|": err, "predicted_rate_r": r, "predicted_power_p": pw,
             "err ratio per doubling of K": ratio}
     ok = abs(dpg - gJ) <= 1e-9 * max(1, abs(gJ)) and err[-1] < 1e-4 * max(err[0], 1e-300)
-    return _row("corollary2", sec, paper, "closed forms on the scalar LQ system: "
+    return claim_row("corollary2", sec, paper, "closed forms on the scalar LQ system: "
                 "lim_K dH_K/dtheta vs the DPG with the discounted occupancy and with s ~ d0",
                 nums, f"DPG {dpg:.5f} = dJ/dtheta {gJ:.5f}; |dH_K/dtheta + DPG| {err[0]:.2e} "
                 f"(K=4) -> {err[-1]:.2e} (K=128), rate r = {r:.3g}, p = {pw}; the s ~ d0 "
@@ -787,7 +792,7 @@ def claim_corollary3(quick: bool, seed: int) -> dict:
     nums = {"theta": theta, "K": K, "delta": ds, "dH_K(delta) - dH_K(0)": diff,
             "divided_by_delta^2": scaled, "predicted_coefficient": coef}
     ok = all(abs(s - coef) <= 1e-8 * max(1, abs(coef)) for s in scaled)
-    return _row("corollary3", sec, paper, "closed forms on the scalar LQ system for delta -> 0",
+    return claim_row("corollary3", sec, paper, "closed forms on the scalar LQ system for delta -> 0",
                 nums, f"(dH_K(delta) - dH_K(0))/delta^2 = {scaled[0]:.6f} for every delta "
                 f"(predicted {coef:.6f}): the limit holds with rate delta^2",
                 "holds (for the exact gradient; the Monte Carlo estimator's variance grows "
@@ -833,7 +838,7 @@ def _variance_rows(quick: bool, seed: int) -> list[dict]:
             else:
                 verdict = "holds only for: " + "; ".join(f"{lam}: {c}" for lam, c in
                                                           zip(by_lam, claims, strict=True))
-            out.append(_row(f"appE_{case}", sec, paper,
+            out.append(claim_row(f"appE_{case}", sec, paper,
                             f"variance_study ({case}): Var ratio of REINFORCE (eq. (18) as "
                             "written, and the unbiased one) minus lam x eq. (17) on the first "
                             "window, all windows of the same trajectories, and D2 windows; "
@@ -909,10 +914,30 @@ def write_reports(result: dict, md_path: str | Path, json_path: str | Path,
         "| # | Section / eq. | The paper says | Computed | Numbers | Verdict |",
         "|---|---|---|---|---|---|",
     ]
-    for i, r in enumerate(rows, 1):
-        verdict = r["verdict"] if r["status"] == "computed" else f"**{r['status']}**"
-        lines.append("| " + " | ".join(_md_cell(v) for v in (
-            i, r["section"], r["paper"], r["computed"], r["summary"], verdict)) + " |")
+    theory = [r for r in rows if r.get("kind") != "empirical"]
+    empirical = [r for r in rows if r.get("kind") == "empirical"]
+
+    def table_rows(part: list[dict], first: int) -> None:
+        for i, r in enumerate(part, first):
+            verdict = r["verdict"] if r["status"] == "computed" else f"**{r['status']}**"
+            lines.append("| " + " | ".join(_md_cell(v) for v in (
+                i, r["section"], r["paper"], r["computed"], r["summary"], verdict)) + " |")
+
+    table_rows(theory, 1)
+    if empirical:
+        lines += [
+            "",
+            "## The paper's empirical claims, against this project's runs",
+            "",
+            "Rows from `paper_figs/empirical_claims.py` on the runs named in the command "
+            "above (the numbers are those of `docs/results/table2.md`). A verdict starting "
+            "\"not shown\" means the 95% interval contains both no effect and the paper's "
+            "effect. Where runs are missing the row says so.",
+            "",
+            "| # | Section / eq. | The paper says | Computed | Numbers | Verdict |",
+            "|---|---|---|---|---|---|",
+        ]
+        table_rows(empirical, len(theory) + 1)
     lines += [
         "",
         "## Sec. 3.3's regularised iteration: distinct greedy policies over the starts",
