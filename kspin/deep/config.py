@@ -402,7 +402,10 @@ def bf16_unsupported(device: str) -> str:
     import torch
 
     if device.startswith("cuda"):
-        return "" if torch.cuda.is_bf16_supported() else "this GPU has no bfloat16 support"
+        index = torch.device(device).index
+        with torch.cuda.device(index if index is not None else torch.cuda.current_device()):
+            ok = torch.cuda.is_bf16_supported()
+        return "" if ok else f"{device} has no bfloat16 support"
     cpu = torch.cpu
     avx = getattr(cpu, "_is_avx512_bf16_supported", lambda: False)()
     amx = getattr(cpu, "_is_amx_tile_supported", lambda: False)()

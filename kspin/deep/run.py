@@ -44,7 +44,7 @@ from kspin.deep.checkpoint import (
     load_checkpoint,
     load_policy_file,
 )
-from kspin.deep.config import ADDED_FIELDS, RunConfig
+from kspin.deep.config import ADDED_FIELDS, RunConfig, bf16_unsupported
 from kspin.deep.envs import EnvSet, action_bounds, make_env, obs_encoder
 from kspin.deep.evaluate import Policy, evaluate
 from kspin.deep.seed_groups import GROUPS_DIR
@@ -326,6 +326,12 @@ def train(
         ):  # the config.json of a new run holds the resolved config
             raise ValueError("resume: config differs from the run's config.json; "
                              "accepted: no config (or the same one) with resume")
+        why = bf16_unsupported(cfg.device) if cfg.precision == "bf16" else ""
+        if why:  # validate() would advise fp32, which a resume cannot switch to
+            raise ValueError(f"resume: {run_dir} trains in bfloat16 (precision 'bf16'), which "
+                             f"this machine cannot run natively ({why}); accepted: resuming "
+                             "it on a machine with AVX512-BF16 or AMX (or a bf16 GPU), or a "
+                             "new run with --precision fp32")
         cfg.validate()
         state = load_checkpoint(run_dir) if (run_dir / CHECKPOINT).exists() else None
         if state is not None and _saved_config(state.get("config")) != cfg.to_dict():

@@ -36,6 +36,19 @@ def test_bf16_is_refused_where_the_cpu_lacks_it(monkeypatch: pytest.MonkeyPatch)
     tiny_config(precision="fp32").validate()  # float32 needs nothing
 
 
+def test_a_bf16_run_resumed_where_the_cpu_lacks_it_says_what_to_do(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    import json
+
+    from kspin.deep.run import train
+    (tmp_path / "config.json").write_text(json.dumps(tiny_config(precision="bf16").to_dict()))
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: False, raising=False)
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: False, raising=False)
+    with pytest.raises(ValueError, match=r"resume: .* trains in bfloat16 .*accepted: resuming "
+                                         r"it on a machine with AVX512-BF16 or AMX"):
+        train(resume=tmp_path)
+
+
 def test_bf16_is_refused_for_dqn() -> None:
     from kspin.deep.algos.dqn import DQNConfig
 
