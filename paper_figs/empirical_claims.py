@@ -5,7 +5,8 @@ Rows in the format of :mod:`kspin.exact.claims` (``id``, ``section``, ``paper``,
 --results PATH...`` appends them to ``docs/claims.md`` after the theoretical rows. Inputs:
 run directories, sweep directories or folders of either (the campaign's archives under
 ``docs/results/table2/``), read by :func:`kspin.deep.results.find_runs`; the per-arm numbers
-are :func:`table2.build_table`'s, so they are the numbers of ``docs/results/table2.md``.
+are :func:`table2.build_table`'s, so on the same runs they are those of
+``docs/results/table2.md``.
 
 The claims (the paper's words in each row's "paper" cell):
 
@@ -15,16 +16,22 @@ The claims (the paper's words in each row's "paper" cell):
   std ratio's BCa 95% CI: below 1 -> a reduction; above 1 -> the spread grows; containing 1
   -> no reduction shown, and whether the paper's own ratio is inside the CI says whether
   the data exclude the paper's size of effect.
-* ``table2_gaits_<task>`` (Sec. 5.4, Table 2): every PPO+H seed converges to the task's
-  stationary gait (the paper's counts, e.g. Hopper 20/0/0), against PPO's mix.
+* ``table2_gaits_<task>`` (Sec. 5.4, Table 2): PPO+H converges to the task's stationary
+  gait in "a substantially higher ratio" of seeds than PPO (the paper's K = 16 counts: 20,
+  20, 16, 20, 20, 16 of 20): a one-sided Fisher exact test of the two shares, alpha 0.05;
+  "does not hold" where PPO+H's share is not higher at all.
 * ``fig4_ddpg_<task>`` (Sec. 5.3, Fig. 4): DDPG+H has the highest return of the DDPG family
-  and a smaller spread than DDPG and DDPG+PER.
+  and a smaller spread than DDPG and DDPG+PER. Each DDPG+H reading that ran (raw or min-max
+  rewards) is judged against both: "holds" needs the mean difference's CI above 0 and the
+  std ratio's CI below 1 against each; a CI on the wrong side refutes it.
 * ``fig6_hvalue`` (App. H.2, Fig. 6): the H value falls during training (trained agents
   reach small H values): per seed, the mean of ``charts/hvalue`` over the last tenth of the
-  logged iterations against the first tenth (once D2 holds windows).
+  logged iterations against the first tenth (once D2 holds windows); per arm, whether most
+  seeds fell.
 * ``sec53_stationary_low_h`` (Sec. 5.3): "the stationary policies have relatively lower
-  H-values": per arm, the final H value of the seeds whose test episodes show the
-  stationary gait against the other seeds.
+  H-values": per arm with raw-reward H values (min-max and scaled ones are relative to each
+  seed's own statistics), the final H value of the seeds whose test episodes show the
+  stationary gait against the other seeds, Bonferroni-corrected bootstrap CIs.
 
 A claim whose runs do not exist yet gets a row marked ``not computed`` naming what is missing.
 """
@@ -41,7 +48,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # paper_numbers, table2
 
-from paper_numbers import GYM_IDS, POLICIES, STD_REDUCTION_QUOTED, TASKS, paper_task  # noqa: E402
+from paper_numbers import (  # noqa: E402
+    GYM_IDS,
+    POLICIES,
+    STD_REDUCTION_QUOTED,
+    TASKS,
+    paper_entry,
+    paper_task,
+)
+from scipy.stats import fisher_exact  # noqa: E402
 from table2 import CONFIDENCE, RNG, build_table  # noqa: E402
 
 from kspin.deep.results import (  # noqa: E402
@@ -58,17 +73,24 @@ from kspin.exact.claims import claim_row  # noqa: E402
 #: at lam = 2^-9: min-max rewards, H discount 0.8, K = 16), carried to every task unchanged.
 PPO_H: dict[str, Any] = {"algo": "ppo", "lam": 2.0 ** -9, "h_reward_norm": "minmax",
                          "h_gamma": 0.8, "k": 16}
-#: "DDPG+H" in the verdicts: Table 7's DDPG with the H-term at the paper's lam = 2^-3, K = 16.
-DDPG_H: dict[str, Any] = {"algo": "ddpg", "lam": 0.125, "k": 16}
+#: "DDPG+H" in the verdicts: Table 7's DDPG (no PER) with the H-term at the paper's lam =
+#: 2^-3, K = 16, in whichever readings of the H-term's rewards were run (each judged).
+DDPG_H: dict[str, Any] = {"algo": "ddpg", "lam": 0.125, "k": 16, "prioritized_replay": False}
 #: The fraction of logged iterations (with a finite H value) averaged at each end.
 H_END_FRACTION = 0.1
+#: The significance level of the one-sided gait test and (Bonferroni-split) of the H tests.
+ALPHA = 0.05
 DDPG_TASKS = ("HalfCheetah", "Hopper")  # the DDPG family's stage of the campaign
+NOT_CLASSIFIED = "not classified"  # table2.py's count of seeds without a gait label
 
 
 def _matches(config: Mapping[str, Any], want: Mapping[str, Any]) -> bool:
     for key, val in want.items():
         got = resolve_algo(config) if key == "algo" else config.get(key)
-        if isinstance(val, float):
+        if key == "prioritized_replay":
+            if bool(got) != val:
+                return False
+        elif isinstance(val, float):
             if not isinstance(got, int | float) or not math.isclose(float(got), val):
                 return False
         elif got != val:
@@ -76,20 +98,53 @@ def _matches(config: Mapping[str, Any], want: Mapping[str, Any]) -> bool:
     return True
 
 
+def _lam(config: Mapping[str, Any]) -> float:
+    return float(config.get("lam", 0.0) or 0.0)
+
+
 def _is_plain(config: Mapping[str, Any], algo: str) -> bool:
-    return (resolve_algo(config) == algo and float(config.get("lam", 0.0)) == 0.0
+    return (resolve_algo(config) == algo and _lam(config) == 0.0
             and not config.get("prioritized_replay"))
 
 
+def _is_per(config: Mapping[str, Any]) -> bool:
+    """DDPG+PER: a DDPG run with prioritized replay and no H-term (``--algo ddpg-per`` is
+    recorded as ``algo: ddpg`` with ``prioritized_replay: true``)."""
+    return (resolve_algo(config) in ("ddpg", "ddpg-per") and _lam(config) == 0.0
+            and bool(config.get("prioritized_replay")))
+
+
+def _f(x: float | None, nd: int = 1, sign: bool = False) -> str:
+    """A number or "n/a" (None, NaN)."""
+    if x is None or not math.isfinite(float(x)):
+        return "inf" if x is not None and float(x) == math.inf else "n/a"
+    return f"{float(x):+.{nd}f}" if sign else f"{float(x):.{nd}f}"
+
+
+def _bounds(ci: Mapping[str, Any] | None) -> tuple[float, float] | None:
+    """An interval's bounds, ``None`` where it is undefined (``method`` None: too few seeds,
+    a zero std). A defined interval's missing bound is infinite (strict JSON has no inf)."""
+    if not ci or ci.get("method") is None:
+        return None
+    lo, hi = ci.get("low"), ci.get("high")
+    return (-math.inf if lo is None else float(lo), math.inf if hi is None else float(hi))
+
+
 def _fmt_ci(ci: Mapping[str, Any] | None, nd: int = 2) -> str:
-    if ci is None or ci.get("low") is None or ci.get("high") is None:
-        return "n/a"
-    return f"{ci['low']:.{nd}f}-{ci['high']:.{nd}f}"
+    b = _bounds(ci)
+    return "undefined" if b is None else f"{_f(b[0], nd)} to {_f(b[1], nd)}"
 
 
-def _row_of(rows: list[dict[str, Any]], env: str, pred: Any) -> dict[str, Any] | None:
+def _find(rows: list[dict[str, Any]], env: str, pred: Any, what: str
+          ) -> tuple[dict[str, Any] | None, str]:
+    """The one table row of ``env`` whose config satisfies ``pred``, or why there is none."""
     found = [r for r in rows if r["env"] == env and pred(r["config"])]
-    return found[0] if len(found) == 1 else None
+    if len(found) == 1:
+        return found[0], ""
+    if not found:
+        return None, f"no finished {env} run of {what} yet"
+    return None, (f"{len(found)} {env} arms match {what} ({'; '.join(r['arm'] for r in found)}): "
+                  "give the runs of one setup")
 
 
 # ---------------------------------------------------------------------------------------
@@ -99,48 +154,50 @@ def _row_of(rows: list[dict[str, Any]], env: str, pred: Any) -> dict[str, Any] |
 def std_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     """``table2_std_<task>``: PPO+H's across-seed std against PPO's (Sec. 5.3, Table 2)."""
     env = GYM_IDS[task]
-    ppo = _row_of(rows, env, lambda c: _is_plain(c, "ppo"))
-    pph = _row_of(rows, env, lambda c: _matches(c, PPO_H))
+    ppo, why_ppo = _find(rows, env, lambda c: _is_plain(c, "ppo"), "PPO")
+    pph, why_pph = _find(rows, env, lambda c: _matches(c, PPO_H), f"PPO+H ({arm_label(PPO_H)})")
     paper = pph["paper"] if pph is not None else None
     lo_q, hi_q = STD_REDUCTION_QUOTED
-    says = (f"PPO+H (K = 16, lam = 2^-3) reduces the across-seed std of the test return "
-            f"against PPO on {task}"
-            + (f" by {paper['std_reduction_pct']:.1f}% (Table 2: {paper['std']:.1f} against "
-               f"PPO's std)" if paper and paper.get("std_reduction_pct") is not None else "")
-            + f"; {lo_q}-{hi_q}% over the six tasks (Sec. 5.3)")
+    t2 = paper_entry(task, 16)
+    says = (f"PPO+H (K = 16, lam = 2^-3, raw rewards) reduces the across-seed std of the test "
+            f"return against PPO on {task}"
+            + (f" by {100 * (1 - t2['std'] / paper_entry(task, None)['std']):.1f}% (Table 2: "
+               f"std {paper_entry(task, None)['std']:.1f} -> {t2['std']:.1f})" if t2 else "")
+            + f"; by {lo_q}-{hi_q}% over the six tasks (Sec. 5.3)")
     cid, sec = f"table2_std_{task.lower()}", "Sec. 5.3, Table 2"
     if ppo is None or pph is None:
-        missing = "PPO" if ppo is None else f"PPO+H ({arm_label(PPO_H)})"
         return claim_row(cid, sec, says, "-", {}, "-", "-",
-                         status=f"not computed: no finished {env} run of {missing} yet")
-    ratio, ci = pph["std_ratio_vs_ppo"], pph["std_ratio_ci"] or {}
-    p_ratio = (1.0 - paper["std_reduction_pct"] / 100.0) if paper else None
+                         status=f"not computed: {why_ppo or why_pph}")
+    ratio, ci = pph["std_ratio_vs_ppo"], pph["std_ratio_ci"]
+    p_ratio = t2["std"] / paper_entry(task, None)["std"] if t2 else None
     others = [r for r in rows if r["env"] == env and not r["is_baseline"]
               and resolve_algo(r["config"]) == "ppo" and r is not pph]
-    summ = (f"{env}, {pph['n_seeds']} vs {ppo['n_seeds']} seeds: PPO {ppo['mean']:.1f} ± "
-            f"{ppo['std']:.1f}; PPO+H {pph['mean']:.1f} ± {pph['std']:.1f}; std ratio "
-            f"{ratio:.2f} (95% CI {_fmt_ci(ci)})"
+    summ = (f"{env}, {pph['n_seeds']} vs {ppo['n_seeds']} seeds: PPO {_f(ppo['mean'])} ± "
+            f"{_f(ppo['std'])}; PPO+H {_f(pph['mean'])} ± {_f(pph['std'])}; std ratio "
+            f"{_f(ratio, 2)} (95% CI {_fmt_ci(ci)})"
             + (f", the paper's {p_ratio:.2f}" if p_ratio is not None else "")
-            + f"; mean difference {pph['mean_diff']:+.1f} (CI {_fmt_ci(pph['mean_diff_ci'], 1)})"
-            + "".join(f"; {r['arm']}: ratio {r['std_ratio_vs_ppo']:.2f} "
-                      f"(CI {_fmt_ci(r['std_ratio_ci'])})" for r in others
-                      if r["std_ratio_vs_ppo"] is not None))
-    lo, hi = ci.get("low"), ci.get("high")
-    if lo is None or hi is None:
-        verdict = "not shown: the std ratio's interval is undefined (too few seeds)"
-    elif hi < 1.0:
-        verdict = ("holds" if p_ratio is None or lo <= p_ratio else
+            + f"; mean difference {_f(pph['mean_diff'], sign=True)} (CI "
+            f"{_fmt_ci(pph['mean_diff_ci'], 1)})"
+            + "".join(f"; {r['arm']}: ratio {_f(r['std_ratio_vs_ppo'], 2)} "
+                      f"(CI {_fmt_ci(r['std_ratio_ci'])})" for r in others))
+    b = _bounds(ci)
+    if b is None or ratio is None:
+        verdict = "not shown: the std ratio or its interval is undefined (too few seeds, or a zero std)"
+    elif b[1] < 1.0:
+        verdict = ("holds" if p_ratio is None or b[0] <= p_ratio else
                    f"holds only when read as 'a smaller spread': the ratio {ratio:.2f} "
                    f"(CI {_fmt_ci(ci)}) is above the paper's {p_ratio:.2f}")
-    elif lo > 1.0:
+    elif b[0] > 1.0:
         verdict = f"does not hold: the spread grows (ratio {ratio:.2f}, CI {_fmt_ci(ci)})"
-    elif p_ratio is not None and p_ratio < lo:
+    elif p_ratio is not None and p_ratio < b[0]:
         verdict = (f"does not hold: no reduction shown (ratio {ratio:.2f}, CI "
                    f"{_fmt_ci(ci)} contains 1), and the paper's ratio {p_ratio:.2f} is below "
                    "the interval")
     else:
         verdict = (f"not shown: the ratio's CI {_fmt_ci(ci)} contains 1"
                    + (f" and the paper's {p_ratio:.2f}" if p_ratio is not None else ""))
+    if paper is not None and not paper.get("same_h_setting", False):
+        verdict += f" (PPO+H here: {pph['arm']}, not the paper's H setting)"
     nums = {"env": env, "ppo": {k: ppo[k] for k in ("n_seeds", "mean", "std")},
             "ppo_h": {k: pph[k] for k in ("arm", "n_seeds", "mean", "std", "std_ratio_vs_ppo",
                                           "std_ratio_ci", "mean_diff", "mean_diff_ci")},
@@ -150,43 +207,54 @@ def std_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     hid = "x".join(str(h) for h in pph["config"].get("hidden_sizes", []))
     computed = (f"{pph['n_seeds']} seeds x {pph['config'].get('total_steps')} steps, "
                 f"{hid} {pph['config'].get('activation')} networks; PPO+H = {pph['arm']} "
-                "(stage 2's pick); std ddof 1, BCa bootstrap CI over seeds (docs/results/"
-                "table2.md)")
+                "(stage 2's pick); std ddof 1, BCa bootstrap CI over seeds (the numbers of "
+                "paper_figs/table2.py on the same runs)")
     return claim_row(cid, sec, says, computed, nums, summ, verdict)
 
 
 def gait_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """``table2_gaits_<task>``: every PPO+H seed shows the stationary gait (Sec. 5.4)."""
+    """``table2_gaits_<task>``: PPO+H converges to the stationary gait in more seeds than
+    PPO (Sec. 5.4: "a substantially higher ratio"; Table 2's K = 16 counts)."""
     env = GYM_IDS[task]
     stationary = POLICIES[task][0]
-    ppo = _row_of(rows, env, lambda c: _is_plain(c, "ppo"))
-    pph = _row_of(rows, env, lambda c: _matches(c, PPO_H))
-    paper = pph["paper"] if pph is not None else None
-    counts_p = (", ".join(f"{n} {c}" for n, c in zip(paper["policies"], paper["counts"],
-                                                       strict=True)) if paper else "")
-    says = (f"PPO+H (K = 16) converges to the stationary gait '{stationary}' on {task}"
-            + (f" (Table 2: {counts_p})" if counts_p else ""))
+    ppo, why_ppo = _find(rows, env, lambda c: _is_plain(c, "ppo"), "PPO")
+    pph, why_pph = _find(rows, env, lambda c: _matches(c, PPO_H), f"PPO+H ({arm_label(PPO_H)})")
+    t2, t0 = paper_entry(task, 16), paper_entry(task, None)
+    says = (f"PPO+H (K = 16) converges to the stationary gait '{stationary}' in a "
+            f"substantially higher share of seeds than PPO on {task}"
+            + (f" (Table 2: {t2['counts'][0]}/20 against PPO's {t0['counts'][0]}/20)"
+               if t2 and t0 else ""))
     cid, sec = f"table2_gaits_{task.lower()}", "Sec. 5.4, Table 2"
-    if pph is None or not pph.get("gait_counts"):
-        why = (f"no finished {env} run of PPO+H yet" if pph is None
-               else f"no gait labels for {env} (kspin.deep.gaits)")
-        return claim_row(cid, sec, says, "-", {}, "-", "-", status=f"not computed: {why}")
-    got = pph["gait_counts"]
-    n_stat = got.get(stationary, 0)
-    fmt = lambda c: ", ".join(f"{k} {v}" for k, v in c.items()) if c else "n/a"  # noqa: E731
-    summ = (f"PPO+H: {fmt(got)} of {pph['n_seeds']}; PPO: "
-            f"{fmt(ppo['gait_counts']) if ppo else 'n/a'}")
-    if n_stat == pph["n_seeds"]:
-        verdict = f"holds ({n_stat}/{pph['n_seeds']} {stationary})"
+    if ppo is None or pph is None:
+        return claim_row(cid, sec, says, "-", {}, "-", "-",
+                         status=f"not computed: {why_ppo or why_pph}")
+    for r in (ppo, pph):
+        if not r.get("gait_counts") or NOT_CLASSIFIED in r["gait_counts"]:
+            return claim_row(cid, sec, says, "-", {}, "-", "-", status="not computed: seeds "
+                             f"of {r['arm']} on {env} without a gait label (kspin.deep.gaits)")
+    n_h, n_p = pph["n_seeds"], ppo["n_seeds"]
+    k_h, k_p = pph["gait_counts"].get(stationary, 0), ppo["gait_counts"].get(stationary, 0)
+    p = float(fisher_exact([[k_h, n_h - k_h], [k_p, n_p - k_p]], alternative="greater")[1])
+    fmt = lambda c: ", ".join(f"{k} {v}" for k, v in c.items())  # noqa: E731
+    summ = (f"PPO+H: {fmt(pph['gait_counts'])} of {n_h}; PPO: {fmt(ppo['gait_counts'])} of "
+            f"{n_p}; one-sided Fisher exact test (PPO+H's share higher): p = {p:.3g}")
+    share = f"{k_h}/{n_h} {stationary} against PPO's {k_p}/{n_p}"
+    if p < ALPHA:
+        verdict = f"holds ({share}, p = {p:.3g})"
+    elif k_h / n_h <= k_p / n_p:
+        verdict = f"does not hold: {share}"
     else:
-        verdict = f"does not hold: {n_stat}/{pph['n_seeds']} seeds {stationary}"
-        if ppo and ppo.get("gait_counts"):
-            verdict += f" (PPO {ppo['gait_counts'].get(stationary, 0)}/{ppo['n_seeds']})"
-    nums = {"env": env, "stationary": stationary, "ppo_h": got,
-            "ppo": ppo["gait_counts"] if ppo else None,
-            "paper": dict(zip(paper["policies"], paper["counts"], strict=True)) if paper else None}
+        verdict = f"not shown: {share}, p = {p:.3g}"
+    if k_h == n_h:
+        verdict += "; every PPO+H seed is stationary"
+    nums = {"env": env, "stationary": stationary, "ppo_h": pph["gait_counts"],
+            "ppo": ppo["gait_counts"], "fisher_p_one_sided": p,
+            "paper": ({"ppo_h_k16": dict(zip(t2["policies"], t2["counts"], strict=True)),
+                       "ppo": dict(zip(t0["policies"], t0["counts"], strict=True))}
+                      if t2 and t0 else None)}
     return claim_row(cid, sec, says, "gait of each seed's test episodes (kspin.deep.gaits, "
-                     "majority label)", nums, summ, verdict)
+                     f"majority label); one-sided Fisher exact test, alpha {ALPHA}", nums,
+                     summ, verdict)
 
 
 def ddpg_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -195,19 +263,18 @@ def ddpg_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     says = ("DDPG+H achieves the highest cumulative rewards (of DDPG, DDPG+PER, DDPG+H) with "
             f"variances much smaller than DDPG's and DDPG+PER's (Fig. 4; {task})")
     cid, sec = f"fig4_ddpg_{task.lower()}", "Sec. 5.3, Fig. 4"
-    ddpg = _row_of(rows, env, lambda c: _is_plain(c, "ddpg"))
-    per = _row_of(rows, env, lambda c: resolve_algo(c) == "ddpg-per"
-                  and float(c.get("lam", 0.0)) == 0.0)
+    ddpg, why_d = _find(rows, env, lambda c: _is_plain(c, "ddpg"), "DDPG")
+    per, why_p = _find(rows, env, _is_per, "DDPG+PER")
     dh = [r for r in rows if r["env"] == env and _matches(r["config"], DDPG_H)]
     if ddpg is None or per is None or not dh:
-        missing = [n for n, r in (("DDPG", ddpg), ("DDPG+PER", per), ("DDPG+H", dh)) if not r]
-        return claim_row(cid, sec, says, "-", {}, "-", "-", status="not computed: no "
-                         f"finished {env} run of {', '.join(missing)} yet")
-    parts, verdicts, nums = [], [], {"env": env, "ddpg": {}, "ddpg_per": {}, "ddpg_h": {}}
-    for name, r in (("DDPG", ddpg), ("DDPG+PER", per)):
-        parts.append(f"{name} {r['mean']:.1f} ± {r['std']:.1f} ({r['n_seeds']} seeds)")
-        nums["ddpg" if name == "DDPG" else "ddpg_per"] = {k: r[k] for k in ("mean", "std",
-                                                                            "n_seeds")}
+        why = why_d or why_p or f"no finished {env} run of DDPG+H (lam 2^-3, K 16) yet"
+        return claim_row(cid, sec, says, "-", {}, "-", "-", status=f"not computed: {why}")
+    parts: list[str] = []
+    outcome: dict[str, str] = {}
+    nums: dict[str, Any] = {"env": env, "ddpg_h": {}}
+    for key, name, r in (("ddpg", "DDPG", ddpg), ("ddpg_per", "DDPG+PER", per)):
+        parts.append(f"{name} {_f(r['mean'])} ± {_f(r['std'])} ({r['n_seeds']} seeds)")
+        nums[key] = {k: r[k] for k in ("mean", "std", "n_seeds")}
     for r in dh:
         vs = {}
         for name, base in (("DDPG", ddpg), ("DDPG+PER", per)):
@@ -217,26 +284,37 @@ def ddpg_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
                         "std_ratio": c.std_ratio, "std_ratio_ci": c.std_ratio_ci.to_dict()}
         nums["ddpg_h"][r["arm"]] = {"mean": r["mean"], "std": r["std"],
                                     "n_seeds": r["n_seeds"], "against": vs}
-        parts.append(f"{r['arm']} {r['mean']:.1f} ± {r['std']:.1f}: " + "; ".join(
-            f"vs {n} mean {v['mean_diff']:+.1f} (CI {_fmt_ci(v['mean_diff_ci'], 1)}), std "
-            f"ratio {v['std_ratio']:.2f} (CI {_fmt_ci(v['std_ratio_ci'])})"
+        parts.append(f"{r['arm']} {_f(r['mean'])} ± {_f(r['std'])}: " + "; ".join(
+            f"vs {n} mean {_f(v['mean_diff'], sign=True)} (CI {_fmt_ci(v['mean_diff_ci'], 1)}),"
+            f" std ratio {_f(v['std_ratio'], 2)} (CI {_fmt_ci(v['std_ratio_ci'])})"
             for n, v in vs.items()))
-        higher = all(v["mean_diff_ci"]["low"] > 0 for v in vs.values())
-        lower = all(v["mean_diff_ci"]["high"] < 0 for v in vs.values())
-        tighter = all(v["std_ratio_ci"]["high"] < 1 for v in vs.values())
-        wider = any(v["std_ratio_ci"]["low"] > 1 for v in vs.values())
-        if higher and tighter:
-            verdicts.append(f"holds for {r['arm']}")
-        elif lower or wider:
-            verdicts.append(f"does not hold for {r['arm']}: "
-                            + ("lower return" if lower else "")
-                            + (" and " if lower and wider else "")
-                            + ("a wider spread" if wider else ""))
+        mb = [_bounds(v["mean_diff_ci"]) for v in vs.values()]
+        sb = [_bounds(v["std_ratio_ci"]) for v in vs.values()]
+        if any(b is None for b in mb + sb):
+            outcome[r["arm"]] = "not shown (an interval is undefined)"
+        elif any(b[1] < 0 for b in mb) or any(b[0] > 1 for b in sb):
+            outcome[r["arm"]] = "does not hold (" + ", ".join(
+                [f"lower return than {n}" for n, b in zip(vs, mb, strict=True) if b[1] < 0]
+                + [f"wider spread than {n}" for n, b in zip(vs, sb, strict=True) if b[0] > 1]
+            ) + ")"
+        elif all(b[0] > 0 for b in mb) and all(b[1] < 1 for b in sb):
+            outcome[r["arm"]] = "holds"
         else:
-            verdicts.append(f"not shown for {r['arm']}: the intervals overlap 0 (mean) or "
-                            "1 (std ratio)")
-    return claim_row(cid, sec, says, "BCa bootstrap CIs over seeds, seeds resampled "
-                     "independently per arm", nums, "; ".join(parts), "; ".join(verdicts))
+            outcome[r["arm"]] = "not shown (an interval contains 0 or 1)"
+    held = [a for a, o in outcome.items() if o == "holds"]
+    detail = "; ".join(f"{a}: {o}" for a, o in outcome.items())
+    if len(held) == len(outcome):
+        verdict = f"holds ({detail})"
+    elif held:
+        verdict = f"holds only when DDPG+H is {' or '.join(held)} ({detail})"
+    elif any(o.startswith("does not hold") for o in outcome.values()):
+        verdict = f"does not hold ({detail})"
+    else:
+        verdict = f"not shown ({detail})"
+    return claim_row(cid, sec, says, "each DDPG+H reading against DDPG and DDPG+PER: mean "
+                     "difference and std ratio, BCa bootstrap 95% CIs, seeds resampled "
+                     "independently per arm; holds = higher mean and smaller std against "
+                     "both", nums, "; ".join(parts), verdict)
 
 
 # ---------------------------------------------------------------------------------------
@@ -260,6 +338,12 @@ def _labels(rec: RunRecord) -> list[str | None]:
     return [((seeds.get(str(s)) or {}).get("gait") or {}).get("label") for s in rec.seeds]
 
 
+def _norm(config: Mapping[str, Any]) -> str:
+    """The H-term's rewards in words: raw, scaled (the learner's) or min-max."""
+    n = config.get("h_reward_norm") or "none"
+    return {"none": "raw", "minmax": "min-max"}.get(n, str(n))
+
+
 def hvalue_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
     """``fig6_hvalue`` and ``sec53_stationary_low_h`` from the runs' metrics and gaits."""
     per_arm: dict[tuple[str, str], dict[str, Any]] = {}
@@ -270,7 +354,7 @@ def hvalue_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
         for rec in recs:
             try:
                 _, vals = curves(rec, "charts/hvalue")
-            except ValueError:
+            except ValueError:  # a run without the column
                 continue
             f, la = _ends(vals)
             first.append(f)
@@ -279,8 +363,7 @@ def hvalue_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
         if first:
             per_arm[(env, label)] = {"first": np.concatenate(first),
                                      "last": np.concatenate(last), "gaits": gaits,
-                                     "lam": float(recs[0].config.get("lam", 0.0)),
-                                     "h_reward_norm": recs[0].config.get("h_reward_norm")}
+                                     "lam": _lam(recs[0].config), "norm": _norm(recs[0].config)}
     return [_falls_row(per_arm), _stationary_row(per_arm)]
 
 
@@ -288,82 +371,99 @@ def _falls_row(per_arm: dict[tuple[str, str], dict[str, Any]]) -> dict[str, Any]
     says = ("The H value (eq. (7) on D2's windows) falls during training: the trained "
             "agents converge to policies with small H-values (Fig. 6, averaged over 20 runs)")
     cid, sec = "fig6_hvalue", "App. H.2, Fig. 6"
-    h_arms = {k: v for k, v in per_arm.items() if v["lam"] > 0}
-    if not h_arms:
-        return claim_row(cid, sec, says, "-", {}, "-", "-",
-                         status="not computed: no finished H-term run with charts/hvalue")
-    nums, parts, falls, rises = {}, [], [], []
-    for (env, label), a in sorted(h_arms.items()):
+    nums: dict[str, Any] = {}
+    parts: list[str] = []
+    kind: dict[str, list[str]] = {"falls": [], "rises": [], "mixed": []}
+    every = True
+    for (env, label), a in sorted(per_arm.items()):
+        if a["lam"] <= 0:
+            continue
         ok = np.isfinite(a["first"]) & np.isfinite(a["last"])
-        fell = int((a["last"][ok] < a["first"][ok]).sum())
         n = int(ok.sum())
+        if n == 0:
+            continue
+        fell = int((a["last"][ok] < a["first"][ok]).sum())
         m0, m1 = float(np.mean(a["first"][ok])), float(np.mean(a["last"][ok]))
-        norm = {"none": "raw"}.get(a["h_reward_norm"], a["h_reward_norm"])
+        name = f"{env} {label} ({a['norm']} rewards)"
         nums[f"{env} | {label}"] = {"seeds": n, "fell": fell, "mean_first": m0,
-                                    "mean_last": m1, "h_reward_norm": norm}
-        parts.append(f"{env} {label}: {m0:.2f} -> {m1:.2f}, fell in {fell}/{n} seeds")
-        (falls if 2 * fell > n else rises).append((f"{env} {label}", norm, fell == n))
-    if not rises and all(every for _, _, every in falls):
+                                    "mean_last": m1, "h_rewards": a["norm"]}
+        parts.append(f"{name}: {m0:.2f} -> {m1:.2f}, fell in {fell}/{n} seeds")
+        kind["falls" if 2 * fell > n else "rises" if 2 * fell < n else "mixed"].append(name)
+        every = every and fell == n
+    if not nums:
+        return claim_row(cid, sec, says, "-", {}, "-", "-", status="not computed: no "
+                         "finished H-term run with finite charts/hvalue values")
+    if every:
         verdict = "holds (in every seed of every H-term arm)"
-    elif not rises:
+    elif not kind["rises"] and not kind["mixed"]:
         verdict = "holds only when read as 'in most seeds' (see the numbers)"
-    elif not falls:
-        verdict = "does not hold: the H value rises in most seeds of every H-term arm"
+    elif not kind["falls"] and not kind["rises"]:
+        verdict = "not shown: as many seeds rise as fall in " + ", ".join(kind["mixed"])
+    elif not kind["falls"]:
+        verdict = ("does not hold: it rises in most seeds of " + ", ".join(kind["rises"])
+                   + ("; no majority in " + ", ".join(kind["mixed"]) if kind["mixed"] else ""))
     else:
-        up, down = {x[1] for x in rises}, {x[1] for x in falls}
-        verdict = ("holds only when the H-term's rewards are " + " or ".join(sorted(down))
-                   + " (" if not up & down else "holds only when the arm is one of ")
-        verdict += ", ".join(x[0] for x in falls) + (")" if not up & down else "")
-        verdict += "; it rises in most seeds of " + ", ".join(
-            f"{x[0]} ({x[1]} rewards)" for x in rises)
+        verdict = ("holds only when the arm is " + " or ".join(kind["falls"])
+                   + " (falls in most seeds); it rises in most seeds of "
+                   + (", ".join(kind["rises"]) or "none")
+                   + ("; no majority in " + ", ".join(kind["mixed"]) if kind["mixed"] else ""))
     computed = (f"per seed: mean of charts/hvalue over the first and the last "
-                f"{H_END_FRACTION:.0%} of logged iterations (H in the H-term's own reward "
-                "units: raw, scaled or min-max)")
+                f"{H_END_FRACTION:.0%} of the logged iterations with a value; H in the "
+                "H-term's own reward units. On raw rewards a falling H is the windows' "
+                "discounted reward rising, i.e. learning itself; min-max and scaled rewards "
+                "are rescaled by each seed's own statistics (D2's range, the running return "
+                "std), so their H is relative")
     return claim_row(cid, sec, says, computed, nums, "; ".join(parts), verdict)
 
 
 def _stationary_row(per_arm: dict[tuple[str, str], dict[str, Any]]) -> dict[str, Any]:
     says = "The stationary policies have relatively lower H-values (Sec. 5.3, App. H)"
     cid, sec = "sec53_stationary_low_h", "Sec. 5.3"
-    nums, parts, verdicts = {}, [], []
+    cands = []
     for (env, label), a in sorted(per_arm.items()):
         task = paper_task(env)
-        if task is None:
+        if task is None or a["norm"] != "raw":  # other H values are per-seed relative
             continue
         stationary = POLICIES[task][0]
-        g = np.asarray([x == stationary for x in a["gaits"]])
-        known = np.asarray([x is not None for x in a["gaits"]])
-        last = a["last"]
-        ok = known & np.isfinite(last)
-        yes, no = last[ok & g], last[ok & ~g]
-        if len(yes) < 2 or len(no) < 2:
-            continue
-        c = compare(no, yes, CONFIDENCE, DEFAULT_RESAMPLES, rng=RNG)
+        g = np.asarray([x == stationary for x in a["gaits"]], dtype=bool)
+        known = np.asarray([x is not None for x in a["gaits"]], dtype=bool)
+        ok = known & np.isfinite(a["last"])
+        yes, no = a["last"][ok & g], a["last"][ok & ~g]
+        if len(yes) >= 2 and len(no) >= 2:
+            cands.append((env, label, stationary, yes, no))
+    if not cands:
+        return claim_row(cid, sec, says, "-", {}, "-", "-", status="not computed: no arm with "
+                         "raw-reward H values and at least two seeds of the stationary gait "
+                         "and two of others")
+    conf = 1.0 - ALPHA / len(cands)  # Bonferroni over the arms tested
+    nums: dict[str, Any] = {}
+    parts, verdicts = [], []
+    for env, label, stationary, yes, no in cands:
+        c = compare(no, yes, conf, DEFAULT_RESAMPLES, rng=RNG)
         ci = c.mean_diff_ci.to_dict()
+        b = _bounds(ci)
         nums[f"{env} | {label}"] = {"stationary": stationary, "n_stationary": len(yes),
                                     "n_other": len(no), "h_stationary": float(yes.mean()),
                                     "h_other": float(no.mean()), "diff": c.mean_diff,
-                                    "diff_ci": ci}
+                                    "diff_ci": ci, "confidence": conf}
         parts.append(f"{env} {label}: {stationary} {yes.mean():.2f} ({len(yes)} seeds), "
                      f"others {no.mean():.2f} ({len(no)}), difference {c.mean_diff:+.2f} "
                      f"(CI {_fmt_ci(ci)})")
-        verdicts.append("lower" if ci["high"] < 0 else "higher" if ci["low"] > 0 else "same")
-    if not verdicts:
-        return claim_row(cid, sec, says, "-", {}, "-", "-", status="not computed: no arm "
-                         "with at least two seeds of the stationary gait and two of others")
-    computed = ("per arm with >= 2 seeds on each side: final H value (last "
-                f"{H_END_FRACTION:.0%} of iterations) of the seeds whose test episodes are "
-                "the stationary gait minus that of the others; BCa bootstrap CI")
+        verdicts.append("same" if b is None else "lower" if b[1] < 0
+                        else "higher" if b[0] > 0 else "same")
+    computed = ("arms whose H-term rewards are raw (min-max and scaled H values are relative "
+                "to each seed's own range), with >= 2 seeds on each side: the final H value "
+                f"(last {H_END_FRACTION:.0%} of iterations) of the seeds whose test episodes "
+                "are the stationary gait minus that of the others; BCa bootstrap CIs, "
+                f"Bonferroni over the {len(cands)} arm(s): {conf:.1%}")
+    counts = (f"lower in {verdicts.count('lower')}, higher in {verdicts.count('higher')}, "
+              f"no difference shown in {verdicts.count('same')} of {len(verdicts)} arm(s)")
     if all(v == "lower" for v in verdicts):
-        verdict = f"holds (in all {len(verdicts)} arms with both kinds of seeds)"
-    elif "higher" in verdicts:
-        verdict = (f"does not hold: higher in {verdicts.count('higher')} of {len(verdicts)} "
-                   f"arms, lower in {verdicts.count('lower')} (see the numbers)")
-    elif "lower" in verdicts:
-        verdict = (f"not shown: lower in {verdicts.count('lower')} of {len(verdicts)} arms, "
-                   "no difference shown in the others")
+        verdict = f"holds ({counts})"
+    elif "lower" not in verdicts and "higher" in verdicts:
+        verdict = f"does not hold ({counts})"
     else:
-        verdict = "not shown: no arm's interval excludes 0"
+        verdict = f"not shown ({counts})"
     return claim_row(cid, sec, says, computed, nums, "; ".join(parts), verdict)
 
 

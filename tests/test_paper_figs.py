@@ -372,28 +372,96 @@ def test_empirical_claims_verdicts_follow_the_intervals(tmp_path: Path) -> None:
     b = _fake_run(tmp_path / "a" / "pph", PPH_CFG, tight, hop, *falls)
     rows = _rows_by_id([tmp_path / "a"])
     r = rows["table2_std_hopper"]
-    assert r["status"] == "computed" and r["verdict"].startswith("holds")
+    assert r["status"] == "computed"
+    assert r["verdict"] == ("holds (PPO+H here: PPO+H authors' variant (K=16, lam=2^-9, "
+                            "minmax, h_gamma 0.8), not the paper's H setting)")
     assert r["numbers"]["ppo_h"]["std_ratio_ci"]["high"] < 1
-    assert rows["table2_gaits_hopper"]["verdict"] == "holds (20/20 hopping)"
-    assert rows["fig6_hvalue"]["verdict"].startswith("holds (in every seed")
+    g = rows["table2_gaits_hopper"]  # 20/20 against 10/20: Fisher p = 0.0002
+    assert g["verdict"].startswith("holds (20/20 hopping against PPO's 10/20, p = 0.000")
+    assert g["verdict"].endswith("every PPO+H seed is stationary")
+    assert rows["fig6_hvalue"]["verdict"] == "holds (in every seed of every H-term arm)"
     for task in ("halfcheetah", "ant", "humanoid", "swimmer", "walker"):
-        assert rows[f"table2_std_{task}"]["status"].startswith("not computed: no finished")
-    assert rows["fig4_ddpg_hopper"]["status"].startswith("not computed")
-    # PPO's hopping seeds have the lower final H (-5 against -5: equal): no difference shown
-    assert rows["sec53_stationary_low_h"]["verdict"].startswith("not shown")
+        assert rows[f"table2_std_{task}"]["status"] == (
+            f"not computed: no finished {task_env(task)} run of PPO yet")
+    assert rows["fig4_ddpg_hopper"]["status"] == \
+        "not computed: no finished Hopper-v5 run of DDPG yet"
+    # raw-reward H only (PPO): its hopping and diving seeds end at the same H, -5
+    assert rows["sec53_stationary_low_h"]["verdict"] == (
+        "not shown (lower in 0, higher in 0, no difference shown in 1 of 1 arm(s))")
 
     shutil.rmtree(b)
     _fake_run(b, PPH_CFG, wide, dive, [-1.0] * 20, [-0.5] * 20)  # spread grows, H rises
     rows = _rows_by_id([tmp_path / "a"])
     assert rows["table2_std_hopper"]["verdict"].startswith("does not hold: the spread grows")
-    assert rows["table2_gaits_hopper"]["verdict"].startswith("does not hold: 10/20")
-    assert rows["fig6_hvalue"]["verdict"].startswith("does not hold: the H value rises")
+    assert rows["table2_gaits_hopper"]["verdict"] == \
+        "does not hold: 10/20 hopping against PPO's 10/20"
+    assert rows["fig6_hvalue"]["verdict"].startswith(
+        "does not hold: it rises in most seeds of Hopper-v5 PPO+H authors' variant")
 
     shutil.rmtree(b)  # the same spread as PPO: CI contains 1 and the paper's ratio 0.20 is
-    _fake_run(b, PPH_CFG, ppo, hop, *falls)  # below it (20 seeds of ratio 1 exclude 0.2)
-    r = _rows_by_id([tmp_path / "a"])["table2_std_hopper"]
+    _fake_run(b, PPH_CFG, ppo, hop[:10] + ["diving"] * 6 + ["hopping"] * 4,  # below it
+              [-1.0] * 20, [-5.0] * 10 + [-0.5] * 10)  # H falls in 10 seeds, rises in 10
+    rows = _rows_by_id([tmp_path / "a"])
+    r = rows["table2_std_hopper"]
     assert r["verdict"].startswith("does not hold: no reduction shown"), r["verdict"]
     assert r["numbers"]["paper_std_ratio"] == pytest.approx(184.2 / 905.3, rel=1e-3)
+    assert rows["table2_gaits_hopper"]["verdict"].startswith("not shown: 14/20 hopping "
+                                                             "against PPO's 10/20, p = ")
+    assert rows["fig6_hvalue"]["verdict"] == ("not shown: as many seeds rise as fall in "
+                                              "Hopper-v5 PPO+H authors' variant (K=16, "
+                                              "lam=2^-9, minmax, h_gamma 0.8) (min-max rewards)")
+
+
+def task_env(task: str) -> str:
+    return {"halfcheetah": "HalfCheetah-v5", "ant": "Ant-v5", "humanoid": "Humanoid-v5",
+            "swimmer": "Swimmer-v5", "walker": "Walker2d-v5"}[task]
+
+
+def test_empirical_claims_edge_cases_do_not_crash(tmp_path: Path) -> None:
+    # one PPO seed: the ratio and its interval are undefined -> "not shown", not a crash
+    _fake_run(tmp_path / "e" / "ppo", PPO_CFG, [3000.0], ["hopping"], [-1.0], [-2.0])
+    _fake_run(tmp_path / "e" / "pph", {k: v for k, v in PPH_CFG.items()},
+              [3000.0, 3100.0], ["hopping", "diving"], [-1.0, -1.0], [-2.0, -2.0])
+    rows = _rows_by_id([tmp_path / "e"])
+    assert rows["table2_std_hopper"]["verdict"].startswith(
+        "not shown: the std ratio or its interval is undefined")
+    # a seed without a gait label: the gait row says so
+    _fake_run(tmp_path / "u" / "ppo", PPO_CFG, [1.0, 2.0, 3.0], ["hopping", None, "diving"],
+              [0.0] * 3, [0.0] * 3)
+    _fake_run(tmp_path / "u" / "pph", PPH_CFG, [1.0, 2.0, 3.0], ["hopping"] * 3,
+              [0.0] * 3, [0.0] * 3)
+    assert _rows_by_id([tmp_path / "u"])["table2_gaits_hopper"]["status"].startswith(
+        "not computed: seeds of PPO on Hopper-v5 without a gait label")
+
+
+DDPG_CFG = {"algo": "ddpg", "env_id": "Hopper-v5", "lam": 0.0, "k": 16, "gamma": 0.995,
+            "h_gamma": 0.995, "h_reward_norm": "none", "prioritized_replay": False,
+            "total_steps": 1000, "hidden_sizes": [256, 256, 256], "activation": "relu"}
+
+
+def test_empirical_claims_ddpg_family_as_real_runs_record_it(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    gait = ["hopping"] * 10
+    h = ([-1.0] * 10, [-2.0] * 10)
+    # --algo ddpg-per is recorded as algo "ddpg" with prioritized_replay true
+    _fake_run(tmp_path / "d" / "ddpg", DDPG_CFG, (2000 + 600 * rng.standard_normal(10))
+              .tolist(), gait, *h)
+    _fake_run(tmp_path / "d" / "per", {**DDPG_CFG, "prioritized_replay": True},
+              (2100 + 600 * rng.standard_normal(10)).tolist(), gait, *h)
+    _fake_run(tmp_path / "d" / "h-paper", {**DDPG_CFG, "lam": 0.125},
+              (500 + 600 * rng.standard_normal(10)).tolist(), gait, *h)  # far lower
+    _fake_run(tmp_path / "d" / "h-authors", {**DDPG_CFG, "lam": 0.125, "h_gamma": 0.8,
+                                             "h_reward_norm": "minmax"},
+              (4000 + 30 * rng.standard_normal(10)).tolist(), gait, *h)  # higher, tighter
+    _fake_run(tmp_path / "d" / "per-h", {**DDPG_CFG, "lam": 0.125,
+                                         "prioritized_replay": True}, (9000 + 30 * rng.standard_normal(10)).tolist(), gait, *h)  # not DDPG+H
+    r = _rows_by_id([tmp_path / "d"])["fig4_ddpg_hopper"]
+    assert r["status"] == "computed", r["status"]
+    assert r["verdict"].startswith("holds only when DDPG+H is DDPG+H authors' variant"), \
+        r["verdict"]
+    assert "DDPG+H (K=16, lam=2^-3): does not hold (lower return than DDPG, lower return " \
+        "than DDPG+PER" in r["verdict"]
+    assert len(r["numbers"]["ddpg_h"]) == 2  # the PER+H run is neither DDPG+H nor DDPG+PER
 
 
 def test_empirical_claims_stationary_h_and_the_command_line(tmp_path: Path) -> None:
@@ -403,10 +471,16 @@ def test_empirical_claims_stationary_h_and_the_command_line(tmp_path: Path) -> N
               [-1.0] * 20, h_last)
     rows = _rows_by_id([tmp_path / "r"])
     r = rows["sec53_stationary_low_h"]
-    assert r["verdict"].startswith("holds (in all 1 arms"), r["verdict"]
+    assert r["verdict"] == ("holds (lower in 1, higher in 0, no difference shown in 0 of 1 "
+                            "arm(s))")
     (key, got), = r["numbers"].items()
     assert got["diff"] == pytest.approx(-3.0) and got["diff_ci"]["high"] < 0
     assert rows["fig6_hvalue"]["status"].startswith("not computed")  # no H-term arm
+    shutil.rmtree(tmp_path / "r" / "ppo")  # the stationary seeds end higher: refuted
+    _fake_run(tmp_path / "r" / "ppo", PPO_CFG, [3000.0 + s for s in range(20)], gaits,
+              [-1.0] * 20, h_last[10:] + h_last[:10])
+    assert _rows_by_id([tmp_path / "r"])["sec53_stationary_low_h"]["verdict"] == (
+        "does not hold (lower in 0, higher in 1, no difference shown in 0 of 1 arm(s))")
 
     out = tmp_path / "claims"
     subprocess.run([sys.executable, str(FIGS / "claims.py"), "--quick", "--out", str(out),

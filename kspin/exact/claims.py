@@ -55,7 +55,8 @@ __all__ = [
 
 VERDICTS = ("holds", "does not hold", "holds only when", "not shown")
 """How a verdict starts. "not shown": the data neither confirm nor exclude the claim (an
-empirical row whose confidence interval contains both the claimed effect and no effect)."""
+empirical row whose confidence interval contains no effect, and the claimed effect where
+the paper gives one, or is undefined)."""
 G = DISCOUNTED_GAMMA  # 0.9, the discount of the gamma < 1 examples
 EXAMPLES: dict[str, Callable[..., TabularMDP]] = {
     "shortest_path": shortest_path,
@@ -930,9 +931,11 @@ def write_reports(result: dict, md_path: str | Path, json_path: str | Path,
             "## The paper's empirical claims, against this project's runs",
             "",
             "Rows from `paper_figs/empirical_claims.py` on the runs named in the command "
-            "above (the numbers are those of `docs/results/table2.md`). A verdict starting "
-            "\"not shown\" means the 95% interval contains both no effect and the paper's "
-            "effect. Where runs are missing the row says so.",
+            "above (its module docstring gives each rule; the per-arm numbers are "
+            "`paper_figs/table2.py`'s on the same runs). A verdict starting 'not shown' "
+            "means the data neither confirm nor refute the claim: an interval that contains "
+            "no effect (and, where the paper gives one, its effect), or is undefined. Where "
+            "runs are missing the row says so.",
             "",
             "| # | Section / eq. | The paper says | Computed | Numbers | Verdict |",
             "|---|---|---|---|---|---|",
