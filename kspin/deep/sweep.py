@@ -42,6 +42,11 @@ result summary. ``--status`` prints
 each point's state (done, running, interrupted, failed with its last error line, pending)
 and starts nothing.
 
+**Several specs** (``python -m kspin.deep.sweep A.toml B.toml ...``): all are validated
+first, then their points run as one queue in the order given, so that the cores stay busy
+from the last points of one spec into the first of the next; ``--status`` lists each
+spec's points under its path.
+
 **Local backend** (default): up to ``--jobs`` points at once (default: the CPU count), each
 a worker process; a point whose config does not set ``torch_threads`` gets
 ``max(1, cpus // jobs)`` so that the cores are not oversubscribed.
@@ -65,6 +70,7 @@ import subprocess
 import sys
 import time
 import traceback
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -342,45 +348,72 @@ def _prepare(point: Point, retry_failed: bool) -> bool:
 
 
 # ------------------------------------------------------------------------------ backends
-def run_local(spec: Spec, jobs: int, retry_failed: bool = False, quiet: bool = False) -> None:
-    """Run the spec's points as worker processes, ``jobs`` at once."""
-    todo = [p for p in spec.points if _prepare(p, retry_failed)]
-    running: dict[str, tuple[subprocess.Popen, Point]] = {}
-    write_index(spec)
+def _specs(spec: Spec | Sequence[Spec]) -> list[Spec]:
+    return [spec] if isinstance(spec, Spec) else list(spec)
+
+
+def _todo(specs: list[Spec], retry_failed: bool) -> list[tuple[Spec, Point]]:
+    """The points to run, in spec order, then point order; a point directory that two
+    specs share is taken once."""
+    seen: set[Path] = set()
+    out = []
+    for spec in specs:
+        for p in spec.points:
+            key = p.dir.resolve()
+            if key not in seen and _prepare(p, retry_failed):
+                out.append((spec, p))
+            seen.add(key)
+    return out
+
+
+def run_local(spec: Spec | Sequence[Spec], jobs: int, retry_failed: bool = False,
+              quiet: bool = False) -> None:
+    """Run the points as worker processes, ``jobs`` at once. With several specs their
+    points form one queue (the first spec's first), so the cores stay busy from one spec's
+    last points into the next spec's first."""
+    specs = _specs(spec)
+    todo = _todo(specs, retry_failed)
+    running: dict[Path, tuple[subprocess.Popen, Point, Spec]] = {}
+    for s in specs:
+        write_index(s)
     env = dict(os.environ)
     while todo or running:
         while todo and len(running) < jobs:
-            p = todo.pop(0)
+            sp, p = todo.pop(0)
             threads = p.config.resolved_torch_threads
             proc = subprocess.Popen(
                 [sys.executable, "-m", "kspin.deep.sweep", "--run-point", str(p.dir)],
                 env={**env, "OMP_NUM_THREADS": str(threads)},
                 stdout=subprocess.DEVNULL if quiet else None, stderr=None)
-            running[p.name] = (proc, p)
+            running[p.dir] = (proc, p, sp)
             if not quiet:
-                print(f"started {p.name} (pid {proc.pid}, {threads} torch threads)", flush=True)
-            write_index(spec)
+                print(f"started {p.dir} (pid {proc.pid}, {threads} torch threads)", flush=True)
+            write_index(sp)
         time.sleep(0.2)
-        for name, (proc, p) in list(running.items()):
+        for key, (proc, p, sp) in list(running.items()):
             if proc.poll() is not None:
-                del running[name]
+                del running[key]
                 status, err = point_status(p.dir)
                 if not quiet:
-                    print(f"{name}: {status}" + (f" ({err})" if err else ""), flush=True)
-                write_index(spec)
-    write_index(spec)
+                    print(f"{p.dir}: {status}" + (f" ({err})" if err else ""), flush=True)
+                write_index(sp)
+    for s in specs:
+        write_index(s)
 
 
-def run_ray(spec: Spec, address: str | None, retry_failed: bool = False,
+def run_ray(spec: Spec | Sequence[Spec], address: str | None, retry_failed: bool = False,
             quiet: bool = False, init_kwargs: dict[str, Any] | None = None) -> None:
-    """Run the spec's points as Ray tasks (one per point, ``num_cpus`` each)."""
+    """Run the points as Ray tasks (one per point, ``num_cpus`` each; several specs'
+    points submitted together, in spec order)."""
     try:
         import ray
     except ImportError:
         raise invalid("backend", "ray", "'local', or install the extra: pip install "
                       "'kspin[ray]'") from None
-    todo = [p for p in spec.points if _prepare(p, retry_failed)]
-    write_index(spec)
+    specs = _specs(spec)
+    todo = _todo(specs, retry_failed)
+    for s in specs:
+        write_index(s)
     if not todo:
         return
     started_here = not ray.is_initialized()
@@ -389,21 +422,23 @@ def run_ray(spec: Spec, address: str | None, retry_failed: bool = False,
     try:
         remote = ray.remote(_ray_point)
         refs = {}
-        for p in todo:
-            cpus = spec.num_cpus or p.config.resolved_torch_threads
-            refs[remote.options(num_cpus=cpus).remote(str(p.dir.resolve()), cpus)] = p
+        for sp, p in todo:
+            cpus = sp.num_cpus or p.config.resolved_torch_threads
+            refs[remote.options(num_cpus=cpus).remote(str(p.dir.resolve()), cpus)] = (sp, p)
         pending = list(refs)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             for ref in ready:
                 status = ray.get(ref)
+                sp, p = refs[ref]
                 if not quiet:
-                    print(f"{refs[ref].name}: {status}", flush=True)
-            write_index(spec)
+                    print(f"{p.dir}: {status}", flush=True)
+                write_index(sp)
     finally:
         if started_here:
             ray.shutdown()
-    write_index(spec)
+    for s in specs:
+        write_index(s)
 
 
 def _ray_point(point_dir: str, threads: int) -> str:
@@ -441,7 +476,8 @@ def archive_points(spec: Spec, dest: Path) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m kspin.deep.sweep", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("spec", nargs="?", help="the sweep spec (TOML)")
+    p.add_argument("spec", nargs="*", help="the sweep spec (TOML); several specs run as one "
+                   "queue of points, in the order given")
     p.add_argument("--status", action="store_true", help="print every point's state, run nothing")
     p.add_argument("--jobs", type=int, default=None,
                    help="local backend: points at once (default: the CPU count)")
@@ -458,29 +494,43 @@ def main(argv: list[str] | None = None) -> int:
     if a.run_point:
         return 0 if run_point(a.run_point) in ("done", "running") else 1
     try:
-        if a.spec is None:
-            raise invalid("spec", None, "the path of a sweep spec (TOML)")
+        if not a.spec:
+            raise invalid("spec", None, "the path of a sweep spec (TOML), or several")
+        if a.archive is not None and len(a.spec) > 1:
+            raise invalid("spec", a.spec, "one spec with --archive (each spec has its own "
+                          "archive folder)")
         jobs = a.jobs if a.jobs is not None else available_cpus()
         if jobs < 1:
             raise invalid("jobs", jobs, "an int >= 1")
-        spec = parse_spec(a.spec, jobs=jobs if a.backend == "local" else None)
+        specs = [parse_spec(path, jobs=jobs if a.backend == "local" else None)
+                 for path in a.spec]  # every spec validated before anything runs
         if a.status:
-            print("\n".join(status_lines(spec)))
+            print("\n".join(_status_text(specs)))
             return 0
         if a.archive is not None:
-            for line in archive_points(spec, Path(a.archive)):
+            for line in archive_points(specs[0], Path(a.archive)):
                 print(line)
             return 0
         if a.backend == "ray":
-            run_ray(spec, a.address, a.retry_failed, a.quiet)
+            run_ray(specs, a.address, a.retry_failed, a.quiet)
         else:
-            run_local(spec, jobs, a.retry_failed, a.quiet)
+            run_local(specs, jobs, a.retry_failed, a.quiet)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    lines = status_lines(spec)
+    lines = _status_text(specs)
     print("\n".join(lines))
-    return 0 if all(line.startswith("done") for line in lines) else 1
+    return 0 if all(line.startswith(("done", "# ")) for line in lines) else 1
+
+
+def _status_text(specs: list[Spec]) -> list[str]:
+    """:func:`status_lines` of each spec, under a ``# <spec path>`` header when several."""
+    if len(specs) == 1:
+        return status_lines(specs[0])
+    out = []
+    for s in specs:
+        out += [f"# {s.path}", *status_lines(s)]
+    return out
 
 
 if __name__ == "__main__":

@@ -209,6 +209,37 @@ lam = [0.0, 0.015625]
     assert rec.metrics["charts/episodic_return"][0] == pytest.approx(123.457, abs=1e-9)
 
 
+def test_several_specs_run_as_one_queue(tmp_path: Path, capsys) -> None:
+    a = write_spec(tmp_path, TINY.format(out=tmp_path / "a", steps=128), "a.toml")
+    b = write_spec(tmp_path, TINY.format(out=tmp_path / "b", steps=128)
+                   .replace("lam = [0.0, 0.125]", "lam = [0.0]"), "b.toml")
+    bad = write_spec(tmp_path, TINY.format(out=tmp_path / "c", steps=128)
+                     .replace("k = 4", "kk = 4"), "bad.toml")
+    # every spec is validated before anything runs
+    assert main([str(a), str(bad), "--jobs", "2", "--quiet"]) == 2
+    assert "base.kk" in capsys.readouterr().err and not (tmp_path / "a").exists()
+    # the same point directory named by two specs is run once
+    from kspin.deep.sweep import _todo
+    twice = _todo([parse_spec(a, jobs=2), parse_spec(a, jobs=2)], retry_failed=False)
+    assert [p.name for _, p in twice] == ["lam=0.0", "lam=0.125"]
+
+    assert main([str(a), str(b), "--jobs", "2", "--quiet"]) == 0
+    for d in (tmp_path / "a" / "lam=0.0", tmp_path / "a" / "lam=0.125", tmp_path / "b" / "lam=0.0"):
+        assert point_status(d)[0] == "done"
+    for out in ("a", "b"):  # each spec keeps its own index
+        index = json.loads((tmp_path / out / "index.json").read_text())
+        assert all(p["status"] == "done" for p in index["points"])
+    # the same seeds and config in two specs: the same results
+    assert rows(tmp_path / "a" / "lam=0.0") == rows(tmp_path / "b" / "lam=0.0")
+    capsys.readouterr()
+    assert main([str(a), str(b), "--status"]) == 0
+    assert capsys.readouterr().out.split("\n")[:-1] == [
+        f"# {a}", "done        lam=0.0", "done        lam=0.125", f"# {b}",
+        "done        lam=0.0"]
+    assert main([str(a), str(b), "--archive", str(tmp_path / "x")]) == 2
+    assert "one spec with --archive" in capsys.readouterr().err
+
+
 def test_a_killed_sweep_resumes_and_ends_like_an_uninterrupted_one(tmp_path: Path) -> None:
     full = write_spec(tmp_path, TINY.format(out=tmp_path / "full", steps=1280), "full.toml")
     killed = write_spec(tmp_path, TINY.format(out=tmp_path / "killed", steps=1280), "k.toml")
