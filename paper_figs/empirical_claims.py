@@ -57,7 +57,7 @@ from paper_numbers import (  # noqa: E402
     paper_task,
 )
 from scipy.stats import fisher_exact  # noqa: E402
-from table2 import CONFIDENCE, RNG, build_table  # noqa: E402
+from table2 import CONFIDENCE, NOT_CLASSIFIED, RNG, build_table  # noqa: E402
 
 from kspin.deep.results import (  # noqa: E402
     RunRecord,
@@ -81,7 +81,6 @@ H_END_FRACTION = 0.1
 #: The significance level of the one-sided gait test and (Bonferroni-split) of the H tests.
 ALPHA = 0.05
 DDPG_TASKS = ("HalfCheetah", "Hopper")  # the DDPG family's stage of the campaign
-NOT_CLASSIFIED = "not classified"  # table2.py's count of seeds without a gait label
 
 
 def _matches(config: Mapping[str, Any], want: Mapping[str, Any]) -> bool:
