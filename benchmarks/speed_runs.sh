@@ -21,4 +21,7 @@ wait
 taskset -c 0 $P benchmarks/profile_iteration.py --algo ddpg --env HalfCheetah-v5 --seeds 4 --threads 1 --iteration-steps 200 --set 'precision="bf16"' --out $R/ddpg_8seeds_group0_bf16.json > $R/ddpg_8seeds_group0_bf16.txt 2>&1 &
 taskset -c 1 $P benchmarks/profile_iteration.py --algo ddpg --env HalfCheetah-v5 --seeds 4 --threads 1 --iteration-steps 200 --set 'precision="bf16"' --out $R/ddpg_8seeds_group1_bf16.json > $R/ddpg_8seeds_group1_bf16.txt 2>&1
 wait
+# the H-term's cost: PPO against PPO+H, 8 seeds, one thread
+$P benchmarks/profile_iteration.py --algo ppo --seeds 8 --threads 1 --set lam=0.0 --out $R/ppo_8seeds_lam0.json > $R/ppo_8seeds_lam0.txt 2>&1
+$P benchmarks/profile_iteration.py --algo ppo --seeds 8 --threads 1 --out $R/pph_8seeds.json > $R/pph_8seeds.txt 2>&1
 echo CHAIN DONE
