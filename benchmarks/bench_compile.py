@@ -4,8 +4,9 @@ Two workloads, each timed eager and compiled in one process, interleaved, on the
 
 - ``ppo``: one epoch of the paper preset's PPO minibatch loop (``S`` seeds, 3 x 256 tanh,
   2048 samples per seed, minibatches of 32, clipped value loss, per-seed gradient clipping,
-  fused Adam). Compiled: the minibatch's gathers and loss (forward and, through
-  AOTAutograd, backward) and the per-seed gradient clipping.
+  fused Adam), with ``ppo_update``'s own loss (:func:`kspin.deep.ppo_update.ppo_loss`) and
+  epoch layout (one gather per epoch, then slices). Compiled: the minibatch loss (forward
+  and, through AOTAutograd, backward) and the per-seed gradient clipping.
 - ``ddpg``: ``--ddpg-steps`` DDPG gradient steps of Table 7 (3 x 256 ReLU actor and critic,
   batch 64, targets, Polyak averaging, fused Adam) on HalfCheetah's sizes. Compiled: the
   critic's TD loss (target included) and the actor's loss.
@@ -21,15 +22,16 @@ Run it with the project's background runs paused::
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
 from collections.abc import Callable
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from kspin.deep.checkpoint import atomic_write_json
 from kspin.deep.networks import (
     StackedActorCritic,
     StackedDeterministicActor,
@@ -37,6 +39,7 @@ from kspin.deep.networks import (
     clip_grad_norm_per_seed,
     soft_update,
 )
+from kspin.deep.ppo_update import RolloutBatch, permute_batch, ppo_loss
 
 OBS_PPO, ACT_PPO = 11, 3  # Hopper-v5
 OBS_DDPG, ACT_DDPG = 17, 6  # HalfCheetah-v5
@@ -45,26 +48,16 @@ OBS_DDPG, ACT_DDPG = 17, 6  # HalfCheetah-v5
 def _ppo_workload(n_seeds: int) -> Callable[[bool], Callable[[], None]]:
     n, mb = 2048, 32
     g = torch.Generator().manual_seed(0)
-    obs = torch.randn(n_seeds, n, OBS_PPO, generator=g)
-    act = torch.randn(n_seeds, n, ACT_PPO, generator=g)
-    logp = -3 * torch.rand(n_seeds, n, generator=g)
-    adv, ret, val = (torch.randn(n_seeds, n, generator=g) for _ in range(3))
+    batch = RolloutBatch(torch.randn(n_seeds, n, OBS_PPO, generator=g),
+                         torch.randn(n_seeds, n, ACT_PPO, generator=g),
+                         -3 * torch.rand(n_seeds, n, generator=g),
+                         *(torch.randn(n_seeds, n, generator=g) for _ in range(3)))
     rng = np.random.default_rng(0)
     perm = torch.as_tensor(np.stack([rng.permutation(n) for _ in range(n_seeds)]))
 
-    def loss(model: StackedActorCritic, idx: torch.Tensor) -> torch.Tensor:
-        mb_obs = torch.take_along_dim(obs, idx[..., None], dim=1)
-        mb_act = torch.take_along_dim(act, idx[..., None], dim=1)
-        mb_logp, mb_adv, mb_ret, mb_val = (torch.take_along_dim(x, idx, dim=1)
-                                           for x in (logp, adv, ret, val))
-        newlogp = model.log_prob(model.actor_mean(mb_obs), model.actor_logstd, mb_act)
-        ratio = (newlogp - mb_logp).exp()
-        mb_adv = (mb_adv - mb_adv.mean(1, keepdim=True)) / (mb_adv.std(1, keepdim=True) + 1e-8)
-        pg = torch.max(-mb_adv * ratio, -mb_adv * torch.clamp(ratio, 0.8, 1.2)).mean(1)
-        newv = model.value(mb_obs)
-        v_clipped = mb_val + torch.clamp(newv - mb_val, -0.2, 0.2)
-        v = 0.5 * torch.max((newv - mb_ret).pow(2), (v_clipped - mb_ret).pow(2)).mean(1)
-        return (pg + 0.5 * v).sum()
+    def loss(model: StackedActorCritic, mb_batch: RolloutBatch) -> torch.Tensor:
+        # the paper preset's loss: clip 0.2, clipped value loss, no entropy bonus, vf 0.5
+        return ppo_loss(model, mb_batch, 0.2, True, 0.0, 0.5, True)[0].sum()
 
     def make(compiled: bool) -> Callable[[], None]:
         model = StackedActorCritic(n_seeds, OBS_PPO, ACT_PPO, (256, 256, 256), "tanh",
@@ -75,10 +68,13 @@ def _ppo_workload(n_seeds: int) -> Callable[[bool], Callable[[], None]]:
         clip = torch.compile(clip_grad_norm_per_seed, dynamic=False) if compiled \
             else clip_grad_norm_per_seed
 
-        def epoch() -> None:
+        def epoch() -> None:  # ppo_update's epoch: one gather, then consecutive slices
+            ep = permute_batch(batch, perm)
             for start in range(0, n, mb):
+                sl = slice(start, start + mb)
+                mb_batch = RolloutBatch(*(getattr(ep, f.name)[:, sl] for f in fields(ep)))
                 opt.zero_grad(set_to_none=True)
-                loss_fn(model, perm[:, start:start + mb]).backward()
+                loss_fn(model, mb_batch).backward()
                 clip(params, 0.5)
                 opt.step()
         return epoch
@@ -181,9 +177,7 @@ def main() -> None:
                   + f"  (first compiled pass {r['first_pass_s']['compiled']:.1f} s)",  # type: ignore[index]
                   flush=True)
     if args.out is not None:
-        tmp = args.out.with_suffix(".tmp")
-        tmp.write_text(json.dumps(out, indent=1) + "\n")
-        tmp.replace(args.out)
+        atomic_write_json(args.out, out)
 
 
 if __name__ == "__main__":

@@ -24,4 +24,8 @@ wait
 # the H-term's cost: PPO against PPO+H, 8 seeds, one thread
 $P benchmarks/profile_iteration.py --algo ppo --seeds 8 --threads 1 --set lam=0.0 --out $R/ppo_8seeds_lam0.json > $R/ppo_8seeds_lam0.txt 2>&1
 $P benchmarks/profile_iteration.py --algo ppo --seeds 8 --threads 1 --out $R/pph_8seeds.json > $R/pph_8seeds.txt 2>&1
+# torch.compile, and the update loop (seeds per process; against the loop before its restructuring)
+$P benchmarks/bench_compile.py --seeds 20 8 --out docs/results/compile.json
+$P benchmarks/bench_update_loop.py --seeds 1 2 5 10 20 --repeats 2 --out docs/results/update_loop_seeds.json
+$P benchmarks/bench_update_loop.py --seeds 10 20 --lam 0 0.125 --against 2f5d6c4 --out docs/results/update_loop.json
 echo CHAIN DONE

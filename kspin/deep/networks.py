@@ -264,16 +264,13 @@ def clip_grad_norm_per_seed(params: list[nn.Parameter], max_norm: float) -> torc
     Returns:
         ``[S]`` pre-clipping gradient norms.
     """
-    sq = None
-    for p in params:
-        if p.grad is None:
-            continue
-        t = torch.linalg.vector_norm(p.grad.flatten(1), dim=1).square()
-        sq = t if sq is None else sq + t
-    assert sq is not None, "no gradients"
+    grads = [p.grad for p in params if p.grad is not None]
+    assert grads, "no gradients"
+    sq = torch.linalg.vector_norm(grads[0].flatten(1), dim=1).square()
+    for g in grads[1:]:
+        sq = sq + torch.linalg.vector_norm(g.flatten(1), dim=1).square()
     norm = sq.sqrt()
     coef = (max_norm / (norm + 1e-6)).clamp(max=1.0)
-    for p in params:
-        if p.grad is not None:
-            p.grad.mul_(coef.view(-1, *([1] * (p.grad.dim() - 1))))
+    shaped = {d: coef.view(-1, *([1] * (d - 1))) for d in {g.dim() for g in grads}}
+    torch._foreach_mul_(grads, [shaped[g.dim()] for g in grads])  # one call for all
     return norm

@@ -58,6 +58,90 @@ STAT_NAMES = (
 )
 
 
+def ppo_loss(
+    model: StackedActorCritic,
+    mb: RolloutBatch,
+    clip_coef: float,
+    clip_vloss: bool,
+    ent_coef: float,
+    vf_coef: float,
+    norm_adv: bool,
+    lam: float = 0.0,
+    h_obs: torch.Tensor | None = None,
+    h_actions: torch.Tensor | None = None,
+    h_rewards: torch.Tensor | None = None,
+    h_mask: torch.Tensor | None = None,
+    h_gamma: float = 1.0,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The per-seed PPO (+H) loss ``L_s`` of one minibatch (module docstring).
+
+    Args:
+        model: the stacked actor-critic (``S`` seeds).
+        mb: the minibatch, ``B`` samples per seed (every field ``[S, B, ...]``).
+        lam: H-term temperature; with ``lam > 0`` the ``h_*`` windows must be given.
+        h_obs: ``[S, B' * K, obs_dim]`` D2 window observations.
+        h_actions: ``[S, B' * K, act_dim]`` their stored actions.
+        h_rewards: ``[S, B', K]`` their rewards.
+        h_mask: ``[S]`` 1.0 where the seed's D2 is non-empty.
+        h_gamma: discount inside the H-term.
+
+    Returns:
+        ``(L_s [S], stats [len(STAT_NAMES), S])``, the stats detached, in
+        :data:`STAT_NAMES` order except ``grad_norm`` (zero here; the update fills it in).
+    """
+    minibatch_size = mb.obs.shape[1]
+    if lam > 0:  # one actor pass over minibatch + D2 windows
+        mean_all = model.actor_mean(torch.cat([mb.obs, h_obs], dim=1))
+        mean = mean_all[:, :minibatch_size]
+    else:
+        mean = model.actor_mean(mb.obs)
+    logstd = model.actor_logstd
+    newlogp = model.log_prob(mean, logstd, mb.actions)
+    logratio = newlogp - mb.logp
+    ratio = logratio.exp()
+    with torch.no_grad():
+        approx_kl = ((ratio - 1) - logratio).mean(1)
+        clipfrac = ((ratio - 1.0).abs() > clip_coef).float().mean(1)
+
+    mb_adv = mb.advantages
+    if norm_adv:
+        mb_adv = (mb_adv - mb_adv.mean(1, keepdim=True)) / (mb_adv.std(1, keepdim=True) + 1e-8)
+    pg_loss = torch.max(
+        -mb_adv * ratio, -mb_adv * torch.clamp(ratio, 1 - clip_coef, 1 + clip_coef)
+    ).mean(1)
+
+    newv = model.value(mb.obs)
+    if clip_vloss:
+        v_unclipped = (newv - mb.returns).pow(2)
+        v_clipped = mb.values + torch.clamp(newv - mb.values, -clip_coef, clip_coef)
+        v_loss = 0.5 * torch.max(v_unclipped, (v_clipped - mb.returns).pow(2)).mean(1)
+    else:
+        v_loss = 0.5 * (newv - mb.returns).pow(2).mean(1)
+    entropy = model.entropy(logstd)
+    loss_s = pg_loss - ent_coef * entropy + vf_coef * v_loss
+
+    if lam > 0:
+        assert h_actions is not None and h_rewards is not None and h_mask is not None
+        h_logp = model.log_prob(mean_all[:, minibatch_size:], logstd, h_actions)
+        h = hterm_objective(h_logp.view(h_rewards.shape), h_rewards, h_gamma) * h_mask
+        loss_s = loss_s - lam * h
+    else:
+        h = torch.zeros_like(pg_loss)
+    stats = torch.stack([pg_loss, v_loss, entropy, h, approx_kl, clipfrac,
+                         torch.zeros_like(pg_loss)]).detach()
+    return loss_s, stats
+
+
+def permute_batch(batch: RolloutBatch, perm: torch.Tensor) -> RolloutBatch:
+    """``batch`` with each seed's samples in the order ``perm [S, N]`` (one gather per field;
+    the minibatches of an epoch are then consecutive slices of it)."""
+    return RolloutBatch(*(
+        torch.take_along_dim(x, perm[..., None] if x.dim() == 3 else perm, dim=1)
+        for x in (batch.obs, batch.actions, batch.logp, batch.values, batch.advantages,
+                  batch.returns)
+    ))
+
+
 def ppo_update(
     model: StackedActorCritic,
     optimizer: torch.optim.Optimizer,
@@ -92,75 +176,30 @@ def ppo_update(
         raise ValueError("lam: hbatch must be given exactly when lam > 0")
     epochs, n_seeds, n = perms.shape
     perms_t = torch.as_tensor(perms, device=batch.obs.device)
-    sums = {k: torch.zeros(n_seeds, device=batch.obs.device) for k in STAT_NAMES}
+    sums = torch.zeros(len(STAT_NAMES), n_seeds, device=batch.obs.device)
+    grad_norm_row = STAT_NAMES.index("grad_norm")
     params = list(model.parameters())
     n_mb = 0
     m = 0  # minibatch counter, indexes hbatch
     for epoch in range(epochs):
+        ep = permute_batch(batch, perms_t[epoch])
         for start in range(0, n, minibatch_size):
-            idx = perms_t[epoch, :, start : start + minibatch_size]  # [S, mb]
-            mb_obs = torch.take_along_dim(batch.obs, idx[..., None], dim=1)
-            mb_act = torch.take_along_dim(batch.actions, idx[..., None], dim=1)
-            mb_logp = torch.take_along_dim(batch.logp, idx, dim=1)
-            mb_adv = torch.take_along_dim(batch.advantages, idx, dim=1)
-            mb_ret = torch.take_along_dim(batch.returns, idx, dim=1)
-            mb_val = torch.take_along_dim(batch.values, idx, dim=1)
-
-            if hbatch is not None:  # one actor pass over minibatch + D2 windows
-                mean_all = model.actor_mean(torch.cat([mb_obs, hbatch.obs[:, m]], dim=1))
-                mean = mean_all[:, :minibatch_size]
-            else:
-                mean = model.actor_mean(mb_obs)
-            logstd = model.actor_logstd
-            newlogp = model.log_prob(mean, logstd, mb_act)
-            logratio = newlogp - mb_logp
-            ratio = logratio.exp()
-            with torch.no_grad():
-                approx_kl = ((ratio - 1) - logratio).mean(1)
-                clipfrac = ((ratio - 1.0).abs() > clip_coef).float().mean(1)
-
-            if norm_adv:
-                mb_adv = (mb_adv - mb_adv.mean(1, keepdim=True)) / (
-                    mb_adv.std(1, keepdim=True) + 1e-8
-                )
-            pg_loss = torch.max(
-                -mb_adv * ratio, -mb_adv * torch.clamp(ratio, 1 - clip_coef, 1 + clip_coef)
-            ).mean(1)
-
-            newv = model.value(mb_obs)
-            if clip_vloss:
-                v_unclipped = (newv - mb_ret).pow(2)
-                v_clipped = mb_val + torch.clamp(newv - mb_val, -clip_coef, clip_coef)
-                v_loss = 0.5 * torch.max(v_unclipped, (v_clipped - mb_ret).pow(2)).mean(1)
-            else:
-                v_loss = 0.5 * (newv - mb_ret).pow(2).mean(1)
-            entropy = model.entropy(logstd)
-            loss_s = pg_loss - ent_coef * entropy + vf_coef * v_loss
-
+            sl = slice(start, start + minibatch_size)
+            mb = RolloutBatch(ep.obs[:, sl], ep.actions[:, sl], ep.logp[:, sl],
+                              ep.values[:, sl], ep.advantages[:, sl], ep.returns[:, sl])
             if hbatch is not None:
-                h_logp = model.log_prob(mean_all[:, minibatch_size:], logstd, hbatch.actions[:, m])
-                rew = hbatch.rewards[:, m]  # [S, B', K]
-                h = hterm_objective(h_logp.view(rew.shape), rew, hbatch.gamma) * hbatch.mask
-                loss_s = loss_s - lam * h
+                loss_s, stats = ppo_loss(
+                    model, mb, clip_coef, clip_vloss, ent_coef, vf_coef, norm_adv, lam,
+                    hbatch.obs[:, m], hbatch.actions[:, m], hbatch.rewards[:, m],
+                    hbatch.mask, hbatch.gamma)
             else:
-                h = torch.zeros_like(pg_loss)
-
+                loss_s, stats = ppo_loss(model, mb, clip_coef, clip_vloss, ent_coef, vf_coef,
+                                         norm_adv)
             optimizer.zero_grad(set_to_none=True)
             loss_s.sum().backward()
-            gnorm = clip_grad_norm_per_seed(params, max_grad_norm)
+            stats[grad_norm_row] = clip_grad_norm_per_seed(params, max_grad_norm)
             optimizer.step()
-
-            with torch.no_grad():
-                for key, val in (
-                    ("policy_loss", pg_loss),
-                    ("value_loss", v_loss),
-                    ("entropy", entropy),
-                    ("hterm", h),
-                    ("approx_kl", approx_kl),
-                    ("clipfrac", clipfrac),
-                    ("grad_norm", gnorm),
-                ):
-                    sums[key] += val.detach()
+            sums += stats
             n_mb += 1
             m += 1
-    return {k: v / n_mb for k, v in sums.items()}
+    return dict(zip(STAT_NAMES, sums / n_mb, strict=True))
