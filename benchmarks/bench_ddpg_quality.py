@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from kspin.deep.checkpoint import atomic_write_text
+from kspin.deep.results import archive_run
 from kspin.deep.stats import compare, seed_means, summarize
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -165,29 +166,15 @@ COMPACT = ("update", "global_step", "time/elapsed_s", "charts/episodic_return",
 
 def archive(a: argparse.Namespace) -> None:
     """Copy each run's config.json, eval.json (if finished) and a compact metrics.csv (the
-    columns of ``COMPACT``, each with its per-seed columns) to ``--dest/<run>/``."""
+    columns of ``COMPACT``, each with its per-seed columns) to ``--dest/<run>/``
+    (:func:`kspin.deep.results.archive_run`: the copy is a run directory that
+    ``paper_figs/`` reads like the original)."""
     for env, arm in run_names():
         run = run_dir(a.root, env, arm)
         if not (run / "config.json").exists():
             continue
-        dest = a.dest / run.name
-        dest.mkdir(parents=True, exist_ok=True)
-        for name in ("config.json", "eval.json"):
-            if (run / name).exists():
-                atomic_write_text(dest / name, (run / name).read_text())
-        with open(run / "metrics.csv") as f:
-            reader = csv.DictReader(f)
-            cols = [c for c in reader.fieldnames or []
-                    if c in COMPACT or c.rsplit("/seed_", 1)[0] in COMPACT]
-            rows = [{c: r[c] for c in cols} for r in reader]
-        import io
-
-        buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
-        w.writeheader()
-        w.writerows(rows)
-        atomic_write_text(dest / "metrics_compact.csv", buf.getvalue())
-        state = "finished" if (run / "eval.json").exists() else f"unfinished ({len(rows)} rows)"
+        dest = archive_run(run, a.dest / run.name, columns=COMPACT)
+        state = "finished" if (run / "eval.json").exists() else "unfinished"
         print(f"{run.name}: {state} -> {dest}")
 
 
