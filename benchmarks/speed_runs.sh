@@ -28,4 +28,5 @@ $P benchmarks/profile_iteration.py --algo ppo --seeds 8 --threads 1 --out $R/pph
 $P benchmarks/bench_compile.py --seeds 20 8 --out docs/results/compile.json
 $P benchmarks/bench_update_loop.py --seeds 1 2 5 10 20 --repeats 2 --out docs/results/update_loop_seeds.json
 $P benchmarks/bench_update_loop.py --seeds 10 20 --lam 0 0.125 --against 2f5d6c4 --out docs/results/update_loop.json
+$P benchmarks/bench_mlp_backward.py --repeats 4 > docs/results/mlp_backward.txt
 echo CHAIN DONE
