@@ -1,0 +1,97 @@
+"""benchmarks/campaign/pick_stage5b.py: the rule that picks stage 5b's DDPG+H reading."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from kspin.deep.sweep import parse_spec
+
+CAMPAIGN = Path(__file__).resolve().parents[1] / "benchmarks" / "campaign"
+SPEC_5A = CAMPAIGN / "stage5a_ddpg.toml"
+
+
+def _module():  # noqa: ANN202 - a script loaded as a module
+    spec = importlib.util.spec_from_file_location("pick_stage5b", CAMPAIGN / "pick_stage5b.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _archive(root: Path, means: dict[tuple[str, str], float], skip: str = "") -> Path:
+    """One finished run per 5a point; each seed's test returns average to ``means[arm, env]``
+    (two episodes of mean -+1)."""
+    for p in parse_spec(SPEC_5A).points:
+        if p.name == skip:
+            continue
+        arm, env = p.name.split(",", 1)[0], p.config.env_id
+        d = root / p.name
+        d.mkdir(parents=True)
+        (d / "config.json").write_text(json.dumps({"env_id": env, "seeds": [0, 1, 2, 3, 4]}))
+        m = means[(arm, env)]
+        seeds = {str(s): {"returns": [m - 1.0, m + 1.0]} for s in range(5)}
+        (d / "eval.json").write_text(json.dumps({"seeds": seeds}))
+    return root
+
+
+def _means(paper: tuple[float, float], authors: tuple[float, float]) -> dict:
+    base = {"HalfCheetah-v5": 4000.0, "Hopper-v5": 2000.0}
+    out = {}
+    for i, env in enumerate(base):
+        out[("ddpg", env)] = base[env]
+        out[("ddpg-per", env)] = 0.5 * base[env]
+        out[("ddpgh-paper-lam2^-3", env)] = paper[i] * base[env]
+        out[("ddpgh-authors-lam2^-3", env)] = authors[i] * base[env]
+    return out
+
+
+def test_the_larger_average_ratio_wins_and_the_spec_keeps_5a_arms(tmp_path: Path) -> None:
+    mod = _module()
+    # paper: ratios 1.5 and 0.6 (average 1.05); authors: 1.0 and 1.0 (average 1.0)
+    arch = _archive(tmp_path / "a", _means((1.5, 0.6), (1.0, 1.0)))
+    winner, ratios, lines = mod.pick(SPEC_5A, arch)
+    assert winner == "ddpgh-paper-lam2^-3"
+    assert ratios["ddpgh-paper-lam2^-3"]["HalfCheetah-v5"] == pytest.approx(1.5)
+    assert ratios["ddpgh-paper-lam2^-3"]["average"] == pytest.approx(1.05)
+    assert ratios["ddpgh-authors-lam2^-3"]["average"] == pytest.approx(1.0)
+    assert lines[-1] == "picked: ddpgh-paper-lam2^-3"
+    out = tmp_path / "stage5b.toml"
+    assert mod.main(["--archive", str(arch), "--write", str(out)]) == 0
+    spec_b, spec_a = parse_spec(out), parse_spec(SPEC_5A)
+    assert spec_b.raw["seeds"] == [5, 6, 7, 8, 9]
+    assert spec_b.raw["out"] == "runs/table2/stage5b_ddpg"
+    assert spec_b.raw["base"] == spec_a.raw["base"] and spec_b.raw["grid"] == spec_a.raw["grid"]
+    arms_a = {a["name"]: a for a in spec_a.raw["arms"]}
+    assert [a["name"] for a in spec_b.raw["arms"]] == ["ddpg", "ddpg-per", "ddpgh-paper-lam2^-3"]
+    for arm in spec_b.raw["arms"]:
+        assert arm == arms_a[arm["name"]]  # the same setup as its 5a half
+    a_cfg = {p.name: p.config for p in spec_a.points}
+    for p in spec_b.points:  # every point's config is 5a's but for the seeds and its directory
+        assert p.config.seeds == (5, 6, 7, 8, 9)
+        assert {k: v for k, v in vars(p.config).items() if k not in ("seeds", "out")} == \
+            {k: v for k, v in vars(a_cfg[p.name]).items() if k not in ("seeds", "out")}
+    assert "picked: ddpgh-paper-lam2^-3" in out.read_text()
+
+
+def test_a_tie_goes_to_the_authors_reading(tmp_path: Path) -> None:
+    mod = _module()
+    # averages 1.0002 and 1.0 are equal to 3 decimals
+    arch = _archive(tmp_path, _means((1.2004, 0.8), (1.0, 1.0)))
+    winner, _, lines = mod.pick(SPEC_5A, arch)
+    assert winner == "ddpgh-authors-lam2^-3"
+    assert lines[-1] == "picked: ddpgh-authors-lam2^-3 (a tie, to the authors' reading)"
+
+
+def test_the_authors_reading_wins_when_larger(tmp_path: Path) -> None:
+    winner, _, _ = _module().pick(SPEC_5A, _archive(tmp_path, _means((0.9, 0.9), (1.1, 0.95))))
+    assert winner == "ddpgh-authors-lam2^-3"
+
+
+def test_an_unfinished_point_stops_the_pick(tmp_path: Path) -> None:
+    arch = _archive(tmp_path, _means((1.0, 1.0), (1.0, 1.0)), skip="ddpg-per,env_id=Hopper-v5")
+    with pytest.raises(SystemExit, match="ddpg-per,env_id=Hopper-v5"):
+        _module().pick(SPEC_5A, arch)
