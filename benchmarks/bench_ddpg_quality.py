@@ -168,7 +168,8 @@ def archive(a: argparse.Namespace) -> None:
     """Copy each run's config.json, eval.json (if finished) and a compact metrics.csv (the
     columns of ``COMPACT``, each with its per-seed columns) to ``--dest/<run>/``
     (:func:`kspin.deep.results.archive_run`: the copy is a run directory that
-    ``paper_figs/`` reads like the original)."""
+    ``paper_figs/`` reads like the original; numbers other than whole ones are kept to 6
+    significant digits, where the archives made before it copied the cells verbatim)."""
     for env, arm in run_names():
         run = run_dir(a.root, env, arm)
         if not (run / "config.json").exists():

@@ -15,7 +15,7 @@ It prints the milliseconds per forward and backward, and whether each variant's 
 equal autograd's bit for bit. Run it with the project's background runs paused::
 
     benchmarks/deep_paused.sh .venv/bin/python benchmarks/bench_mlp_backward.py \\
-        > docs/results/mlp_backward.txt
+        --repeats 4 > docs/results/mlp_backward.txt
 """
 
 from __future__ import annotations

@@ -7,14 +7,14 @@ critic; 2048 samples per seed, minibatches of 32, 10 epochs; fused Adam), one th
 - How does the cost of one seed's update depend on how many seeds share the process? (It
   decides how many seeds a seed group should hold.) ``--seeds 1 2 5 10 20``.
 - Is this checkout's update loop faster than the one at git revision ``--against REV``, and
-  does it compute the same parameters bit for bit? The revision's ``ppo_update.py`` and
+  does it compute the same parameters and statistics bit for bit? The revision's ``ppo_update.py`` and
   ``networks.py`` are read with ``git show`` into a temporary package and timed in the same
   process, interleaved, on the same data and initial weights.
 
 Run it with the project's background runs paused::
 
     benchmarks/deep_paused.sh .venv/bin/python benchmarks/bench_update_loop.py \\
-        --seeds 10 20 --against 2f5d6c4 --out docs/results/update_loop.json
+        --seeds 10 20 --lam 0 0.125 --against 2f5d6c4 --out docs/results/update_loop.json
 """
 
 from __future__ import annotations
@@ -49,7 +49,11 @@ def _load_revision(rev: str, where: Path) -> ModuleType:
     for name in ("ppo_update", "networks"):
         src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:kspin/deep/{name}.py"],
                              check=True, capture_output=True, text=True).stdout
-        src = src.replace("from kspin.deep.networks import", "from kspin_ref.networks import")
+        if name == "ppo_update":
+            if "from kspin.deep.networks import" not in src:
+                raise SystemExit(f"--against {rev}: its ppo_update.py does not import "
+                                 "kspin.deep.networks; cannot load it beside this checkout's")
+            src = src.replace("from kspin.deep.networks import", "from kspin_ref.networks import")
         (pkg / f"{name}.py").write_text(src)
     sys.path.insert(0, str(where))
     spec = importlib.util.find_spec("kspin_ref.ppo_update")
@@ -77,13 +81,15 @@ def _workload(n_seeds: int, epochs: int, lam: float, batch_cls: type) -> tuple:
 
 
 def _run(mod: ModuleType, n_seeds: int, epochs: int, lam: float) -> tuple[float, torch.Tensor]:
+    """Seconds of one update, and the parameters after it and its statistics, flattened."""
     batch, perms, hb = _workload(n_seeds, epochs, lam, mod.RolloutBatch)
     model = StackedActorCritic(n_seeds, OBS, ACT, (256, 256, 256), "tanh", list(range(n_seeds)))
     opt = torch.optim.Adam(model.parameters(), lr=3e-4, eps=1e-5, fused=True)
     t = time.perf_counter()
-    mod.ppo_update(model, opt, batch, perms, MB, 0.2, True, 0.0, 0.5, 0.5, True, lam, hb)
+    stats = mod.ppo_update(model, opt, batch, perms, MB, 0.2, True, 0.0, 0.5, 0.5, True, lam, hb)
     elapsed = time.perf_counter() - t
-    return elapsed, torch.cat([p.detach().flatten() for p in model.parameters()])
+    return elapsed, torch.cat([p.detach().flatten() for p in model.parameters()]
+                              + [stats[k] for k in sorted(stats)])
 
 
 def main() -> None:
@@ -116,7 +122,8 @@ def main() -> None:
         for s in args.seeds:
             times: dict[str, list[float]] = {k: [] for k in mods}
             params: dict[str, list[torch.Tensor]] = {k: [] for k in mods}
-            _run(current, s, 1, lam)  # warm-up: allocator, oneDNN kernels
+            for mod in mods.values():  # warm-up: allocator, oneDNN kernels
+                _run(mod, s, 1, lam)
             for _ in range(args.repeats):
                 for key, mod in mods.items():
                     t, p = _run(mod, s, args.epochs, lam)
@@ -131,8 +138,9 @@ def main() -> None:
                 ratio = float(np.median(times["against"]) / np.median(times["current"]))
                 same = all(torch.equal(a, b) for a, b in
                            zip(params["against"], params["current"], strict=True))
-                row.update(against_over_current=ratio, identical_parameters=same)
-                line += f"; {args.against} / current {ratio:.3f}, identical parameters {same}"
+                row.update(against_over_current=ratio, identical_parameters_and_stats=same)
+                line += (f"; {args.against} / current {ratio:.3f}, identical parameters and "
+                         f"stats {same}")
             out["results"][f"lam{lam:g}_{s}seeds"] = row  # type: ignore[index]
             print(line, flush=True)
     if args.out is not None:

@@ -266,9 +266,9 @@ def clip_grad_norm_per_seed(params: list[nn.Parameter], max_norm: float) -> torc
     """
     grads = [p.grad for p in params if p.grad is not None]
     assert grads, "no gradients"
-    sq = torch.linalg.vector_norm(grads[0].flatten(1), dim=1).square()
+    sq = torch.linalg.vector_norm(grads[0].reshape(len(grads[0]), -1), dim=1).square()
     for g in grads[1:]:
-        sq = sq + torch.linalg.vector_norm(g.flatten(1), dim=1).square()
+        sq = sq + torch.linalg.vector_norm(g.reshape(len(g), -1), dim=1).square()
     norm = sq.sqrt()
     coef = (max_norm / (norm + 1e-6)).clamp(max=1.0)
     shaped = {d: coef.view(-1, *([1] * (d - 1))) for d in {g.dim() for g in grads}}

@@ -89,6 +89,9 @@ def ppo_loss(
         ``(L_s [S], stats [len(STAT_NAMES), S])``, the stats detached, in
         :data:`STAT_NAMES` order except ``grad_norm`` (zero here; the update fills it in).
     """
+    if lam > 0 and any(x is None for x in (h_obs, h_actions, h_rewards, h_mask)):
+        raise ValueError("h_obs, h_actions, h_rewards, h_mask: got None, accepted: the D2 "
+                         "windows' tensors whenever lam > 0")
     minibatch_size = mb.obs.shape[1]
     if lam > 0:  # one actor pass over minibatch + D2 windows
         mean_all = model.actor_mean(torch.cat([mb.obs, h_obs], dim=1))
@@ -127,9 +130,9 @@ def ppo_loss(
         loss_s = loss_s - lam * h
     else:
         h = torch.zeros_like(pg_loss)
-    stats = torch.stack([pg_loss, v_loss, entropy, h, approx_kl, clipfrac,
-                         torch.zeros_like(pg_loss)]).detach()
-    return loss_s, stats
+    named = {"policy_loss": pg_loss, "value_loss": v_loss, "entropy": entropy, "hterm": h,
+             "approx_kl": approx_kl, "clipfrac": clipfrac, "grad_norm": torch.zeros_like(h)}
+    return loss_s, torch.stack([named[k] for k in STAT_NAMES]).detach()
 
 
 def permute_batch(batch: RolloutBatch, perm: torch.Tensor) -> RolloutBatch:

@@ -51,3 +51,25 @@ def test_clip_grad_norm_per_seed_matches_torch_on_each_slice() -> None:
         torch.testing.assert_close(norms[s], n)
         torch.testing.assert_close(p1.grad[s], g1)
         torch.testing.assert_close(p2.grad[s], g2)
+
+
+def test_clip_grad_norm_per_seed_takes_any_rank_and_skips_missing_gradients() -> None:
+    g = torch.Generator().manual_seed(1)
+    shapes = [(3,), (3, 4), (3, 2, 5)]  # a per-seed scalar, a vector, a matrix per seed
+    ps = [torch.nn.Parameter(torch.zeros(s)) for s in shapes]
+    scale = torch.tensor([0.01, 1.0, 10.0])  # seed 0 below the bound, seeds 1-2 above
+    for p in ps:
+        p.grad = torch.randn(p.shape, generator=g) * scale.view(-1, *([1] * (p.dim() - 1)))
+    no_grad = torch.nn.Parameter(torch.zeros(3, 7))  # .grad is None: skipped, stays None
+    grads = [p.grad.clone() for p in ps]
+    norms = clip_grad_norm_per_seed([ps[0], no_grad, ps[1], ps[2]], 0.5)
+    assert no_grad.grad is None
+    for s in range(3):
+        qs = [torch.nn.Parameter(torch.zeros(gr[s].shape)) for gr in grads]
+        for q, gr in zip(qs, grads, strict=True):
+            q.grad = gr[s].clone()
+        n = torch.nn.utils.clip_grad_norm_(qs, 0.5)
+        torch.testing.assert_close(norms[s], n)
+        for p, q in zip(ps, qs, strict=True):
+            torch.testing.assert_close(p.grad[s], q.grad)
+    assert torch.equal(ps[1].grad[0], grads[1][0])  # below the bound: not scaled at all

@@ -333,3 +333,15 @@ def test_final_evaluation_labels_the_gait_of_every_seed(tmp_path: Path) -> None:
     assert "gait" not in json.loads((off / "eval.json").read_text())["seeds"]["0"]
     pend = train(tiny_config(env_id="Pendulum-v1", out=str(tmp_path / "p")))  # no gait rules
     assert "gait" not in json.loads((pend / "eval.json").read_text())["seeds"]["0"]
+
+
+def test_ppo_loss_with_lam_needs_the_d2_windows() -> None:
+    from kspin.deep.networks import StackedActorCritic
+
+    model = StackedActorCritic(2, 3, 1, (4,), "tanh", [0, 1])
+    mb = ppo_mod.RolloutBatch(torch.zeros(2, 5, 3), torch.zeros(2, 5, 1),
+                              *(torch.zeros(2, 5) for _ in range(4)))
+    loss, stats = ppo_mod.ppo_loss(model, mb, 0.2, True, 0.0, 0.5, True)
+    assert loss.shape == (2,) and stats.shape == (len(ppo_mod.STAT_NAMES), 2)
+    with pytest.raises(ValueError, match="h_obs, h_actions, h_rewards, h_mask: got None"):
+        ppo_mod.ppo_loss(model, mb, 0.2, True, 0.0, 0.5, True, lam=0.125)
