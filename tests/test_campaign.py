@@ -22,16 +22,23 @@ def _module():  # noqa: ANN202 - a script loaded as a module
     return mod
 
 
-def _archive(root: Path, means: dict[tuple[str, str], float], skip: str = "") -> Path:
-    """One finished run per 5a point; each seed's test returns average to ``means[arm, env]``
-    (two episodes of mean -+1)."""
+def _archive(root: Path, means: dict[tuple[str, str], float], skip: str = "",
+             unfinished: str = "", lam_of: str = "") -> Path:
+    """One finished run per 5a point, its config the point's (``lam_of``'s lam changed);
+    each seed's test returns average to ``means[arm, env]`` (two episodes of mean -+1).
+    ``skip`` is not archived, ``unfinished`` has no eval.json."""
     for p in parse_spec(SPEC_5A).points:
         if p.name == skip:
             continue
         arm, env = p.name.split(",", 1)[0], p.config.env_id
         d = root / p.name
         d.mkdir(parents=True)
-        (d / "config.json").write_text(json.dumps({"env_id": env, "seeds": [0, 1, 2, 3, 4]}))
+        cfg = p.config.to_dict()
+        if p.name == lam_of:
+            cfg["lam"] = 0.5
+        (d / "config.json").write_text(json.dumps(cfg))
+        if p.name == unfinished:
+            continue
         m = means[(arm, env)]
         seeds = {str(s): {"returns": [m - 1.0, m + 1.0]} for s in range(5)}
         (d / "eval.json").write_text(json.dumps({"seeds": seeds}))
@@ -91,7 +98,35 @@ def test_the_authors_reading_wins_when_larger(tmp_path: Path) -> None:
     assert winner == "ddpgh-authors-lam2^-3"
 
 
-def test_an_unfinished_point_stops_the_pick(tmp_path: Path) -> None:
+def test_a_point_not_archived_stops_the_pick(tmp_path: Path) -> None:
     arch = _archive(tmp_path, _means((1.0, 1.0), (1.0, 1.0)), skip="ddpg-per,env_id=Hopper-v5")
-    with pytest.raises(SystemExit, match="ddpg-per,env_id=Hopper-v5"):
+    with pytest.raises(SystemExit, match="not archived: ddpg-per,env_id=Hopper-v5"):
         _module().pick(SPEC_5A, arch)
+
+
+def test_an_unfinished_or_other_setup_stops_the_pick(tmp_path: Path) -> None:
+    mod, means = _module(), _means((1.0, 1.0), (1.0, 1.0))
+    arch = _archive(tmp_path / "a", means, unfinished="ddpg,env_id=Hopper-v5")
+    with pytest.raises(SystemExit, match="unfinished: ddpg,env_id=Hopper-v5"):
+        mod.pick(SPEC_5A, arch)
+    arch = _archive(tmp_path / "b", means, lam_of="ddpgh-paper-lam2^-3,env_id=HalfCheetah-v5")
+    with pytest.raises(SystemExit, match=r"another setup .*lam=0.5, not 0.125"):
+        mod.pick(SPEC_5A, arch)
+
+
+def test_a_ddpg_mean_at_or_below_zero_stops_the_pick(tmp_path: Path) -> None:
+    means = _means((1.0, 1.0), (1.0, 1.0))
+    means[("ddpg", "Hopper-v5")] = -100.0
+    with pytest.raises(SystemExit, match="DDPG's mean is <= 0 on Hopper-v5 -100.0"):
+        _module().pick(SPEC_5A, _archive(tmp_path, means))
+
+
+def test_the_spec_writer_refuses_what_toml_cannot_hold_plainly() -> None:
+    mod = _module()
+    assert mod._toml_value([0.125, 1e-06, "a\\b", True]) == '[0.125, 1e-06, "a\\\\b", true]'
+    with pytest.raises(ValueError, match="control characters"):
+        mod._toml_value("a\nb")
+    with pytest.raises(TypeError, match="no TOML form"):
+        mod._toml_value({"a": 1})
+    with pytest.raises(ValueError, match="bare TOML key"):
+        mod._key("a.b")

@@ -4,8 +4,11 @@ points: which DDPG+H reading goes on to stage 5b, and 5b's spec.
 For each DDPG+H reading of ``stage5a_ddpg.toml`` (every arm with ``lam > 0``) and each
 task: its mean over seeds of the per-seed mean test return, divided by DDPG's (the arm with
 ``algo = "ddpg"``, ``lam = 0`` and no prioritised replay) on the same task. The reading with
-the larger average of those ratios over the tasks wins; a tie (equal to 3 decimals) goes to
-the authors' reading (``h_reward_norm = "minmax"``). It prints the ratios and the outcome;
+the larger average of those ratios over the tasks wins; a tie (the averages equal once
+rounded to 3 decimals) goes to the authors' reading (``h_reward_norm = "minmax"``). A DDPG
+mean at or below 0 stops it (a ratio to it does not rank returns). Each archived run must
+be the 5a point's setup (its resolved config equal to the point's on every field the spec
+sets, and its seeds) and finished. It prints the ratios and the outcome;
 with ``--write`` it writes 5b's spec: 5a's base and grid, seeds 5-9, the arms DDPG, DDPG+PER
 and the winner exactly as 5a defines them (so ``paper_figs/table2.py`` pools each with its
 5a half), the outcome in its header. Every point of 5a must be archived and finished::
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +30,7 @@ import numpy as np
 from kspin.deep.checkpoint import atomic_write_text
 from kspin.deep.results import load_run
 from kspin.deep.stats import seed_means
-from kspin.deep.sweep import parse_spec
+from kspin.deep.sweep import _ALIASES, parse_spec
 
 HERE = Path(__file__).resolve().parent
 SEEDS_5B = [5, 6, 7, 8, 9]
@@ -35,6 +39,18 @@ SEEDS_5B = [5, 6, 7, 8, 9]
 def _is_ddpg(arm: dict[str, Any]) -> bool:
     return arm.get("algo") == "ddpg" and float(arm.get("lam", 0.0)) == 0.0 \
         and not arm.get("prioritized_replay", False)
+
+
+def _set_fields(raw: dict[str, Any], point: Any) -> dict[str, Any]:
+    """The config fields the spec sets for ``point`` (base, grid, its arm), as the point's
+    validated config holds them (JSON-like: tuples as lists), and its seeds."""
+    arm = next(a for a in raw["arms"] if a["name"] == point.name.split(",", 1)[0])
+    keys = {_ALIASES.get(k, k) for part in (raw.get("base", {}), raw.get("grid", {}), arm)
+            for k in part} - {"name", "algo"} | {"seeds", "prioritized_replay"}
+    # (algo is not compared: "ddpg-per" is stored as algo "ddpg" with prioritized_replay)
+    cfg = vars(point.config)
+    return {k: list(cfg[k]) if isinstance(cfg[k], tuple) else cfg[k] for k in sorted(keys)
+            if k in cfg}
 
 
 def pick(spec_path: Path, archive: Path) -> tuple[str, dict[str, dict[str, float]], list[str]]:
@@ -47,18 +63,34 @@ def pick(spec_path: Path, archive: Path) -> tuple[str, dict[str, dict[str, float
     if len(base) != 1 or not readings:
         raise SystemExit(f"{spec_path}: needs one DDPG arm (lam 0, no PER) and DDPG+H arms")
     means: dict[tuple[str, str], float] = {}
-    missing = []
+    missing, unfinished, other = [], [], []
     for p in spec.points:
         d = archive / p.name
-        rec = load_run(d) if (d / "config.json").is_file() else None
-        if rec is None or not rec.finished:
+        if not (d / "config.json").is_file():
             missing.append(p.name)
             continue
+        rec = load_run(d)
+        if not rec.finished:
+            unfinished.append(p.name)
+            continue
         assert rec.eval is not None
-        means[(p.name.split(",", 1)[0], rec.env_id)] = float(np.mean(seed_means(rec.eval)[1]))
-    if missing:
-        raise SystemExit(f"{archive}: not archived or unfinished: {', '.join(missing)}")
+        want = _set_fields(spec.raw, p)
+        got = {k: rec.config.get(k) for k in want}
+        if got != want:
+            diff = ", ".join(f"{k}={got[k]!r}, not {want[k]!r}" for k in want if got[k] != want[k])
+            other.append(f"{p.name} ({diff})")
+            continue
+        means[(p.name.split(",", 1)[0], p.config.env_id)] = float(
+            np.mean(seed_means(rec.eval)[1]))
+    for what, names in (("not archived", missing), ("unfinished", unfinished),
+                        ("another setup than the spec's", other)):
+        if names:
+            raise SystemExit(f"{archive}: {what}: {'; '.join(names)}")
     tasks = sorted({env for _, env in means})
+    low = [f"{env} {means[(base[0], env)]:.1f}" for env in tasks if means[(base[0], env)] <= 0]
+    if low:
+        raise SystemExit(f"DDPG's mean is <= 0 on {', '.join(low)}: the rule's ratios do not "
+                         "rank returns there; decide by hand and write it down")
     ratios: dict[str, dict[str, float]] = {}
     lines = [f"mean test return / DDPG's, per task ({', '.join(tasks)}), and their average:"]
     for arm in readings:
@@ -82,14 +114,23 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, int | float):
         return repr(v)
     if isinstance(v, str):
+        if any(ord(c) < 32 for c in v):
+            raise ValueError(f"a string with control characters: {v!r}")
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise TypeError(f"no TOML form for {v!r}")
 
 
-def spec_5b(spec_path: Path, winner: str, lines: list[str]) -> str:
-    """Stage 5b's spec text: 5a's base and grid, seeds 5-9, DDPG, DDPG+PER and ``winner``."""
+def _key(k: str) -> str:
+    if not k or not all(c.isalnum() or c in "-_" for c in k):
+        raise ValueError(f"a key that is not a bare TOML key: {k!r}")
+    return k
+
+
+def spec_5b(spec_path: Path, winner: str, lines: list[str], name: str) -> str:
+    """Stage 5b's spec text (to be written as ``name``): 5a's base and grid, seeds 5-9, DDPG,
+    DDPG+PER and ``winner``. Raises ``ValueError`` on a value with no plain TOML form."""
     raw = parse_spec(spec_path).raw
     keep = [a for a in raw["arms"]
             if _is_ddpg(a) or a.get("algo") == "ddpg-per" or a["name"] == winner]
@@ -98,17 +139,18 @@ def spec_5b(spec_path: Path, winner: str, lines: list[str]) -> str:
            f"# ({spec_path.name}); the same settings, so paper_figs/table2.py pools each arm",
            "# with its 5a half into 10 seeds. Written by benchmarks/campaign/pick_stage5b.py:",
            *(f"#   {line}" for line in lines),
-           "#   python -m kspin.deep.sweep benchmarks/campaign/stage5b_ddpg.toml --jobs 2",
+           f"#   python -m kspin.deep.sweep benchmarks/campaign/{name} --jobs 2",
            f"out = {_toml_value(str(Path(raw['out']).parent / 'stage5b_ddpg'))}",
            f"seeds = {_toml_value(SEEDS_5B)}"]
     for key, value in raw.items():
         if key not in ("out", "seeds", "arms", "base", "grid"):
-            out.append(f"{key} = {_toml_value(value)}")
+            out.append(f"{_key(key)} = {_toml_value(value)}")
     for table in ("base", "grid"):
         if table in raw:
-            out += ["", f"[{table}]"] + [f"{k} = {_toml_value(v)}" for k, v in raw[table].items()]
+            out += ["", f"[{table}]"] + [f"{_key(k)} = {_toml_value(v)}"
+                                          for k, v in raw[table].items()]
     for arm in keep:
-        out += ["", "[[arms]]"] + [f"{k} = {_toml_value(v)}" for k, v in arm.items()]
+        out += ["", "[[arms]]"] + [f"{_key(k)} = {_toml_value(v)}" for k, v in arm.items()]
     return "\n".join(out) + "\n"
 
 
@@ -123,8 +165,11 @@ def main(argv: list[str] | None = None) -> int:
     winner, _, lines = pick(a.spec, a.archive)
     print("\n".join(lines))
     if a.write is not None:
-        atomic_write_text(a.write, spec_5b(a.spec, winner, lines))
-        parse_spec(a.write)  # the written spec is valid
+        text = spec_5b(a.spec, winner, lines, a.write.name)
+        with tempfile.TemporaryDirectory() as tmp:  # valid before it is written
+            (Path(tmp) / a.write.name).write_text(text)
+            parse_spec(Path(tmp) / a.write.name)
+        atomic_write_text(a.write, text)
         print(f"wrote {a.write}")
     return 0
 
