@@ -24,6 +24,7 @@ import io
 import json
 import math
 import time
+import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from pathlib import Path
@@ -48,6 +49,7 @@ from kspin.deep.config import ADDED_FIELDS, RunConfig, bf16_unsupported
 from kspin.deep.envs import EnvSet, action_bounds, make_env, obs_encoder
 from kspin.deep.evaluate import Policy, evaluate
 from kspin.deep.seed_groups import GROUPS_DIR
+from kspin.deep.system import record_system
 
 TIME_COLUMNS = ("time/elapsed_s", "charts/SPS")
 """Wall-clock columns of metrics.csv: the only ones that differ between identical runs."""
@@ -363,12 +365,14 @@ def train(
         state = None
     if quiet is None:
         quiet = cfg.quiet
-    if cfg.seed_groups > 1:
+    if cfg.seed_groups > 1:  # each group records its own system.json in its directory
+        _record_system(run_dir, None)
         return _train_grouped(cfg, run_dir, quiet, new=resume is None)
 
     run = Run(cfg, run_dir)
     if state is not None:
         run.load_state_dict(state)
+    _record_system(run_dir, run.global_step)
     if resume is None:
         try:
             _check_env_state(run.algo.envs, cfg.env_id)
@@ -450,6 +454,18 @@ def _saved_config(d: Any) -> Any:
     (:data:`kspin.deep.config.ADDED_FIELDS`) at the value they mean, for comparison with the
     run's config; any other difference still counts."""
     return {**ADDED_FIELDS, **d} if isinstance(d, dict) else d
+
+
+def _record_system(run_dir: Path, global_step: int | None) -> None:
+    """Append this process's CPU and library versions to ``system.json``; warn when a resume
+    runs on another stack than the run's last segment (it cannot then reproduce an
+    uninterrupted run bit for bit)."""
+    changed = record_system(run_dir, global_step)
+    if changed:
+        warnings.warn(f"resume: {run_dir} continues on another CPU or library versions than "
+                      f"its last segment ({'; '.join(changed)}): the run stays valid, but it "
+                      "will not equal an uninterrupted run bit for bit (system.json records "
+                      "each segment)", RuntimeWarning, stacklevel=3)
 
 
 def _check_env_state(envs: EnvSet, env_id: str) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import warnings
 from pathlib import Path
 
 import pytest
@@ -35,10 +36,14 @@ def test_ppo_reproduces_the_stored_run(name: str, lam: str, tmp_path: Path) -> N
     assert [len(g["episodes"]) for g in gaits] == [3, 3]
     assert list(rows[0]) == list(ref_rows[0])  # the same columns, in the same order
     assert len(rows) == len(ref_rows) == 2
-    if fingerprint() == json.loads((DATA / "fingerprint.json").read_text()):
+    here, there = fingerprint(), json.loads((DATA / "fingerprint.json").read_text())
+    if here == there:
         assert rows == ref_rows  # bit for bit: every value's repr is the same
         assert ev == ref_eval
     else:  # another CPU or library version: float32-level agreement of the first update
+        differ = [f"{k}: {there.get(k)} here {here.get(k)}" for k in here if here[k] != there.get(k)]
+        warnings.warn("golden runs made elsewhere (" + "; ".join(differ) + "): only the first "
+                      "update is compared, to float32 tolerance", stacklevel=1)
         for col, ref in ref_rows[0].items():
             assert float(rows[0][col]) == pytest.approx(float(ref), rel=1e-3, abs=1e-5), col
     saved = json.loads((out / "config.json").read_text())

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -345,3 +346,33 @@ def test_ppo_loss_with_lam_needs_the_d2_windows() -> None:
     assert loss.shape == (2,) and stats.shape == (len(ppo_mod.STAT_NAMES), 2)
     with pytest.raises(ValueError, match="h_obs, h_actions, h_rewards, h_mask: got None"):
         ppo_mod.ppo_loss(model, mb, 0.2, True, 0.0, 0.5, True, lam=0.125)
+
+
+def test_system_json_records_each_segment_and_a_changed_stack_warns(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import kspin.deep.system as system_mod
+
+    out = tmp_path / "run"
+    train(tiny_config(out=str(out), total_steps=128, checkpoint_every=1))
+    (first,) = system_mod.read_system(out)
+    assert first["global_step"] == 0
+    assert {k: first[k] for k in system_mod.FINGERPRINT_KEYS} == system_mod.fingerprint()
+    assert first["python"] and first["gymnasium"] and first["time_utc"].endswith("Z")
+    # killed at the end: the final checkpoint written, the evaluation not yet
+    state = torch.load(out / "checkpoint.pt", weights_only=False)
+    assert state["finished"]
+    for name in ("eval.json", "policy.pt"):
+        (out / name).unlink()
+    with pytest.warns(RuntimeWarning, match=r"resume: .* another CPU or library versions .*"
+                      r"mujoco: 0\.0\.0 -> "):
+        entries = system_mod.read_system(out)
+        entries[-1]["mujoco"] = "0.0.0"  # as if the last segment ran under another MuJoCo
+        (out / "system.json").write_text(json.dumps(entries))
+        train(resume=out)
+    second = system_mod.read_system(out)[-1]
+    assert second["global_step"] == 128 and second["mujoco"] == system_mod.fingerprint()["mujoco"]
+    assert (out / "eval.json").is_file()
+    with warnings.catch_warnings():  # the same stack again: no warning
+        warnings.simplefilter("error")
+        train(resume=out)
+    assert len(system_mod.read_system(out)) == 3
