@@ -27,6 +27,11 @@ $P benchmarks/profile_iteration.py --algo ppo --seeds 8 --threads 1 --out $R/pph
 # torch.compile, and the update loop (seeds per process; against the loop before its restructuring)
 $P benchmarks/bench_compile.py --seeds 20 8 --out docs/results/compile.json
 $P benchmarks/bench_update_loop.py --seeds 1 2 5 10 20 --repeats 2 --out docs/results/update_loop_seeds.json
-$P benchmarks/bench_update_loop.py --seeds 10 20 --lam 0 0.125 --against 2f5d6c4 --out docs/results/update_loop.json
+$P benchmarks/bench_update_loop.py --seeds 10 20 --lam 0 0.125 --against 2f5d6c4 --repeats 2 --out docs/results/update_loop.json
 $P benchmarks/bench_mlp_backward.py --repeats 4 > docs/results/mlp_backward.txt
+# glibc's allocator thresholds raised: the MLP step alone, and the update
+T=glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=1073741824
+GLIBC_TUNABLES=$T $P benchmarks/bench_mlp_backward.py --repeats 3 > docs/results/mlp_backward_tunables.txt
+$P benchmarks/bench_update_loop.py --seeds 10 20 --repeats 2 --out docs/results/update_loop_malloc_default.json
+GLIBC_TUNABLES=$T $P benchmarks/bench_update_loop.py --seeds 10 20 --repeats 2 --out docs/results/update_loop_malloc_tunables.json
 echo CHAIN DONE
