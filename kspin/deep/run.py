@@ -365,14 +365,12 @@ def train(
         state = None
     if quiet is None:
         quiet = cfg.quiet
-    if cfg.seed_groups > 1:  # each group records its own system.json in its directory
-        _record_system(run_dir, None)
+    if cfg.seed_groups > 1:
         return _train_grouped(cfg, run_dir, quiet, new=resume is None)
 
     run = Run(cfg, run_dir)
     if state is not None:
         run.load_state_dict(state)
-    _record_system(run_dir, run.global_step)
     if resume is None:
         try:
             _check_env_state(run.algo.envs, cfg.env_id)
@@ -380,6 +378,7 @@ def train(
             run.close()
             raise
         atomic_write_text(run_dir / CONFIG, cfg.to_json() + "\n")
+    _record_system(run_dir, run.global_step, new=resume is None)
     cols = run.columns
     metrics_path = run_dir / METRICS
     _write_metrics(metrics_path, run.rows, cols)  # drops rows after the checkpoint
@@ -456,11 +455,11 @@ def _saved_config(d: Any) -> Any:
     return {**ADDED_FIELDS, **d} if isinstance(d, dict) else d
 
 
-def _record_system(run_dir: Path, global_step: int | None) -> None:
-    """Append this process's CPU and library versions to ``system.json``; warn when a resume
-    runs on another stack than the run's last segment (it cannot then reproduce an
-    uninterrupted run bit for bit)."""
-    changed = record_system(run_dir, global_step)
+def _record_system(run_dir: Path, global_step: int | None, new: bool) -> None:
+    """Record this process's CPU and library versions in ``system.json`` (a new run starts
+    it afresh); warn when a resume runs on another stack than the run's last segment (it
+    cannot then reproduce an uninterrupted run bit for bit)."""
+    changed = record_system(run_dir, global_step, new=new)
     if changed:
         warnings.warn(f"resume: {run_dir} continues on another CPU or library versions than "
                       f"its last segment ({'; '.join(changed)}): the run stays valid, but it "
@@ -492,6 +491,7 @@ def _train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool, new: bool) -> Pat
         finally:
             envs.close()
         atomic_write_text(run_dir / CONFIG, cfg.to_json() + "\n")
+    _record_system(run_dir, None, new=new)  # each group records its own in its directory
     return train_grouped(cfg, run_dir, quiet)
 
 

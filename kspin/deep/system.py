@@ -72,10 +72,11 @@ def read_system(run_dir: str | Path) -> list[dict[str, Any]]:
     return entries
 
 
-def record_system(run_dir: str | Path, global_step: int | None) -> list[str]:
+def record_system(run_dir: str | Path, global_step: int | None, new: bool = False) -> list[str]:
     """Append this process's :func:`system_info` to ``run_dir/system.json`` (atomically),
     with the ``global_step`` (env steps per seed) it starts from (``None`` for the parent
-    directory of a seed-grouped run, whose groups record their own).
+    directory of a seed-grouped run, whose groups record their own); ``new``: a new run,
+    whose file starts with this entry (whatever an earlier failed start left).
 
     Returns:
         The :data:`FINGERPRINT_KEYS` whose value differs from the previous entry's, as
@@ -83,7 +84,7 @@ def record_system(run_dir: str | Path, global_step: int | None) -> list[str]:
     """
     from kspin.deep.checkpoint import atomic_write_text
 
-    entries = read_system(run_dir)
+    entries = [] if new else read_system(run_dir)
     info = {"global_step": None if global_step is None else int(global_step), **system_info()}
     changed = []
     if entries:

@@ -353,8 +353,10 @@ def test_system_json_records_each_segment_and_a_changed_stack_warns(
     import kspin.deep.system as system_mod
 
     out = tmp_path / "run"
+    out.mkdir()
+    (out / "system.json").write_text('[{"left by": "a failed start"}]')
     train(tiny_config(out=str(out), total_steps=128, checkpoint_every=1))
-    (first,) = system_mod.read_system(out)
+    (first,) = system_mod.read_system(out)  # a new run starts the file afresh
     assert first["global_step"] == 0
     assert {k: first[k] for k in system_mod.FINGERPRINT_KEYS} == system_mod.fingerprint()
     assert first["python"] and first["gymnasium"] and first["time_utc"].endswith("Z")
