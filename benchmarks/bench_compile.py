@@ -25,7 +25,6 @@ import argparse
 import platform
 import time
 from collections.abc import Callable
-from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -71,8 +70,7 @@ def _ppo_workload(n_seeds: int) -> Callable[[bool], Callable[[], None]]:
         def epoch() -> None:  # ppo_update's epoch: one gather, then consecutive slices
             ep = permute_batch(batch, perm)
             for start in range(0, n, mb):
-                sl = slice(start, start + mb)
-                mb_batch = RolloutBatch(*(getattr(ep, f.name)[:, sl] for f in fields(ep)))
+                mb_batch = ep.minibatch(slice(start, start + mb))
                 opt.zero_grad(set_to_none=True)
                 loss_fn(model, mb_batch).backward()
                 clip(params, 0.5)

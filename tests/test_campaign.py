@@ -60,7 +60,7 @@ def test_the_larger_average_ratio_wins_and_the_spec_keeps_5a_arms(tmp_path: Path
     mod = _module()
     # paper: ratios 1.5 and 0.6 (average 1.05); authors: 1.0 and 1.0 (average 1.0)
     arch = _archive(tmp_path / "a", _means((1.5, 0.6), (1.0, 1.0)))
-    winner, ratios, lines = mod.pick(SPEC_5A, arch)
+    winner, ratios, lines = mod.pick(parse_spec(SPEC_5A), arch)
     assert winner == "ddpgh-paper-lam2^-3"
     assert ratios["ddpgh-paper-lam2^-3"]["HalfCheetah-v5"] == pytest.approx(1.5)
     assert ratios["ddpgh-paper-lam2^-3"]["average"] == pytest.approx(1.05)
@@ -88,37 +88,37 @@ def test_a_tie_goes_to_the_authors_reading(tmp_path: Path) -> None:
     mod = _module()
     # averages 1.0002 and 1.0 are equal to 3 decimals
     arch = _archive(tmp_path, _means((1.2004, 0.8), (1.0, 1.0)))
-    winner, _, lines = mod.pick(SPEC_5A, arch)
+    winner, _, lines = mod.pick(parse_spec(SPEC_5A), arch)
     assert winner == "ddpgh-authors-lam2^-3"
     assert lines[-1] == "picked: ddpgh-authors-lam2^-3 (a tie, to the authors' reading)"
 
 
 def test_the_authors_reading_wins_when_larger(tmp_path: Path) -> None:
-    winner, _, _ = _module().pick(SPEC_5A, _archive(tmp_path, _means((0.9, 0.9), (1.1, 0.95))))
+    winner, _, _ = _module().pick(parse_spec(SPEC_5A), _archive(tmp_path, _means((0.9, 0.9), (1.1, 0.95))))
     assert winner == "ddpgh-authors-lam2^-3"
 
 
 def test_a_point_not_archived_stops_the_pick(tmp_path: Path) -> None:
     arch = _archive(tmp_path, _means((1.0, 1.0), (1.0, 1.0)), skip="ddpg-per,env_id=Hopper-v5")
     with pytest.raises(SystemExit, match="not archived: ddpg-per,env_id=Hopper-v5"):
-        _module().pick(SPEC_5A, arch)
+        _module().pick(parse_spec(SPEC_5A), arch)
 
 
 def test_an_unfinished_or_other_setup_stops_the_pick(tmp_path: Path) -> None:
     mod, means = _module(), _means((1.0, 1.0), (1.0, 1.0))
     arch = _archive(tmp_path / "a", means, unfinished="ddpg,env_id=Hopper-v5")
     with pytest.raises(SystemExit, match="unfinished: ddpg,env_id=Hopper-v5"):
-        mod.pick(SPEC_5A, arch)
+        mod.pick(parse_spec(SPEC_5A), arch)
     arch = _archive(tmp_path / "b", means, lam_of="ddpgh-paper-lam2^-3,env_id=HalfCheetah-v5")
     with pytest.raises(SystemExit, match=r"another setup .*lam=0.5, not 0.125"):
-        mod.pick(SPEC_5A, arch)
+        mod.pick(parse_spec(SPEC_5A), arch)
 
 
 def test_a_ddpg_mean_at_or_below_zero_stops_the_pick(tmp_path: Path) -> None:
     means = _means((1.0, 1.0), (1.0, 1.0))
     means[("ddpg", "Hopper-v5")] = -100.0
     with pytest.raises(SystemExit, match="DDPG's mean is <= 0 on Hopper-v5 -100.0"):
-        _module().pick(SPEC_5A, _archive(tmp_path, means))
+        _module().pick(parse_spec(SPEC_5A), _archive(tmp_path, means))
 
 
 def test_the_spec_writer_refuses_what_toml_cannot_hold_plainly() -> None:

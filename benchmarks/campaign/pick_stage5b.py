@@ -30,7 +30,7 @@ import numpy as np
 from kspin.deep.checkpoint import atomic_write_text
 from kspin.deep.results import load_run
 from kspin.deep.stats import seed_means
-from kspin.deep.sweep import _ALIASES, parse_spec
+from kspin.deep.sweep import _ALIASES, Spec, parse_spec
 
 HERE = Path(__file__).resolve().parent
 SEEDS_5B = [5, 6, 7, 8, 9]
@@ -53,15 +53,15 @@ def _set_fields(raw: dict[str, Any], point: Any) -> dict[str, Any]:
             if k in cfg}
 
 
-def pick(spec_path: Path, archive: Path) -> tuple[str, dict[str, dict[str, float]], list[str]]:
+def pick(spec: Spec, archive: Path) -> tuple[str, dict[str, dict[str, float]], list[str]]:
     """The winning arm's name, ``{reading: {task: ratio, "average": ...}}``, and the lines
-    of the report. Raises ``SystemExit`` naming what is missing or unfinished."""
-    spec = parse_spec(spec_path)
+    of the report (``spec``: 5a's, parsed). Raises ``SystemExit`` naming what is missing,
+    unfinished or of another setup."""
     arms = spec.raw["arms"]
     base = [a["name"] for a in arms if _is_ddpg(a)]
     readings = [a for a in arms if float(a.get("lam", 0.0)) > 0]
     if len(base) != 1 or not readings:
-        raise SystemExit(f"{spec_path}: needs one DDPG arm (lam 0, no PER) and DDPG+H arms")
+        raise SystemExit(f"{spec.path}: needs one DDPG arm (lam 0, no PER) and DDPG+H arms")
     means: dict[tuple[str, str], float] = {}
     missing, unfinished, other = [], [], []
     for p in spec.points:
@@ -128,15 +128,15 @@ def _key(k: str) -> str:
     return k
 
 
-def spec_5b(spec_path: Path, winner: str, lines: list[str], name: str) -> str:
+def spec_5b(spec: Spec, winner: str, lines: list[str], name: str) -> str:
     """Stage 5b's spec text (to be written as ``name``): 5a's base and grid, seeds 5-9, DDPG,
     DDPG+PER and ``winner``. Raises ``ValueError`` on a value with no plain TOML form."""
-    raw = parse_spec(spec_path).raw
+    raw = spec.raw
     keep = [a for a in raw["arms"]
             if _is_ddpg(a) or a.get("algo") == "ddpg-per" or a["name"] == winner]
     out = ["# Table 2 at CPU scale, stage 5b: seeds 5-9 of DDPG, DDPG+PER and the DDPG+H",
            "# reading that the rule of benchmarks/campaign/README.md picked from stage 5a",
-           f"# ({spec_path.name}); the same settings, so paper_figs/table2.py pools each arm",
+           f"# ({spec.path.name}); the same settings, so paper_figs/table2.py pools each arm",
            "# with its 5a half into 10 seeds. Written by benchmarks/campaign/pick_stage5b.py:",
            *(f"#   {line}" for line in lines),
            f"#   python -m kspin.deep.sweep benchmarks/campaign/{name} --jobs 2",
@@ -162,10 +162,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="the directory 5a's points were archived to (sweep --archive)")
     ap.add_argument("--write", type=Path, default=None, help="write 5b's spec here")
     a = ap.parse_args(argv)
-    winner, _, lines = pick(a.spec, a.archive)
+    spec = parse_spec(a.spec)
+    winner, _, lines = pick(spec, a.archive)
     print("\n".join(lines))
     if a.write is not None:
-        text = spec_5b(a.spec, winner, lines, a.write.name)
+        text = spec_5b(spec, winner, lines, a.write.name)
         with tempfile.TemporaryDirectory() as tmp:  # valid before it is written
             (Path(tmp) / a.write.name).write_text(text)
             parse_spec(Path(tmp) / a.write.name)

@@ -16,7 +16,8 @@ With ``lam == 0`` no D2 window is sampled or evaluated: the update is plain PPO.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -45,6 +46,14 @@ class RolloutBatch:
     values: torch.Tensor
     advantages: torch.Tensor
     returns: torch.Tensor
+
+    def map(self, fn: Callable[[torch.Tensor], torch.Tensor]) -> RolloutBatch:
+        """The batch with ``fn`` applied to every field (each ``[S, N, ...]``)."""
+        return RolloutBatch(*(fn(getattr(self, f.name)) for f in fields(self)))
+
+    def minibatch(self, sl: slice) -> RolloutBatch:
+        """Samples ``sl`` of every seed (views, no copy)."""
+        return self.map(lambda x: x[:, sl])
 
 
 STAT_NAMES = (
@@ -138,11 +147,8 @@ def ppo_loss(
 def permute_batch(batch: RolloutBatch, perm: torch.Tensor) -> RolloutBatch:
     """``batch`` with each seed's samples in the order ``perm [S, N]`` (one gather per field;
     the minibatches of an epoch are then consecutive slices of it)."""
-    return RolloutBatch(*(
-        torch.take_along_dim(x, perm[..., None] if x.dim() == 3 else perm, dim=1)
-        for x in (batch.obs, batch.actions, batch.logp, batch.values, batch.advantages,
-                  batch.returns)
-    ))
+    return batch.map(
+        lambda x: torch.take_along_dim(x, perm[..., None] if x.dim() == 3 else perm, dim=1))
 
 
 def ppo_update(
@@ -187,9 +193,7 @@ def ppo_update(
     for epoch in range(epochs):
         ep = permute_batch(batch, perms_t[epoch])
         for start in range(0, n, minibatch_size):
-            sl = slice(start, start + minibatch_size)
-            mb = RolloutBatch(ep.obs[:, sl], ep.actions[:, sl], ep.logp[:, sl],
-                              ep.values[:, sl], ep.advantages[:, sl], ep.returns[:, sl])
+            mb = ep.minibatch(slice(start, start + minibatch_size))
             if hbatch is not None:
                 loss_s, stats = ppo_loss(
                     model, mb, clip_coef, clip_vloss, ent_coef, vf_coef, norm_adv, lam,

@@ -39,13 +39,15 @@ def _cpu() -> tuple[str, str]:
     return model or platform.processor(), hashlib.sha256(flags.encode()).hexdigest()
 
 
-def fingerprint() -> dict[str, str]:
-    """:data:`FINGERPRINT_KEYS`: the machine, its CPU flags, torch, numpy and MuJoCo."""
+def fingerprint(cpu_flags_sha256: str | None = None) -> dict[str, str]:
+    """:data:`FINGERPRINT_KEYS`: the machine, its CPU flags, torch, numpy and MuJoCo
+    (``cpu_flags_sha256``: the flags' hash when the caller has read it already)."""
     import mujoco
     import numpy
     import torch
 
-    return {"machine": platform.machine(), "cpu_flags_sha256": _cpu()[1],
+    return {"machine": platform.machine(),
+            "cpu_flags_sha256": cpu_flags_sha256 if cpu_flags_sha256 is not None else _cpu()[1],
             "torch": torch.__version__, "numpy": numpy.__version__,
             "mujoco": mujoco.__version__}
 
@@ -54,7 +56,8 @@ def system_info() -> dict[str, Any]:
     """:func:`fingerprint` plus the CPU model, Python, Gymnasium, the OS and the UTC time."""
     import gymnasium
 
-    return {**fingerprint(), "cpu": _cpu()[0], "python": sys.version.split()[0],
+    model, flags = _cpu()
+    return {**fingerprint(flags), "cpu": model, "python": sys.version.split()[0],
             "gymnasium": gymnasium.__version__, "platform": platform.platform(),
             "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
 

@@ -10,8 +10,7 @@ from pathlib import Path
 import pytest
 
 from kspin.deep.cli import main
-
-from .golden import fingerprint
+from kspin.deep.system import fingerprint
 
 DATA = Path(__file__).parent / "data"
 TIME_COLUMNS = ("time/elapsed_s", "charts/SPS")
