@@ -71,6 +71,7 @@ def test_the_larger_average_ratio_wins_and_the_spec_keeps_5a_arms(tmp_path: Path
     spec_b, spec_a = parse_spec(out), parse_spec(SPEC_5A)
     assert spec_b.raw["seeds"] == [5, 6, 7, 8, 9]
     assert spec_b.raw["out"] == "runs/table2/stage5b_ddpg"
+    assert spec_b.raw["archive"] == "docs/results/table2/stage5b_ddpg"  # its own, not 5a's
     assert spec_b.raw["base"] == spec_a.raw["base"] and spec_b.raw["grid"] == spec_a.raw["grid"]
     arms_a = {a["name"]: a for a in spec_a.raw["arms"]}
     assert [a["name"] for a in spec_b.raw["arms"]] == ["ddpg", "ddpg-per", "ddpgh-paper-lam2^-3"]

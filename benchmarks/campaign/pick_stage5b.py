@@ -13,8 +13,7 @@ with ``--write`` it writes 5b's spec: 5a's base and grid, seeds 5-9, the arms DD
 and the winner exactly as 5a defines them (so ``paper_figs/table2.py`` pools each with its
 5a half), the outcome in its header. Every point of 5a must be archived and finished::
 
-    python benchmarks/campaign/pick_stage5b.py --archive docs/results/table2/stage5a_ddpg \\
-        --write benchmarks/campaign/stage5b_ddpg.toml
+    python benchmarks/campaign/pick_stage5b.py --write benchmarks/campaign/stage5b_ddpg.toml
 """
 
 from __future__ import annotations
@@ -139,11 +138,13 @@ def spec_5b(spec: Spec, winner: str, lines: list[str], name: str) -> str:
            f"# ({spec.path.name}); the same settings, so paper_figs/table2.py pools each arm",
            "# with its 5a half into 10 seeds. Written by benchmarks/campaign/pick_stage5b.py:",
            *(f"#   {line}" for line in lines),
-           f"#   python -m kspin.deep.sweep benchmarks/campaign/{name} --jobs 2",
+           f"#   python -m kspin.deep.sweep benchmarks/campaign/{name} --jobs 1",
            f"out = {_toml_value(str(Path(raw['out']).parent / 'stage5b_ddpg'))}",
            f"seeds = {_toml_value(SEEDS_5B)}"]
+    if "archive" in raw:
+        out.append(f"archive = {_toml_value(str(Path(raw['archive']).parent / 'stage5b_ddpg'))}")
     for key, value in raw.items():
-        if key not in ("out", "seeds", "arms", "base", "grid"):
+        if key not in ("out", "archive", "seeds", "arms", "base", "grid"):
             out.append(f"{_key(key)} = {_toml_value(value)}")
     for table in ("base", "grid"):
         if table in raw:
@@ -158,12 +159,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spec", type=Path, default=HERE / "stage5a_ddpg.toml",
                     help="stage 5a's spec")
-    ap.add_argument("--archive", type=Path, required=True,
-                    help="the directory 5a's points were archived to (sweep --archive)")
+    ap.add_argument("--archive", type=Path, default=None,
+                    help="the directory 5a's points were archived to (sweep --archive; "
+                         "default: the spec's 'archive')")
     ap.add_argument("--write", type=Path, default=None, help="write 5b's spec here")
     a = ap.parse_args(argv)
     spec = parse_spec(a.spec)
-    winner, _, lines = pick(spec, a.archive)
+    archive = a.archive if a.archive is not None else spec.archive
+    if archive is None:
+        ap.error(f"--archive: {a.spec} has no 'archive' key; name the directory")
+    winner, _, lines = pick(spec, archive)
     print("\n".join(lines))
     if a.write is not None:
         text = spec_5b(spec, winner, lines, a.write.name)

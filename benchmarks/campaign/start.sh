@@ -8,7 +8,8 @@
 #   this checkout while the campaign runs cannot change a point halfway; its runs/ is a
 #   link to this checkout's runs/, where the points live.
 # - The specs run as one queue of points (python -m kspin.deep.sweep A.toml B.toml ...,
-#   docs/sweeps.md), two at a time (JOBS to change it); the log is appended to
+#   docs/sweeps.md), one at a time (JOBS to change it: the later stages train each point's seeds
+#   in two groups of processes, so one point keeps both cores busy; README), the log appended to
 #   runs/table2/campaign.log.
 # - The pid written to runs/table2/sweep.pid is the sweep process itself, so that
 #   benchmarks/deep_paused.sh pauses it and its workers while something is timed.
@@ -17,7 +18,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 root=$(pwd)
 tree=${CAMPAIGN_TREE:-$root/../campaign}
-jobs=${JOBS:-2}
+jobs=${JOBS:-1}
 specs=("$@")
 if [ ${#specs[@]} -eq 0 ]; then
   specs=(benchmarks/campaign/stage3_tasks.toml benchmarks/campaign/stage5a_ddpg.toml

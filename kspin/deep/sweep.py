@@ -4,6 +4,7 @@ interruptions. ``python -m kspin.deep.sweep SPEC.toml [--jobs N] [--backend loca
 A spec (TOML) is a base config plus a grid::
 
     out = "runs/tiny"          # where the sweep lives (required)
+    archive = "docs/results/tiny"  # optional: finished points kept in the repository
     seeds = [0, 1]             # the seeds of every point (else base.seeds, else the default)
     num_cpus = 1               # Ray: CPUs per task (default: the point's torch_threads)
     [base]                     # train flags' field names (plus "algo" and "preset")
@@ -39,8 +40,14 @@ one (its worker raised; the error is kept in ``<point>/sweep_failed.json``) is r
 with ``--retry-failed``. ``<out>/index.json`` (written atomically whenever a point changes
 state) lists every point with its directory (relative to ``out``), config, status and
 result summary. ``--status`` prints
-each point's state (done, running, interrupted, failed with its last error line, pending)
-and starts nothing.
+each point's state (done, archived, running, interrupted, failed with its last error line,
+pending) and starts nothing.
+
+**Archive** (``archive = "DIR"`` at the top of the spec): ``--archive`` copies the finished
+points' summaries there (``kspin.deep.results.archive_run``), small enough to commit, and a
+point whose copy is there counts as finished (``archived``) where its run directory is gone
+(a fresh clone, a new machine): it is not run again. An archived copy whose setup or seeds
+differ from the point's (a spec edited afterwards) is refused before anything runs.
 
 **Several specs** (``python -m kspin.deep.sweep A.toml B.toml ...``): all are validated
 first, then their points run as one queue in the order given, so that the cores stay busy
@@ -83,8 +90,8 @@ LOCK = "sweep.lock"
 FAILED = "sweep_failed.json"
 POINT = "sweep_point.json"
 INDEX = "index.json"
-STATUSES = ("done", "running", "interrupted", "failed", "pending")
-_TOP_KEYS = {"out", "seeds", "num_cpus", "base", "grid", "arms"}
+STATUSES = ("done", "archived", "running", "interrupted", "failed", "pending")
+_TOP_KEYS = {"out", "archive", "seeds", "num_cpus", "base", "grid", "arms"}
 _ALIASES = {"env": "env_id"}  # flag name -> field name
 
 
@@ -131,6 +138,8 @@ class Spec:
     points: tuple[Point, ...]
     num_cpus: int | None
     raw: dict[str, Any]
+    archive: Path | None = None
+    """Where the finished points' summaries are kept (the spec's ``archive``), or None."""
 
 
 def _fields(cfg_cls: type[RunConfig]) -> set[str]:
@@ -161,6 +170,9 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
     if not isinstance(raw.get("out"), str) or not raw["out"]:
         raise invalid("out", raw.get("out"), "a non-empty directory path (required)")
     out = Path(raw["out"])
+    archive = raw.get("archive")
+    if archive is not None and (not isinstance(archive, str) or not archive):
+        raise invalid("archive", archive, "a non-empty directory path")
     for name in ("base", "grid"):
         if not isinstance(raw.get(name, {}), dict):
             raise invalid(name, raw[name], "a TOML table")
@@ -235,7 +247,44 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
     names_seen = [p.name for p in points]
     if len(set(names_seen)) != len(names_seen):
         raise invalid("grid", grid, "values that give distinct point names")
-    return Spec(path, out, tuple(points), num_cpus, raw)
+    spec = Spec(path, out, tuple(points), num_cpus, raw,
+                Path(archive) if archive is not None else None)
+    for p in points:
+        _check_archived(spec, p)
+    return spec
+
+
+def _archived_dir(spec: Spec, point: Point) -> Path | None:
+    """The point's finished copy in the spec's archive (``<archive>/<name>`` with eval.json
+    and config.json), or None."""
+    if spec.archive is None:
+        return None
+    d = spec.archive / point.name
+    return d if (d / EVAL).is_file() and (d / CONFIG).is_file() else None
+
+
+def _check_archived(spec: Spec, point: Point) -> None:
+    """Refuse a spec whose archive holds the point with another setup or other seeds: the
+    spec was edited after the point finished, and the archived result is not this point's."""
+    from kspin.deep.results import comparison_key
+
+    d = _archived_dir(spec, point)
+    if d is None:
+        return
+    try:
+        got = json.loads((d / CONFIG).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise invalid("archive", str(d / CONFIG), f"a readable config.json ({exc})") from None
+    want = point.config.resolved(str(point.dir)).to_dict()
+    a, b = dict(comparison_key(got)), dict(comparison_key(want))
+    diff = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+    if list(got.get("seeds", [])) != list(want["seeds"]):
+        diff.insert(0, "seeds")
+    if diff:
+        shown = ", ".join(f"{k}={got.get(k)!r} (spec: {want.get(k)!r})" for k in diff[:4])
+        raise invalid(f"point {point.name}", str(d),
+                      f"an archived copy with the spec's setup and seeds; it differs in {shown}"
+                      " (rename the point or move the archived copy away)")
 
 
 # ------------------------------------------------------------------------------ point state
@@ -291,10 +340,12 @@ def write_index(spec: Spec) -> dict[str, Any]:
     """Write ``<out>/index.json`` from the points' directories (atomically); returns it."""
     points = []
     for p in spec.points:
-        status, err = point_status(p.dir)
+        status, err = spec_point_status(spec, p)
+        where = _archived_dir(spec, p) if status == "archived" else p.dir
         points.append({"name": p.name, "dir": p.dir.name, "grid": p.grid_values,
                        "config": p.config.to_dict(), "status": status, "error": err,
-                       "summary": _summary(p.dir) if status == "done" else None})
+                       "archived_dir": str(where) if status == "archived" else None,
+                       "summary": _summary(where) if status in ("done", "archived") else None})
     index = {"spec": spec.raw, "spec_path": str(spec.path), "points": points,
              "updated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     spec.out.mkdir(parents=True, exist_ok=True)
@@ -334,10 +385,19 @@ def run_point(point_dir: str | Path) -> str:
         return "done"
 
 
-def _prepare(point: Point, retry_failed: bool) -> bool:
+def spec_point_status(spec: Spec, point: Point) -> tuple[str, str | None]:
+    """:func:`point_status` of the point's directory, except that a point not finished
+    there but finished in the spec's archive is ``archived`` (done: not run again)."""
+    status, err = point_status(point.dir)
+    if status != "done" and _archived_dir(spec, point) is not None:
+        return "archived", None
+    return status, err
+
+
+def _prepare(spec: Spec, point: Point, retry_failed: bool) -> bool:
     """Write the point's config for its worker; True if the point should run now."""
-    status, _ = point_status(point.dir)
-    if status in ("done", "running") or (status == "failed" and not retry_failed):
+    status, _ = spec_point_status(spec, point)
+    if status in ("done", "archived", "running") or (status == "failed" and not retry_failed):
         return False
     point.dir.mkdir(parents=True, exist_ok=True)
     if status == "failed":
@@ -360,7 +420,7 @@ def _todo(specs: list[Spec], retry_failed: bool) -> list[tuple[Spec, Point]]:
     for spec in specs:
         for p in spec.points:
             key = p.dir.resolve()
-            if key not in seen and _prepare(p, retry_failed):
+            if key not in seen and _prepare(spec, p, retry_failed):
                 out.append((spec, p))
             seen.add(key)
     return out
@@ -452,22 +512,31 @@ def status_lines(spec: Spec) -> list[str]:
     """One line per point: ``<status>  <name>  [error]``."""
     lines = []
     for p in spec.points:
-        status, err = point_status(p.dir)
+        status, err = spec_point_status(spec, p)
         lines.append(f"{status:<11s} {p.name}" + (f"  ({err})" if err else ""))
     return lines
 
 
-def archive_points(spec: Spec, dest: Path) -> list[str]:
-    """Archive every finished point of ``spec`` to ``dest/<name>``
-    (:func:`kspin.deep.results.archive_run`); one line per point: archived or its status."""
+def archive_points(spec: Spec, dest: Path | None = None) -> list[str]:
+    """Archive every point of ``spec`` finished in its directory to ``dest/<name>``
+    (:func:`kspin.deep.results.archive_run`; ``dest`` defaults to the spec's ``archive``);
+    one line per point: archived, kept (archived before, its run directory gone) or its
+    status."""
     from kspin.deep.results import archive_run
 
+    if dest is None:
+        if spec.archive is None:
+            raise invalid("archive", None, f"a destination: --archive DEST, or an 'archive' "
+                          f"key in {spec.path}")
+        dest = spec.archive
     lines = []
     for p in spec.points:
-        status, _ = point_status(p.dir)
+        status, _ = spec_point_status(spec, p)
         if status == "done":
             archive_run(p.dir, dest / p.name)
             lines.append(f"archived    {p.name} -> {dest / p.name}")
+        elif status == "archived" and dest.resolve() == spec.archive.resolve():
+            lines.append(f"archived    {p.name} (kept: {dest / p.name})")
         else:
             lines.append(f"{status:<11s} {p.name} (not archived)")
     return lines
@@ -485,15 +554,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--address", default=None, help="Ray: address of an existing cluster")
     p.add_argument("--retry-failed", action="store_true", help="run failed points again")
     p.add_argument("--quiet", action="store_true")
-    p.add_argument("--archive", metavar="DEST", default=None,
+    p.add_argument("--archive", metavar="DEST", nargs="?", const="", default=None,
                    help="copy every finished point's config.json, eval.json and a compact "
-                        "metrics.csv to DEST/<point> (kspin.deep.results.archive_run), run "
-                        "nothing")
+                        "metrics.csv to DEST/<point> (kspin.deep.results.archive_run; no DEST: "
+                        "the spec's 'archive'), run nothing")
     p.add_argument("--run-point", metavar="POINT_DIR", help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.run_point:
         return 0 if run_point(a.run_point) in ("done", "running") else 1
     try:
+        if a.archive and a.archive.endswith(".toml"):
+            raise invalid("archive", a.archive, "a directory, not a spec (write the spec "
+                          "first: SPEC.toml --archive [DEST])")
         if not a.spec:
             raise invalid("spec", None, "the path of a sweep spec (TOML), or several")
         if a.archive is not None and len(a.spec) > 1:
@@ -508,7 +580,7 @@ def main(argv: list[str] | None = None) -> int:
             print("\n".join(_status_text(specs)))
             return 0
         if a.archive is not None:
-            for line in archive_points(specs[0], Path(a.archive)):
+            for line in archive_points(specs[0], Path(a.archive) if a.archive else None):
                 print(line)
             return 0
         if a.backend == "ray":
@@ -520,7 +592,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     lines = _status_text(specs)
     print("\n".join(lines))
-    return 0 if all(line.startswith(("done", "# ")) for line in lines) else 1
+    return 0 if all(line.startswith(("done", "archived", "# ")) for line in lines) else 1
 
 
 def _status_text(specs: list[Spec]) -> list[str]:

@@ -240,6 +240,63 @@ def test_several_specs_run_as_one_queue(tmp_path: Path, capsys) -> None:
     assert "one spec with --archive" in capsys.readouterr().err
 
 
+def test_archived_points_count_as_done_on_a_new_machine(tmp_path: Path, capsys) -> None:
+    """A spec's ``archive``: points finished and archived are not run again once their run
+    directories are gone (a fresh clone); a spec edited after archiving is refused."""
+    text = TINY.format(out=tmp_path / "runs", steps=128).replace(
+        "seeds = [0, 1]", f'archive = "{tmp_path / "kept"}"\nseeds = [0, 1]')
+    spec = write_spec(tmp_path, text)
+    assert main([str(spec), "--jobs", "2", "--quiet"]) == 0
+    capsys.readouterr()
+    assert main([str(spec), "--archive"]) == 0  # no DEST: the spec's archive
+    assert capsys.readouterr().out.split("\n")[0] == (
+        f"archived    lam=0.0 -> {tmp_path / 'kept' / 'lam=0.0'}")
+    import shutil
+
+    shutil.rmtree(tmp_path / "runs" / "lam=0.125")  # its run directory lost
+    assert main([str(spec), "--status"]) == 0
+    assert capsys.readouterr().out.split("\n")[:2] == ["done        lam=0.0",
+                                                       "archived    lam=0.125"]
+    t0 = time.perf_counter()
+    assert main([str(spec), "--jobs", "2", "--quiet"]) == 0  # nothing is trained again
+    assert time.perf_counter() - t0 < 15 and not (tmp_path / "runs" / "lam=0.125").exists()
+    index = json.loads((tmp_path / "runs" / "index.json").read_text())
+    kept = json.loads((tmp_path / "kept" / "lam=0.125" / "eval.json").read_text())
+    p = index["points"][1]
+    assert p["status"] == "archived" and p["archived_dir"] == str(tmp_path / "kept" / "lam=0.125")
+    assert p["summary"]["per_seed_means"]["1"] == pytest.approx(kept["seeds"]["1"]["mean"])
+    capsys.readouterr()
+    assert main([str(spec), "--archive"]) == 0
+    assert capsys.readouterr().out.split("\n")[1] == (
+        f"archived    lam=0.125 (kept: {tmp_path / 'kept' / 'lam=0.125'})")
+    # bookkeeping may change (where it runs, how often it checkpoints, how seeds are grouped)
+    write_spec(tmp_path, text.replace("checkpoint_every = 1", "checkpoint_every = 3\n"
+                                      "seed_groups = 2"))
+    assert [x.startswith("archived") for x in
+            [ln for ln in _status(spec) if "lam=0.125" in ln]] == [True]
+    # the setup or the seeds may not: the archived result is not the edited spec's point
+    for old, new, key in (("total_steps = 128", "total_steps = 192", "total_steps"),
+                          ("seeds = [0, 1]", "seeds = [0, 2]", "seeds")):
+        write_spec(tmp_path, text.replace(old, new))
+        assert main([str(spec), "--status"]) == 2
+        err = capsys.readouterr().err
+        assert "point lam=0.0: got" in err and f"differs in {key}=" in err, err
+    write_spec(tmp_path, text.replace(f'archive = "{tmp_path / "kept"}"', "archive = 3"))
+    assert main([str(spec), "--status"]) == 2
+    assert "archive: got 3, accepted: a non-empty directory path" in capsys.readouterr().err
+    assert main(["--archive", str(spec)]) == 2  # the spec taken for DEST
+    assert "archive: got" in capsys.readouterr().err
+    write_spec(tmp_path, TINY.format(out=tmp_path / "runs", steps=128))
+    assert main([str(spec), "--archive"]) == 2
+    assert "--archive DEST, or an 'archive' key" in capsys.readouterr().err
+
+
+def _status(spec: Path) -> list[str]:
+    from kspin.deep.sweep import status_lines
+
+    return status_lines(parse_spec(spec))
+
+
 def test_a_killed_sweep_resumes_and_ends_like_an_uninterrupted_one(tmp_path: Path) -> None:
     full = write_spec(tmp_path, TINY.format(out=tmp_path / "full", steps=1280), "full.toml")
     killed = write_spec(tmp_path, TINY.format(out=tmp_path / "killed", steps=1280), "k.toml")
