@@ -1,4 +1,5 @@
-"""benchmarks/campaign/pick_stage5b.py: the rule that picks stage 5b's DDPG+H reading."""
+"""benchmarks/campaign/: pick_stage5b.py, the rule that picks stage 5b's DDPG+H reading, and
+adopt_quality_run.py, which takes a finished run of the same setup as a campaign point."""
 
 from __future__ import annotations
 
@@ -14,8 +15,8 @@ CAMPAIGN = Path(__file__).resolve().parents[1] / "benchmarks" / "campaign"
 SPEC_5A = CAMPAIGN / "stage5a_ddpg.toml"
 
 
-def _module():  # noqa: ANN202 - a script loaded as a module
-    spec = importlib.util.spec_from_file_location("pick_stage5b", CAMPAIGN / "pick_stage5b.py")
+def _module(name: str = "pick_stage5b"):  # noqa: ANN202 - a script loaded as a module
+    spec = importlib.util.spec_from_file_location(name, CAMPAIGN / f"{name}.py")
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
@@ -131,3 +132,34 @@ def test_the_spec_writer_refuses_what_toml_cannot_hold_plainly() -> None:
         mod._toml_value({"a": 1})
     with pytest.raises(ValueError, match="bare TOML key"):
         mod._key("a.b")
+
+
+def test_a_run_of_the_same_setup_is_adopted_and_one_of_another_is_refused(tmp_path: Path,
+                                                                          capsys) -> None:
+    mod = _module("adopt_quality_run")
+    spec = tmp_path / "5a.toml"
+    spec.write_text(SPEC_5A.read_text().replace('archive = "docs/results/table2/stage5a_ddpg"',
+                                                f'archive = "{tmp_path / "arch"}"'))
+    src = CAMPAIGN.parents[1] / "docs/results/quality_ddpg/halfcheetah-ddpg"
+    # DDPG's run is not DDPG+PER's point: refused, nothing left behind
+    assert mod.main(["--spec", str(spec), "--point", "ddpg-per,env_id=HalfCheetah-v5"]) == 2
+    assert "differs in" in capsys.readouterr().err
+    assert not (tmp_path / "arch" / "ddpg-per,env_id=HalfCheetah-v5").exists()
+    assert mod.main(["--spec", str(spec)]) == 0
+    dest = tmp_path / "arch" / "ddpg,env_id=HalfCheetah-v5"
+    from kspin.deep.sweep import spec_point_status
+
+    parsed = parse_spec(spec)
+    point = next(p for p in parsed.points if p.name == "ddpg,env_id=HalfCheetah-v5")
+    assert spec_point_status(parsed, point)[0] == "archived"
+    old, new = (json.loads((d / "eval.json").read_text()) for d in (src, dest))
+    assert [new["seeds"][s]["returns"] for s in old["seeds"]] == \
+        [old["seeds"][s]["returns"] for s in old["seeds"]]
+    assert json.loads((dest / "provenance.json").read_text())["copied_from"] == \
+        "docs/results/quality_ddpg/halfcheetah-ddpg"
+    # the labels come from today's rules on the stored features
+    feats = old["seeds"]["1"]["gait"]["features"]
+    feats[0] = {**feats[0], "upside_down_fraction": 0.9}  # an episode on its back
+    relabelled, changed = mod.relabel(old, "HalfCheetah-v5")
+    assert relabelled["seeds"]["1"]["gait"]["episodes"][0] == "flipping"
+    assert changed == ["seed 1: running -> flipping"]

@@ -389,9 +389,11 @@ class HTermConfig:
                 "h_gamma": self.resolved_h_gamma}
 
 
-ADDED_FIELDS: dict[str, Any] = {"seed_groups": 1, "precision": "fp32"}
+ADDED_FIELDS: dict[str, Any] = {"seed_groups": 1, "precision": "fp32", "gait_episodes": 3}
 """Fields added after runs were written (config.json, checkpoints, archives), with the value
-a config without them means: a run written before them resumes and pools with newer ones."""
+a config without them means: a run written before them resumes and pools with newer ones.
+(``gait_episodes``: runs finished before the final evaluation labelled gaits were labelled
+afterwards by ``python -m kspin.deep.gaits`` with 3 episodes per seed.)"""
 
 PRECISIONS = ("fp32", "bf16")
 """Accepted values of ``precision``."""
