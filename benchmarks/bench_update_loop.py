@@ -124,8 +124,9 @@ def main() -> None:
             params: dict[str, list[torch.Tensor]] = {k: [] for k in mods}
             for mod in mods.values():  # warm-up: allocator, oneDNN kernels
                 _run(mod, s, 1, lam)
-            for _ in range(args.repeats):
-                for key, mod in mods.items():
+            for rep in range(args.repeats):  # the order alternates: neither always runs first
+                order = list(mods.items())
+                for key, mod in order if rep % 2 == 0 else order[::-1]:
                     t, p = _run(mod, s, args.epochs, lam)
                     times[key].append(t)
                     params[key].append(p)
