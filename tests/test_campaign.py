@@ -138,8 +138,11 @@ def test_a_run_of_the_same_setup_is_adopted_and_one_of_another_is_refused(tmp_pa
                                                                           capsys) -> None:
     mod = _module("adopt_quality_run")
     spec = tmp_path / "5a.toml"
-    spec.write_text(SPEC_5A.read_text().replace('archive = "docs/results/table2/stage5a_ddpg"',
-                                                f'archive = "{tmp_path / "arch"}"'))
+    text = (SPEC_5A.read_text()
+            .replace('archive = "docs/results/table2/stage5a_ddpg"', f'archive = "{tmp_path / "arch"}"')
+            .replace('out = "runs/table2/stage5a_ddpg"', f'out = "{tmp_path / "runs"}"'))
+    assert str(tmp_path / "arch") in text and str(tmp_path / "runs") in text
+    spec.write_text(text)
     src = CAMPAIGN.parents[1] / "docs/results/quality_ddpg/halfcheetah-ddpg"
     # DDPG's run is not DDPG+PER's point: refused, nothing left behind
     assert mod.main(["--spec", str(spec), "--point", "ddpg-per,env_id=HalfCheetah-v5"]) == 2
@@ -147,6 +150,9 @@ def test_a_run_of_the_same_setup_is_adopted_and_one_of_another_is_refused(tmp_pa
     assert not (tmp_path / "arch" / "ddpg-per,env_id=HalfCheetah-v5").exists()
     assert mod.main(["--spec", str(spec)]) == 0
     dest = tmp_path / "arch" / "ddpg,env_id=HalfCheetah-v5"
+    with pytest.raises(SystemExit):  # archived already: not overwritten
+        mod.main(["--spec", str(spec)])
+    assert "exists: the point is archived already" in capsys.readouterr().err
     from kspin.deep.sweep import spec_point_status
 
     parsed = parse_spec(spec)

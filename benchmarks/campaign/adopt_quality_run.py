@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
 import sys
 from collections import Counter
 from pathlib import Path
@@ -31,7 +33,7 @@ from typing import Any
 
 from kspin.deep.checkpoint import atomic_write_json, atomic_write_text
 from kspin.deep.gaits import FORMAT, label_features, majority
-from kspin.deep.sweep import parse_spec
+from kspin.deep.sweep import parse_spec, spec_point_status
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -64,37 +66,59 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--spec", type=Path, default=ROOT / "benchmarks/campaign/stage5a_ddpg.toml")
     ap.add_argument("--point", default="ddpg,env_id=HalfCheetah-v5")
     a = ap.parse_args(argv)
-    spec = parse_spec(a.spec)
+    here = os.getcwd()
+    os.chdir(ROOT)  # the specs' paths (out, archive) are relative to the repository root
+    try:
+        return _adopt(ap, a, a.src.resolve() if a.src.is_absolute() else Path(here) / a.src,
+                      a.spec if a.spec.is_absolute() else Path(here) / a.spec)
+    finally:
+        os.chdir(here)
+
+
+def _adopt(ap: argparse.ArgumentParser, a: argparse.Namespace, src: Path,
+           spec_path: Path) -> int:
+    spec = parse_spec(spec_path)
     if spec.archive is None:
-        ap.error(f"{a.spec} names no archive")
+        ap.error(f"{spec_path} names no archive")
     point = next((p for p in spec.points if p.name == a.point), None)
     if point is None:
-        ap.error(f"--point: {a.point!r} is not a point of {a.spec}")
-    cfg = json.loads((a.src / "config.json").read_text())
-    ev = json.loads((a.src / "eval.json").read_text())
-    new_eval, changed = relabel(ev, cfg["env_id"])
-    dest = (ROOT / spec.archive if not spec.archive.is_absolute() else spec.archive) / a.point
-    dest.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(dest / "config.json", (a.src / "config.json").read_text())
-    atomic_write_text(dest / "metrics.csv", (a.src / "metrics.csv").read_text())
-    atomic_write_json(dest / "eval.json", new_eval)
-    atomic_write_json(dest / "provenance.json", {
-        "copied_from": str(a.src.resolve().relative_to(ROOT)),
+        ap.error(f"--point: {a.point!r} is not a point of {spec_path}")
+    dest = spec.archive.resolve() / a.point
+    if dest.exists():
+        ap.error(f"{dest} exists: the point is archived already (move it away to adopt again)")
+    try:
+        origin = str(src.relative_to(ROOT))
+    except ValueError:
+        origin = str(src)
+    cfg = json.loads((src / "config.json").read_text())
+    new_eval, changed = relabel(json.loads((src / "eval.json").read_text()), cfg["env_id"])
+    tmp = dest.with_name(dest.name + ".adopting")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    atomic_write_text(tmp / "config.json", (src / "config.json").read_text())
+    atomic_write_text(tmp / "metrics.csv", (src / "metrics.csv").read_text())
+    atomic_write_json(tmp / "eval.json", new_eval)
+    atomic_write_json(tmp / "provenance.json", {
+        "copied_from": origin,
         "why": "the same setup and seeds as this point, trained by the DDPG quality "
                "benchmark on 2026-12-15 (Intel CPU with AVX-512, MuJoCo 4.0.1, code of "
                "commit c98ddd3, whose DDPG arithmetic equals today's bit for bit)",
         "gait_labels": "recomputed from the stored episode features by today's rules",
         "gait_labels_changed": changed,
         "command": "python benchmarks/campaign/adopt_quality_run.py"})
+    tmp.rename(dest)
     try:  # the sweep's own check: refused unless it is this point's setup and seeds
-        parse_spec(a.spec)
+        spec = parse_spec(spec_path)
+        ok = spec_point_status(spec, point)[0] in ("archived", "done")
+        why = "" if ok else f"the sweep does not see {dest} as the point's archived copy"
     except ValueError as exc:
-        for f in ("config.json", "metrics.csv", "eval.json", "provenance.json"):
-            (dest / f).unlink(missing_ok=True)
-        dest.rmdir()
-        print(f"error: {exc}", file=sys.stderr)
+        ok, why = False, str(exc)
+    if not ok:
+        shutil.rmtree(dest)
+        print(f"error: {why}", file=sys.stderr)
         return 2
-    print(f"adopted {a.src} as {dest}; gait labels changed: {changed or 'none'}")
+    print(f"adopted {src} as {dest}; gait labels changed: {changed or 'none'}")
     return 0
 
 

@@ -51,7 +51,9 @@ import numpy as np
 from kspin.validation import invalid
 
 FORMAT = 1
-"""Version of :class:`Trace`'s dict form and of the rule set (written into eval.json)."""
+"""Version of :class:`Trace`'s dict form and of a seed's gait record in eval.json. The rule
+set is not versioned by it: each label's ``rules`` entry names the conditions and thresholds
+that decided it (docs/gaits.md has the rules and the thresholds revised after validation)."""
 
 OTHER = "other"
 

@@ -276,7 +276,11 @@ def _sweep_runs(sweep_dir: Path) -> list[Path]:
         if not isinstance(d, str) or not d:
             raise invalid("paths", str(sweep_dir), "index.json points each with a 'dir' string",
                           got=f"{str(sweep_dir)!r} (point {p!r})")
-        dirs.extend(_point_dir(sweep_dir, Path(d))[:1])
+        found = _point_dir(sweep_dir, Path(d))[:1]
+        kept = p.get("archived_dir")
+        if not found and isinstance(kept, str) and kept:  # finished, kept in the spec's archive
+            found = _point_dir(sweep_dir, Path(kept))[:1]
+        dirs.extend(found)
     return dirs
 
 

@@ -281,7 +281,9 @@ def _check_archived(spec: Spec, point: Point) -> None:
     if list(got.get("seeds", [])) != list(want["seeds"]):
         diff.insert(0, "seeds")
     if diff:
-        shown = ", ".join(f"{k}={got.get(k)!r} (spec: {want.get(k)!r})" for k in diff[:4])
+        shown = ", ".join(f"{k}={a.get(k, '<absent>')} (spec: {b.get(k, '<absent>')})"
+                          if k != "seeds" else f"seeds={got.get('seeds')} (spec: {want['seeds']})"
+                          for k in diff[:4])
         raise invalid(f"point {point.name}", str(d),
                       f"an archived copy with the spec's setup and seeds; it differs in {shown}"
                       " (rename the point or move the archived copy away)")
@@ -344,7 +346,7 @@ def write_index(spec: Spec) -> dict[str, Any]:
         where = _archived_dir(spec, p) if status == "archived" else p.dir
         points.append({"name": p.name, "dir": p.dir.name, "grid": p.grid_values,
                        "config": p.config.to_dict(), "status": status, "error": err,
-                       "archived_dir": str(where) if status == "archived" else None,
+                       "archived_dir": str(where.resolve()) if status == "archived" else None,
                        "summary": _summary(where) if status in ("done", "archived") else None})
     index = {"spec": spec.raw, "spec_path": str(spec.path), "points": points,
              "updated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
@@ -537,6 +539,8 @@ def archive_points(spec: Spec, dest: Path | None = None) -> list[str]:
             lines.append(f"archived    {p.name} -> {dest / p.name}")
         elif status == "archived" and dest.resolve() == spec.archive.resolve():
             lines.append(f"archived    {p.name} (kept: {dest / p.name})")
+        elif status == "archived":
+            lines.append(f"archived    {p.name} (only in {_archived_dir(spec, p)}; not copied)")
         else:
             lines.append(f"{status:<11s} {p.name} (not archived)")
     return lines

@@ -240,18 +240,22 @@ def test_several_specs_run_as_one_queue(tmp_path: Path, capsys) -> None:
     assert "one spec with --archive" in capsys.readouterr().err
 
 
-def test_archived_points_count_as_done_on_a_new_machine(tmp_path: Path, capsys) -> None:
-    """A spec's ``archive``: points finished and archived are not run again once their run
-    directories are gone (a fresh clone); a spec edited after archiving is refused."""
-    text = TINY.format(out=tmp_path / "runs", steps=128).replace(
-        "seeds = [0, 1]", f'archive = "{tmp_path / "kept"}"\nseeds = [0, 1]')
+def test_archived_points_count_as_done_on_a_new_machine(tmp_path: Path, capsys,
+                                                       monkeypatch) -> None:
+    """A spec's ``archive`` (relative to the working directory, as the campaign's are):
+    points finished and archived are not run again once their run directories are gone (a
+    fresh clone); a spec edited after archiving is refused."""
+    monkeypatch.chdir(tmp_path)
+    text = TINY.format(out="runs", steps=128).replace(
+        "seeds = [0, 1]", 'archive = "kept"\nseeds = [0, 1]')
     spec = write_spec(tmp_path, text)
     assert main([str(spec), "--jobs", "2", "--quiet"]) == 0
     capsys.readouterr()
     assert main([str(spec), "--archive"]) == 0  # no DEST: the spec's archive
-    assert capsys.readouterr().out.split("\n")[0] == (
-        f"archived    lam=0.0 -> {tmp_path / 'kept' / 'lam=0.0'}")
+    assert capsys.readouterr().out.split("\n")[0] == "archived    lam=0.0 -> kept/lam=0.0"
     import shutil
+
+    from kspin.deep.results import find_runs
 
     shutil.rmtree(tmp_path / "runs" / "lam=0.125")  # its run directory lost
     assert main([str(spec), "--status"]) == 0
@@ -263,30 +267,39 @@ def test_archived_points_count_as_done_on_a_new_machine(tmp_path: Path, capsys) 
     index = json.loads((tmp_path / "runs" / "index.json").read_text())
     kept = json.loads((tmp_path / "kept" / "lam=0.125" / "eval.json").read_text())
     p = index["points"][1]
-    assert p["status"] == "archived" and p["archived_dir"] == str(tmp_path / "kept" / "lam=0.125")
+    assert p["status"] == "archived"
+    assert p["archived_dir"] == str((tmp_path / "kept" / "lam=0.125").resolve())
     assert p["summary"]["per_seed_means"]["1"] == pytest.approx(kept["seeds"]["1"]["mean"])
+    # readers given the sweep directory find the archived copy of the lost point
+    assert sorted(r.path.resolve() for r in find_runs([tmp_path / "runs"])) == sorted([
+        (tmp_path / "runs" / "lam=0.0").resolve(), (tmp_path / "kept" / "lam=0.125").resolve()])
     capsys.readouterr()
     assert main([str(spec), "--archive"]) == 0
+    assert capsys.readouterr().out.split("\n")[1] == "archived    lam=0.125 (kept: kept/lam=0.125)"
+    assert main([str(spec), "--archive", str(tmp_path / "other")]) == 0
     assert capsys.readouterr().out.split("\n")[1] == (
-        f"archived    lam=0.125 (kept: {tmp_path / 'kept' / 'lam=0.125'})")
+        "archived    lam=0.125 (only in kept/lam=0.125; not copied)")
+    # a partial run left in out (failed or interrupted) does not hide the finished copy
+    (tmp_path / "runs" / "lam=0.125").mkdir()
+    (tmp_path / "runs" / "lam=0.125" / FAILED).write_text('{"error": "killed"}')
+    assert [ln for ln in _status(spec) if "lam=0.125" in ln] == ["archived    lam=0.125"]
     # bookkeeping may change (where it runs, how often it checkpoints, how seeds are grouped)
     write_spec(tmp_path, text.replace("checkpoint_every = 1", "checkpoint_every = 3\n"
                                       "seed_groups = 2"))
-    assert [x.startswith("archived") for x in
-            [ln for ln in _status(spec) if "lam=0.125" in ln]] == [True]
+    assert [ln for ln in _status(spec) if "lam=0.125" in ln] == ["archived    lam=0.125"]
     # the setup or the seeds may not: the archived result is not the edited spec's point
-    for old, new, key in (("total_steps = 128", "total_steps = 192", "total_steps"),
-                          ("seeds = [0, 1]", "seeds = [0, 2]", "seeds")):
+    for old, new, key in (("total_steps = 128", "total_steps = 192", "total_steps=128"),
+                          ("seeds = [0, 1]", "seeds = [0, 2]", "seeds=[0, 1]")):
         write_spec(tmp_path, text.replace(old, new))
         assert main([str(spec), "--status"]) == 2
         err = capsys.readouterr().err
-        assert "point lam=0.0: got" in err and f"differs in {key}=" in err, err
-    write_spec(tmp_path, text.replace(f'archive = "{tmp_path / "kept"}"', "archive = 3"))
+        assert "point lam=0.0: got" in err and f"differs in {key} (spec: " in err, err
+    write_spec(tmp_path, text.replace('archive = "kept"', "archive = 3"))
     assert main([str(spec), "--status"]) == 2
     assert "archive: got 3, accepted: a non-empty directory path" in capsys.readouterr().err
     assert main(["--archive", str(spec)]) == 2  # the spec taken for DEST
     assert "archive: got" in capsys.readouterr().err
-    write_spec(tmp_path, TINY.format(out=tmp_path / "runs", steps=128))
+    write_spec(tmp_path, TINY.format(out="runs", steps=128))
     assert main([str(spec), "--archive"]) == 2
     assert "--archive DEST, or an 'archive' key" in capsys.readouterr().err
 
