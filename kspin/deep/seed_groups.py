@@ -141,6 +141,18 @@ def merge_metrics(cfg: RunConfig, groups: list[list[dict[str, str]]]) -> list[di
     return out
 
 
+def _metrics_stamp(run_dir: Path, n_groups: int) -> tuple[tuple[int, int], ...]:
+    """(mtime in ns, size) of each group's metrics.csv ((0, 0) while it has none)."""
+    out = []
+    for g in range(n_groups):
+        try:
+            st = (group_dir(run_dir, g) / METRICS).stat()
+            out.append((st.st_mtime_ns, st.st_size))
+        except OSError:
+            out.append((0, 0))
+    return tuple(out)
+
+
 def _write_metrics(cfg: RunConfig, run_dir: Path, written: int = -1) -> int:
     """Merge the groups' rows into the run's ``metrics.csv`` unless it holds ``written`` rows
     already; returns the number of merged rows."""
@@ -202,6 +214,7 @@ def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
         _check_group(gc, group_dir(run_dir, g))
     procs: dict[int, subprocess.Popen] = {}
     done = -1  # merged rows in the run's metrics.csv so far (-1: not written yet)
+    seen: tuple[tuple[int, int], ...] | None = None  # the groups' metrics files at the last merge
     total = cfg.num_iterations * cfg.iteration_steps
     bar = tqdm(total=total, unit="step", disable=quiet, dynamic_ncols=True,
                desc=f"{cfg.env_id} {cfg.algo} x{len(cfg.seeds)} seeds in {n_g} groups")
@@ -231,9 +244,12 @@ def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
                     raise RuntimeError(
                         f"seed group {g} (seeds {list(gcfgs[g].seeds)}) {how}; its log {log} "
                         f"ends:\n{_tail(log)}\nresume the run with --resume {run_dir}")
-            done = _write_metrics(cfg, run_dir, done)
-            bar.n = done * cfg.iteration_steps
-            bar.refresh()
+            seen_now = _metrics_stamp(run_dir, n_g)
+            if seen_now != seen:  # merge only when a group has written a row: a merge reads
+                seen = seen_now   # every row of every group, too much for twice a second
+                done = _write_metrics(cfg, run_dir, done)
+                bar.n = done * cfg.iteration_steps
+                bar.refresh()
     finally:
         for proc in procs.values():  # an error or an interrupt: stop the other groups
             proc.send_signal(signal.SIGTERM)
