@@ -108,16 +108,19 @@ def _read_rows(path: Path) -> list[dict[str, str]]:
             if row.get("update") and None not in row.values()]
 
 
-def merge_metrics(cfg: RunConfig, groups: list[list[dict[str, str]]]) -> list[dict[str, str]]:
-    """The run's metrics rows from its groups' (the first ``min`` rows of every group)."""
+def merge_metrics(cfg: RunConfig, groups: list[list[dict[str, str]]],
+                  start: int = 0) -> list[dict[str, str]]:
+    """The run's metrics rows from its groups': rows ``start`` to ``min`` of the groups' row
+    counts (a merged row depends only on the groups' rows of the same index)."""
     from kspin.deep.run import TIME_COLUMNS, _fmt, _nanmean, algorithm_for, metric_columns
 
     algo = algorithm_for(cfg.algo)
     cols = metric_columns(algo, cfg.seeds)
-    sizes = [len(split) for split in split_seeds(cfg.seeds, cfg.seed_groups)]
+    splits = split_seeds(cfg.seeds, cfg.seed_groups)
+    sizes = [len(split) for split in splits]
     n_rows = min(len(rows) for rows in groups)
     out = []
-    for i in range(n_rows):
+    for i in range(start, n_rows):
         rs = [rows[i] for rows in groups]
         row: dict[str, Any] = {
             "update": rs[0]["update"],
@@ -131,12 +134,13 @@ def merge_metrics(cfg: RunConfig, groups: list[list[dict[str, str]]]) -> list[di
             row[name] = vals[0] if len(set(vals)) == 1 else float(
                 np.average([float(v) for v in vals], weights=sizes))
         for name in algo.per_seed_metrics:
-            per = {}
-            for r in rs:
-                per.update({k: r[k] for k in r if k.startswith(name + "/seed_")})
-            keys = [f"{name}/seed_{s}" for s in cfg.seeds]
-            row.update({k: per[k] for k in keys})
-            row[name] = _nanmean(np.array([float(per[k]) for k in keys]))
+            vals = []
+            for r, split in zip(rs, splits, strict=True):  # each group holds its own seeds
+                for seed in split:
+                    key = f"{name}/seed_{seed}"
+                    row[key] = r[key]
+                    vals.append(float(r[key]))
+            row[name] = _nanmean(np.array(vals))
         out.append({c: row[c] if isinstance(row[c], str) else _fmt(row[c]) for c in cols})
     return out
 
@@ -153,17 +157,22 @@ def _metrics_stamp(run_dir: Path, n_groups: int) -> tuple[tuple[int, int], ...]:
     return tuple(out)
 
 
-def _write_metrics(cfg: RunConfig, run_dir: Path, written: int = -1) -> int:
+def _write_metrics(cfg: RunConfig, run_dir: Path, written: int = -1,
+                   merged: list[dict[str, str]] | None = None) -> int:
     """Merge the groups' rows into the run's ``metrics.csv`` unless it holds ``written`` rows
-    already; returns the number of merged rows."""
+    already; returns the number of merged rows. ``merged``, when given, holds the rows merged
+    so far in this process (groups only append rows while it runs): only new rows are merged,
+    and it is extended in place."""
     from kspin.deep.run import _write_metrics as write
     from kspin.deep.run import algorithm_for, metric_columns
 
-    rows = merge_metrics(cfg, [_read_rows(group_dir(run_dir, g) / METRICS)
-                               for g in range(cfg.seed_groups)])
-    if len(rows) != written:
-        write(run_dir / METRICS, rows, metric_columns(algorithm_for(cfg.algo), cfg.seeds))
-    return len(rows)
+    groups = [_read_rows(group_dir(run_dir, g) / METRICS) for g in range(cfg.seed_groups)]
+    if merged is None:
+        merged = []
+    merged.extend(merge_metrics(cfg, groups, start=len(merged)))
+    if len(merged) != written:
+        write(run_dir / METRICS, merged, metric_columns(algorithm_for(cfg.algo), cfg.seeds))
+    return len(merged)
 
 
 # ---------------------------------------------------------------------------------- processes
@@ -215,6 +224,7 @@ def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
     procs: dict[int, subprocess.Popen] = {}
     done = -1  # merged rows in the run's metrics.csv so far (-1: not written yet)
     seen: tuple[tuple[int, int], ...] | None = None  # the groups' metrics files at the last merge
+    merged: list[dict[str, str]] = []  # the merged rows so far (the groups only append)
     total = cfg.num_iterations * cfg.iteration_steps
     bar = tqdm(total=total, unit="step", disable=quiet, dynamic_ncols=True,
                desc=f"{cfg.env_id} {cfg.algo} x{len(cfg.seeds)} seeds in {n_g} groups")
@@ -247,7 +257,7 @@ def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
             seen_now = _metrics_stamp(run_dir, n_g)
             if seen_now != seen:  # merge only when a group has written a row: a merge reads
                 seen = seen_now   # every row of every group, too much for twice a second
-                done = _write_metrics(cfg, run_dir, done)
+                done = _write_metrics(cfg, run_dir, done, merged)
                 bar.n = done * cfg.iteration_steps
                 bar.refresh()
     finally:

@@ -113,6 +113,14 @@ def test_merge_metrics_sums_rates_and_recomputes_means() -> None:
     assert float(merged["charts/episodic_return"]) == 2.5  # nan-mean over all three seeds
     assert merged["charts/episodic_return/seed_2"] == "4.0"
     assert merge_metrics(cfg, [[g0], []]) == []  # a row appears once every group has it
+    # merging from row k (the parent merges only rows it has not merged yet) gives the rows
+    # a full merge gives from k on
+    g0b = full(row(90.0, 4.0, "0.001", {0: 2.0, 1: 3.0}), (0, 1)) | {"update": "2"}
+    g1b = full(row(40.0, 5.0, "0.002", {2: 5.0}), (2,)) | {"update": "2"}
+    both = merge_metrics(cfg, [[g0, g0b], [g1, g1b]])
+    assert [r["update"] for r in both] == ["1", "2"]
+    assert merge_metrics(cfg, [[g0, g0b], [g1, g1b]], start=1) == both[1:]
+    assert float(both[1]["charts/episodic_return"]) == pytest.approx(10.0 / 3)
 
 
 def test_group_config_shares_threads_and_skips_the_evaluation(tmp_path: Path) -> None:
