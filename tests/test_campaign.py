@@ -169,3 +169,17 @@ def test_a_run_of_the_same_setup_is_adopted_and_one_of_another_is_refused(tmp_pa
     relabelled, changed = mod.relabel(old, "HalfCheetah-v5")
     assert relabelled["seeds"]["1"]["gait"]["episodes"][0] == "flipping"
     assert changed == ["seed 1: running -> flipping"]
+
+
+def test_every_campaign_spec_parses_and_the_ant_halves_are_stage_3s_point() -> None:
+    from kspin.deep.results import comparison_key
+
+    specs = {p.stem: parse_spec(p) for p in sorted(CAMPAIGN.glob("*.toml"))}
+    assert {"stage1_hopper", "stage3_tasks", "stage3_ant_pph", "stage5a_ddpg"} <= set(specs)
+    whole = next(p for p in specs["stage3_tasks"].points
+                 if p.name == "pph-authors-lam2^-9,env_id=Ant-v5")
+    halves = specs["stage3_ant_pph"].points
+    assert sorted(s for p in halves for s in p.config.seeds) == list(whole.config.seeds)
+    for p in halves:  # the same setup: table2.py pools them into the point's arm
+        assert comparison_key(p.config.to_dict()) == comparison_key(whole.config.to_dict())
+        assert p.dir.parent == whole.dir.parent

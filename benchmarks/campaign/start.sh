@@ -21,7 +21,7 @@ tree=${CAMPAIGN_TREE:-$root/../campaign}
 jobs=${JOBS:-1}
 specs=("$@")
 if [ ${#specs[@]} -eq 0 ]; then
-  specs=(benchmarks/campaign/stage3_tasks.toml benchmarks/campaign/stage5a_ddpg.toml
+  specs=(benchmarks/campaign/stage3_ant_pph.toml benchmarks/campaign/stage5a_ddpg.toml
          benchmarks/campaign/stage4_k_ablation.toml benchmarks/campaign/stage3_humanoid.toml)
 fi
 mkdir -p runs/table2
