@@ -9,7 +9,7 @@ returns, docs/results.md). Training it again would cost ~2 hours of both cores. 
 its archive into stage 5a's, with two changes:
 
 * the gait labels are recomputed from the episodes' stored features by today's rules
-  (``kspin.deep.gaits.label_features``; the rules were revised after the run was labelled),
+  (``kspin.deep.gaits.relabel_record``; the rules were revised after the run was labelled),
   so the point's labels are what a run finishing today would carry;
 * ``provenance.json`` says where the copy comes from and why.
 
@@ -27,12 +27,11 @@ import json
 import os
 import shutil
 import sys
-from collections import Counter
 from pathlib import Path
 from typing import Any
 
 from kspin.deep.checkpoint import atomic_write_json, atomic_write_text
-from kspin.deep.gaits import FORMAT, label_features, majority
+from kspin.deep.gaits import relabel_record
 from kspin.deep.sweep import parse_spec, spec_point_status
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -40,23 +39,17 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def relabel(eval_json: dict[str, Any], env_id: str) -> tuple[dict[str, Any], list[str]]:
     """``eval_json`` with every seed's gait recomputed from its stored episode features by
-    today's rules; and one line per seed whose label changed."""
+    today's rules (:func:`kspin.deep.gaits.relabel_record`); and one line per seed whose
+    label changed."""
     out = json.loads(json.dumps(eval_json))
     changed = []
     for seed, rec in out["seeds"].items():
-        gait = rec.get("gait")
-        if not gait:
+        if not rec.get("gait"):
             continue
-        labels = [label_features(env_id, f) for f in gait["features"]]
-        before = gait["label"]
-        gait["episodes"] = [g.label for g in labels]
-        gait["margins"] = [float(g.margin) for g in labels]
-        gait["rules"] = [g.rule for g in labels]
-        gait["counts"] = dict(Counter(gait["episodes"]))
-        gait["label"] = majority(gait["episodes"])
-        gait["format"] = FORMAT
-        if gait["label"] != before:
-            changed.append(f"seed {seed}: {before} -> {gait['label']}")
+        before = rec["gait"]["label"]
+        rec["gait"] = relabel_record(env_id, rec["gait"])
+        if rec["gait"]["label"] != before:
+            changed.append(f"seed {seed}: {before} -> {rec['gait']['label']}")
     return out, changed
 
 

@@ -768,22 +768,33 @@ def label_seed(
     task_of(env_id)
     if len(reset_seeds) < 1:
         raise invalid("reset_seeds", list(reset_seeds), "at least one reset seed")
-    out: dict[str, Any] = {"episodes": [], "margins": [], "rules": [], "features": [],
-                           "reset_seeds": [int(s) for s in reset_seeds], "returns": [],
-                           "lengths": []}
+    labels, returns, lengths = [], [], []
     for s in reset_seeds:
         trace = record_trace(env_id, act, int(s), env_kwargs, max_steps)
-        g = classify(env_id, trace)
-        out["episodes"].append(g.label)
-        out["margins"].append(float(g.margin))
-        out["rules"].append(g.rule)
-        out["features"].append({k: float(v) for k, v in g.features.items()})
-        out["returns"].append(trace.episode_return)
-        out["lengths"].append(trace.steps)
-    out["label"] = majority(out["episodes"])
-    out["counts"] = dict(Counter(out["episodes"]))
-    out["format"] = FORMAT
+        labels.append(classify(env_id, trace))
+        returns.append(trace.episode_return)
+        lengths.append(trace.steps)
+    out = _label_fields(labels)
+    out.update(features=[{k: float(v) for k, v in g.features.items()} for g in labels],
+               reset_seeds=[int(s) for s in reset_seeds], returns=returns, lengths=lengths)
     return out
+
+
+def _label_fields(labels: Sequence[GaitLabel]) -> dict[str, Any]:
+    """The parts of a seed's gait record that its episodes' labels decide."""
+    episodes = [g.label for g in labels]
+    return {"episodes": episodes, "margins": [float(g.margin) for g in labels],
+            "rules": [g.rule for g in labels], "label": majority(episodes),
+            "counts": dict(Counter(episodes)), "format": FORMAT}
+
+
+def relabel_record(env_id: str, record: dict[str, Any]) -> dict[str, Any]:
+    """A seed's gait record (:func:`label_seed`'s result, as eval.json stores it) with its
+    labels recomputed from its stored episode ``features`` by today's rules
+    (:func:`label_features`): how a revised rule set relabels a finished run without its
+    policy."""
+    labels = [label_features(env_id, f) for f in record["features"]]
+    return {**record, **_label_fields(labels)}
 
 
 # ----------------------------------------------------------------------------- CLI

@@ -485,3 +485,19 @@ def test_pitch_is_the_attitude_not_the_turn_count() -> None:
     assert g.label == "running"
     assert g.features["pitch_median_rad"] == pytest.approx(0.05)
     assert g.features["net_turns"] == pytest.approx(0.0)  # no turn during the episode
+
+
+def test_relabel_record_recomputes_labels_from_the_stored_features() -> None:
+    import json
+
+    from kspin.deep.gaits import relabel_record
+
+    ev = json.loads((Path(__file__).resolve().parents[2] / "docs/results/table2/stage3_tasks"
+                     / "ppo,env_id=HalfCheetah-v5/eval.json").read_text())
+    rec = ev["seeds"]["0"]["gait"]
+    again = relabel_record("HalfCheetah-v5", rec)  # today's rules labelled it: unchanged
+    assert again == rec
+    flipped = {**rec, "features": [{**f, "upside_down_fraction": 0.9} for f in rec["features"]]}
+    out = relabel_record("HalfCheetah-v5", flipped)
+    assert out["episodes"] == ["flipping"] * len(rec["features"]) and out["label"] == "flipping"
+    assert out["counts"] == {"flipping": len(rec["features"])} and out["returns"] == rec["returns"]
