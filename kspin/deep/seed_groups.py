@@ -266,7 +266,7 @@ def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
         for proc in procs.values():
             proc.wait()
         bar.close()
-    _write_metrics(cfg, run_dir)
+    _write_metrics(cfg, run_dir, -1, merged)  # the groups' last rows (and a first write)
     if not (run_dir / POLICY).exists():
         states = [load_policy_file(group_dir(run_dir, g) / POLICY) for g in range(n_g)]
         for st in states:
