@@ -1,10 +1,12 @@
-"""benchmarks/campaign/: pick_stage5b.py, the rule that picks stage 5b's DDPG+H reading, and
-adopt_quality_run.py, which takes a finished run of the same setup as a campaign point."""
+"""benchmarks/campaign/: pick_stage5b.py, the rule that picks stage 5b's DDPG+H reading;
+adopt_quality_run.py, which takes a finished run of the same setup as a campaign point; and
+inflight.py, which carries an unfinished point to a new machine through the repository."""
 
 from __future__ import annotations
 
 import importlib.util
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -183,3 +185,150 @@ def test_every_campaign_spec_parses_and_the_ant_halves_are_stage_3s_point() -> N
     for p in halves:  # the same setup: table2.py pools them into the point's arm
         assert comparison_key(p.config.to_dict()) == comparison_key(whole.config.to_dict())
         assert p.dir.parent == whole.dir.parent
+
+
+INFLIGHT_SPEC = """
+out = "{out}"
+seeds = [0, 1]
+[base]
+env = "Pendulum-v1"
+total_steps = {steps}
+n_steps = 64
+minibatch_size = 32
+update_epochs = 1
+hidden_sizes = [8]
+k = 4
+lam = 0.125
+eval_episodes = 1
+checkpoint_every = 1
+seed_groups = 2
+"""
+
+
+def _metrics_rows(point_dir: Path) -> list[dict[str, str]]:
+    import csv
+
+    with open(point_dir / "metrics.csv") as f:
+        return [{k: v for k, v in r.items() if k not in ("time/elapsed_s", "charts/SPS")}
+                for r in csv.DictReader(f)]
+
+
+def test_a_snapshot_carries_a_killed_point_to_a_new_machine(tmp_path: Path, capsys) -> None:
+    """inflight.py: a point killed part-way is saved, its runs/ lost (a new machine),
+    restored and resumed by the sweep; it ends exactly like an uninterrupted run (one
+    machine). Finished points' snapshots are dropped; tampered or edited ones refused."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from kspin.deep.sweep import point_status
+
+    mod = _module("inflight")
+    root = CAMPAIGN.parents[1]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    cmd = [sys.executable, "-m", "kspin.deep.sweep", "--jobs", "1", "--quiet"]
+    full = tmp_path / "full.toml"
+    full.write_text(INFLIGHT_SPEC.format(out=tmp_path / "full", steps=960))
+    spec = tmp_path / "spec.toml"
+    spec.write_text(INFLIGHT_SPEC.format(out=tmp_path / "runs", steps=960))
+    subprocess.run([*cmd, str(full)], check=True, env=env, timeout=300, capture_output=True)
+    proc = subprocess.Popen([*cmd, str(spec)], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    point = parse_spec(spec).points[0].dir
+
+    def started(g: int) -> bool:
+        m = point / f"groups/{g}/metrics.csv"
+        return (point / f"groups/{g}/checkpoint.pt").exists() and m.exists() and len(
+            m.read_text().splitlines()) >= 4
+
+    t0 = time.time()
+    while not (started(0) and started(1)):
+        assert proc.poll() is None, "the sweep finished before it could be killed"
+        assert time.time() - t0 < 120
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGSTOP)  # held part-way (a save may also run while it trains)
+    store = tmp_path / "store"
+    assert mod.main(["save", str(spec), "--store", str(store)]) == 0
+    assert capsys.readouterr().out.startswith("saved    ")
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    t0 = time.time()
+    while point_status(point)[0] == "running":
+        assert time.time() - t0 < 30
+        time.sleep(0.05)
+    manifest = json.loads(next(store.rglob("*.json")).read_text())
+    assert "groups/0/checkpoint.pt" in manifest["files"] and "config.json" in manifest["files"]
+    assert not any(n.endswith((".log", "sweep.lock")) for n in manifest["files"])
+    import shutil
+
+    shutil.rmtree(tmp_path / "runs")  # a new machine: runs/ is empty
+    assert mod.main(["restore", str(spec), "--store", str(store)]) == 0
+    assert capsys.readouterr().out.startswith(f"restored {point.name}: saved ")
+    assert point_status(point)[0] == "interrupted"
+    assert mod.main(["restore", str(spec), "--store", str(store)]) == 0  # it has its own now
+    assert "runs/ has its own checkpoint" in capsys.readouterr().out
+    res = subprocess.run([*cmd, str(spec)], env=env, timeout=300, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    ref = tmp_path / "full" / point.name
+    for g in (0, 1):  # each group resumed from the snapshot's checkpoint, not from scratch
+        segments = json.loads((point / f"groups/{g}/system.json").read_text())
+        assert len(segments) == 2 and segments[1]["global_step"] > 0, segments
+    assert _metrics_rows(point) == _metrics_rows(ref) and len(_metrics_rows(ref)) == 15
+    assert json.loads((point / "eval.json").read_text()) == json.loads(
+        (ref / "eval.json").read_text())
+    # the finished point's snapshot is stale: restore says so, save drops it
+    assert mod.main(["restore", str(spec), "--store", str(store)]) == 0
+    assert capsys.readouterr().out.startswith(f"stale    {point.name}: done")
+    snap = sorted(store.rglob("*.tar.xz"))
+    keep = tmp_path / "keep"
+    shutil.copytree(store, keep)
+    assert mod.main(["save", str(spec), "--store", str(store)]) == 0
+    assert capsys.readouterr().out.startswith(f"dropped  {point.name}: done")
+    assert snap and not any(store.rglob("*.tar.xz"))
+    # an edited spec (another setup) refuses the snapshot; a tampered file is refused
+    shutil.rmtree(tmp_path / "runs")
+    edited = tmp_path / "edited.toml"
+    edited.write_text(INFLIGHT_SPEC.format(out=tmp_path / "runs", steps=960)
+                      .replace("k = 4", "k = 3"))
+    assert mod.main(["restore", str(edited), "--store", str(keep)]) == 2
+    assert "it differs in k" in capsys.readouterr().err
+    man = next(keep.rglob("*.json"))
+    m = json.loads(man.read_text())
+    m["files"]["config.json"]["sha256"] = "0" * 64
+    man.write_text(json.dumps(m))
+    assert mod.main(["restore", str(spec), "--store", str(keep)]) == 2
+    assert "got 'config.json', accepted: a file matching its SHA-256" in capsys.readouterr().err
+    assert not (tmp_path / "runs" / point.name / "config.json").exists()
+
+
+def test_a_torn_checkpoint_and_an_oversized_snapshot_are_not_saved(tmp_path: Path) -> None:
+    import io
+    import zipfile
+
+    mod = _module("inflight")
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        z.writestr("archive/data.pkl", b"x" * 1000)
+    whole = buf.getvalue()
+    mod._check_checkpoint("checkpoint.pt", whole)
+    with pytest.raises(ValueError, match="not a complete checkpoint"):
+        mod._check_checkpoint("checkpoint.pt", whole[: len(whole) // 2])
+    torn = bytearray(whole)
+    torn[100] ^= 0xFF  # inside the member's data: its CRC fails
+    with pytest.raises(ValueError, match="fails its CRC check"):
+        mod._check_checkpoint("checkpoint.pt", bytes(torn))
+    spec = tmp_path / "spec.toml"
+    spec.write_text(INFLIGHT_SPEC.format(out=tmp_path / "runs", steps=960))
+    point = parse_spec(spec).points[0]
+    (point.dir / "groups" / "0").mkdir(parents=True)
+    (point.dir / "config.json").write_text("{}")
+    (point.dir / "groups" / "0" / "checkpoint.pt").write_bytes(whole)
+    (point.dir / "replay.npy").write_bytes(os.urandom(3 * 2**20))
+    line = mod.save_point(point, tmp_path / "store", max_mb=0.25)
+    assert line.startswith(f"too large {point.name}: 3 MB of files > 8 x --max-mb 0.25")
+    line = mod.save_point(point, tmp_path / "store", max_mb=1.0)  # passes the raw size check
+    assert line.startswith(f"too large {point.name}: 3.0 MB compressed > --max-mb 1")
+    assert not (tmp_path / "store").exists()
+    assert mod.main(["save", str(spec), "--max-mb", "0"]) == 2

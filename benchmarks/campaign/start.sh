@@ -3,48 +3,70 @@
 #
 #   benchmarks/campaign/start.sh [SPEC.toml ...]      # default: the stages still to run
 #
+# - First it restores the unfinished points that an earlier session saved into the repository
+#   (benchmarks/campaign/inflight.py save, committed at that session's end) where runs/ has
+#   no progress of its own, so that the sweep resumes them instead of starting them again.
 # - The code comes from a detached git work tree at this checkout's HEAD (../campaign by
 #   default, CAMPAIGN_TREE to change it), created or moved to HEAD here, so that editing
 #   this checkout while the campaign runs cannot change a point halfway; its runs/ is a
 #   link to this checkout's runs/, where the points live.
-# - The specs run as one queue of points (python -m kspin.deep.sweep A.toml B.toml ...,
-#   docs/sweeps.md), one at a time (JOBS to change it: the later stages train each point's seeds
-#   in two groups of processes, so one point keeps both cores busy; README), the log appended to
-#   runs/table2/campaign.log.
-# - The pid written to runs/table2/sweep.pid is the sweep process itself, so that
-#   benchmarks/deep_paused.sh pauses it and its workers while something is timed.
+# - Two phases, one after the other. First FIRST_POINTS (default 1) points of the specs in
+#   FIRST (default stage 5a's; FIRST= for none): DDPG points, whose replay buffers are too
+#   large to be saved into the repository, so they run at a session's start, while it has the
+#   ~2.5 h one needs. Then the queue of the specs given (default: the PPO stages, whose
+#   unfinished point inflight.py carries to the next session, then stage 5a's remaining
+#   points), as one queue of points (python -m kspin.deep.sweep A.toml B.toml ...,
+#   docs/sweeps.md), one at a time (JOBS to change it: the later stages train each point's
+#   seeds in two groups of processes, so one point keeps both cores busy; README). The log is
+#   appended to runs/table2/campaign.log.
+# - The pid written to runs/table2/sweep.pid is the background shell that runs the phases,
+#   so that benchmarks/deep_paused.sh pauses it, its sweep and their workers while something
+#   is timed; stop the campaign with kill -- -PID (its process group).
 # - It refuses to start while a sweep of this campaign is still running.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 root=$(pwd)
 tree=${CAMPAIGN_TREE:-$root/../campaign}
 jobs=${JOBS:-1}
+read -r -a first <<< "${FIRST-benchmarks/campaign/stage5a_ddpg.toml}"
+first_points=${FIRST_POINTS:-1}
 specs=("$@")
 if [ ${#specs[@]} -eq 0 ]; then
-  specs=(benchmarks/campaign/stage3_ant_pph.toml benchmarks/campaign/stage5a_ddpg.toml
-         benchmarks/campaign/stage4_k_ablation.toml benchmarks/campaign/stage3_humanoid.toml)
+  specs=(benchmarks/campaign/stage3_ant_pph.toml benchmarks/campaign/stage4_k_ablation.toml
+         benchmarks/campaign/stage3_humanoid.toml benchmarks/campaign/stage5a_ddpg.toml)
 fi
 mkdir -p runs/table2
 pidfile=runs/table2/sweep.pid
 if [ -f "$pidfile" ] && kill -0 "$(cat "$pidfile")" 2>/dev/null \
-   && tr '\0' ' ' < "/proc/$(cat "$pidfile")/cmdline" | grep -q "kspin.deep.sweep"; then
+   && tr '\0' ' ' < "/proc/$(cat "$pidfile")/cmdline" | grep -qE "kspin.deep.sweep|start.sh"; then
   echo "error: a campaign sweep is running (pid $(cat "$pidfile")); stop it first" >&2
   exit 2
 fi
+python=${PYTHON:-$root/.venv/bin/python}
+PYTHONPATH="$root" "$python" benchmarks/campaign/inflight.py restore "${first[@]}" "${specs[@]}"
 if git -C "$tree" rev-parse --git-dir > /dev/null 2>&1; then
   git -C "$tree" checkout -q --detach "$(git rev-parse HEAD)"
 else
   git worktree add -q --detach "$tree" HEAD
 fi
 [ -e "$tree/runs" ] || ln -s "$root/runs" "$tree/runs"
-python=${PYTHON:-$root/.venv/bin/python}
 cd "$tree"
-for s in "${specs[@]}"; do  # every spec valid before anything starts
+for s in "${first[@]}" "${specs[@]}"; do  # every spec valid before anything starts
   PYTHONPATH="$tree" "$python" -m kspin.deep.sweep "$s" --status > /dev/null
 done
-echo "$(date -u +%FT%TZ) start $(git rev-parse --short HEAD): ${specs[*]}" >> runs/table2/campaign.log
-PYTHONPATH="$tree" MUJOCO_GL=egl nohup "$python" -m kspin.deep.sweep "${specs[@]}" \
-  --jobs "$jobs" >> runs/table2/campaign.log 2>&1 &
+echo "$(date -u +%FT%TZ) start $(git rev-parse --short HEAD): first ${first_points} of" \
+     "[${first[*]}], then ${specs[*]}" >> runs/table2/campaign.log
+phases() {
+  trap '' HUP
+  if [ ${#first[@]} -gt 0 ]; then
+    "$python" -m kspin.deep.sweep "${first[@]}" --jobs "$jobs" --max-points "$first_points" \
+      || true  # 1 while points remain: the second phase runs them or the others
+  fi
+  "$python" -m kspin.deep.sweep "${specs[@]}" --jobs "$jobs"
+}
+export PYTHONPATH="$tree" MUJOCO_GL=egl
+setsid bash -c "$(declare -p first specs; declare -f phases); jobs=$jobs; first_points=$first_points; python=$python; phases" \
+  >> runs/table2/campaign.log 2>&1 < /dev/null &
 echo $! > "$root/$pidfile"
 echo "campaign started: pid $(cat "$root/$pidfile"), code $(git rev-parse --short HEAD) in $tree," \
      "log $root/runs/table2/campaign.log"

@@ -52,7 +52,9 @@ differ from the point's (a spec edited afterwards) is refused before anything ru
 **Several specs** (``python -m kspin.deep.sweep A.toml B.toml ...``): all are validated
 first, then their points run as one queue in the order given, so that the cores stay busy
 from the last points of one spec into the first of the next; ``--status`` lists each
-spec's points under its path.
+spec's points under its path. ``--max-points N`` runs only the queue's first N points still
+to run (an interrupted one counts; finished and archived ones do not), for a machine that
+has time for so many.
 
 **Local backend** (default): up to ``--jobs`` points at once (default: the CPU count), each
 a worker process; a point whose config does not set ``torch_threads`` gets
@@ -263,6 +265,20 @@ def _archived_dir(spec: Spec, point: Point) -> Path | None:
     return d if (d / EVAL).is_file() and (d / CONFIG).is_file() else None
 
 
+def setup_differences(got: dict[str, Any], point: Point) -> list[str]:
+    """The keys in which the run config ``got`` (a config.json) is not the point's setup:
+    ``"seeds"`` first if its seeds differ, then every key of
+    :func:`kspin.deep.results.comparison_key` (every key but bookkeeping) that differs."""
+    from kspin.deep.results import comparison_key
+
+    want = point.config.resolved(str(point.dir)).to_dict()
+    a, b = dict(comparison_key(got)), dict(comparison_key(want))
+    diff = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+    if list(got.get("seeds", [])) != list(want["seeds"]):
+        diff.insert(0, "seeds")
+    return diff
+
+
 def _check_archived(spec: Spec, point: Point) -> None:
     """Refuse a spec whose archive holds the point with another setup or other seeds: the
     spec was edited after the point finished, and the archived result is not this point's."""
@@ -277,9 +293,7 @@ def _check_archived(spec: Spec, point: Point) -> None:
         raise invalid("archive", str(d / CONFIG), f"a readable config.json ({exc})") from None
     want = point.config.resolved(str(point.dir)).to_dict()
     a, b = dict(comparison_key(got)), dict(comparison_key(want))
-    diff = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
-    if list(got.get("seeds", [])) != list(want["seeds"]):
-        diff.insert(0, "seeds")
+    diff = setup_differences(got, point)
     if diff:
         shown = ", ".join(f"{k}={a.get(k, '<absent>')} (spec: {b.get(k, '<absent>')})"
                           if k != "seeds" else f"seeds={got.get('seeds')} (spec: {want['seeds']})"
@@ -428,13 +442,23 @@ def _todo(specs: list[Spec], retry_failed: bool) -> list[tuple[Spec, Point]]:
     return out
 
 
+def _first(todo: list[tuple[Spec, Point]], max_points: int | None) -> list[tuple[Spec, Point]]:
+    """The first ``max_points`` points of the queue (all of it for None)."""
+    if max_points is None:
+        return todo
+    if isinstance(max_points, bool) or not isinstance(max_points, int) or max_points < 1:
+        raise invalid("max_points", max_points, "an int >= 1, or None for every point")
+    return todo[:max_points]
+
+
 def run_local(spec: Spec | Sequence[Spec], jobs: int, retry_failed: bool = False,
-              quiet: bool = False) -> None:
+              quiet: bool = False, max_points: int | None = None) -> None:
     """Run the points as worker processes, ``jobs`` at once. With several specs their
     points form one queue (the first spec's first), so the cores stay busy from one spec's
-    last points into the next spec's first."""
+    last points into the next spec's first. ``max_points``: run only the queue's first
+    ``max_points`` points still to run (finished and archived ones do not count)."""
     specs = _specs(spec)
-    todo = _todo(specs, retry_failed)
+    todo = _first(_todo(specs, retry_failed), max_points)
     running: dict[Path, tuple[subprocess.Popen, Point, Spec]] = {}
     for s in specs:
         write_index(s)
@@ -464,16 +488,17 @@ def run_local(spec: Spec | Sequence[Spec], jobs: int, retry_failed: bool = False
 
 
 def run_ray(spec: Spec | Sequence[Spec], address: str | None, retry_failed: bool = False,
-            quiet: bool = False, init_kwargs: dict[str, Any] | None = None) -> None:
+            quiet: bool = False, init_kwargs: dict[str, Any] | None = None,
+            max_points: int | None = None) -> None:
     """Run the points as Ray tasks (one per point, ``num_cpus`` each; several specs'
-    points submitted together, in spec order)."""
+    points submitted together, in spec order; ``max_points`` as for :func:`run_local`)."""
     try:
         import ray
     except ImportError:
         raise invalid("backend", "ray", "'local', or install the extra: pip install "
                       "'kspin[ray]'") from None
     specs = _specs(spec)
-    todo = _todo(specs, retry_failed)
+    todo = _first(_todo(specs, retry_failed), max_points)
     for s in specs:
         write_index(s)
     if not todo:
@@ -558,6 +583,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--address", default=None, help="Ray: address of an existing cluster")
     p.add_argument("--retry-failed", action="store_true", help="run failed points again")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--max-points", type=int, default=None, metavar="N",
+                   help="run only the first N points of the queue still to run, then stop "
+                        "(default: all; the exit status is 1 while points remain)")
     p.add_argument("--archive", metavar="DEST", nargs="?", const="", default=None,
                    help="copy every finished point's config.json, eval.json and a compact "
                         "metrics.csv to DEST/<point> (kspin.deep.results.archive_run; no DEST: "
@@ -578,6 +606,8 @@ def main(argv: list[str] | None = None) -> int:
         jobs = a.jobs if a.jobs is not None else available_cpus()
         if jobs < 1:
             raise invalid("jobs", jobs, "an int >= 1")
+        if a.max_points is not None and a.max_points < 1:
+            raise invalid("max-points", a.max_points, "an int >= 1")
         specs = [parse_spec(path, jobs=jobs if a.backend == "local" else None)
                  for path in a.spec]  # every spec validated before anything runs
         if a.status:
@@ -588,9 +618,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(line)
             return 0
         if a.backend == "ray":
-            run_ray(specs, a.address, a.retry_failed, a.quiet)
+            run_ray(specs, a.address, a.retry_failed, a.quiet, max_points=a.max_points)
         else:
-            run_local(specs, jobs, a.retry_failed, a.quiet)
+            run_local(specs, jobs, a.retry_failed, a.quiet, max_points=a.max_points)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

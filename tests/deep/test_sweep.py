@@ -393,3 +393,17 @@ def test_the_ray_backend_runs_a_tiny_grid_on_a_local_ray(tmp_path: Path) -> None
     run_local(local, jobs=2, quiet=True)
     for p, q in zip(spec.points, local.points, strict=True):  # the same results either way
         assert rows(p.dir) == rows(q.dir)
+
+
+def test_max_points_runs_only_the_first_points_still_to_run(tmp_path: Path, capsys) -> None:
+    spec = write_spec(tmp_path, TINY.format(out=tmp_path / "o", steps=128))
+    assert main([str(spec), "--jobs", "1", "--quiet", "--max-points", "1"]) == 1  # one left
+    assert capsys.readouterr().out.split("\n")[:2] == ["done        lam=0.0",
+                                                       "pending     lam=0.125"]
+    assert main([str(spec), "--jobs", "1", "--quiet", "--max-points", "1"]) == 0  # the next
+    assert capsys.readouterr().out.split("\n")[:2] == ["done        lam=0.0",
+                                                       "done        lam=0.125"]
+    assert main([str(spec), "--max-points", "0"]) == 2
+    assert "max-points: got 0, accepted: an int >= 1" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="max_points: got True"):
+        run_local(parse_spec(spec), jobs=1, max_points=True)
