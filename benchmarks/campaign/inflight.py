@@ -19,8 +19,8 @@ time). It may run while the point trains: each file is read through one open des
 as a complete zip archive (its CRCs; nothing is unpickled). A group checkpointed at an
 earlier update than its metrics show is fine: a resume drops the rows after its checkpoint.
 A snapshot larger than ``--max-mb`` compressed (or whose files exceed 8 times that before
-compression) is not written: a DDPG point's replay buffers (preallocated ``.npy`` arrays of
-hundreds of MB) do not belong in git, so its points must finish within a session. Snapshots of points that have since finished or been
+compression) is not written: a DDPG point's replay buffers and checkpoints (~200 MB for 5
+Hopper seeds at 300k steps) do not belong in git, so its points must finish within a session. Snapshots of points that have since finished or been
 archived are deleted.
 
 ``restore`` unpacks each snapshot into ``runs/`` where the point has no progress of its own

@@ -11,14 +11,14 @@
 #   this checkout while the campaign runs cannot change a point halfway; its runs/ is a
 #   link to this checkout's runs/, where the points live.
 # - Two phases, one after the other. First FIRST_POINTS (default 1) points of the specs in
-#   FIRST (default stage 5a's; FIRST= for none): DDPG points, whose replay buffers are too
-#   large to be saved into the repository, so they run at a session's start, while it has the
-#   ~2.5 h one needs. Then the queue of the specs given (default: the PPO stages, whose
-#   unfinished point inflight.py carries to the next session, then stage 5a's remaining
-#   points), as one queue of points (python -m kspin.deep.sweep A.toml B.toml ...,
-#   docs/sweeps.md), one at a time (JOBS to change it: the later stages train each point's
-#   seeds in two groups of processes, so one point keeps both cores busy; README). The log is
-#   appended to runs/table2/campaign.log.
+#   FIRST (default: none): for DDPG points, whose replay buffers are too large to be saved
+#   into the repository, so that one runs at a session's start, while the session has the
+#   ~2.5 h it needs. Then the queue of the specs given (default: stage 3's Ant PPO+H and the
+#   K ablation, whose unfinished point inflight.py carries to the next session; then stage
+#   5a; then Humanoid, which the campaign makes optional), as one queue of points (python -m
+#   kspin.deep.sweep A.toml B.toml ..., docs/sweeps.md), one at a time (JOBS to change it:
+#   the later stages train each point's seeds in two groups of processes, so one point keeps
+#   both cores busy; README). The log is appended to runs/table2/campaign.log.
 # - The pid written to runs/table2/sweep.pid is the background shell that runs the phases,
 #   so that benchmarks/deep_paused.sh pauses it, its sweep and their workers while something
 #   is timed; stop the campaign with kill -- -PID (its process group).
@@ -28,12 +28,12 @@ cd "$(dirname "$0")/../.."
 root=$(pwd)
 tree=${CAMPAIGN_TREE:-$root/../campaign}
 jobs=${JOBS:-1}
-read -r -a first <<< "${FIRST-benchmarks/campaign/stage5a_ddpg.toml}"
+read -r -a first <<< "${FIRST-}"
 first_points=${FIRST_POINTS:-1}
 specs=("$@")
 if [ ${#specs[@]} -eq 0 ]; then
   specs=(benchmarks/campaign/stage3_ant_pph.toml benchmarks/campaign/stage4_k_ablation.toml
-         benchmarks/campaign/stage3_humanoid.toml benchmarks/campaign/stage5a_ddpg.toml)
+         benchmarks/campaign/stage5a_ddpg.toml benchmarks/campaign/stage3_humanoid.toml)
 fi
 mkdir -p runs/table2
 pidfile=runs/table2/sweep.pid
