@@ -214,25 +214,27 @@ def _metrics_rows(point_dir: Path) -> list[dict[str, str]]:
 
 
 def test_a_snapshot_carries_a_killed_point_to_a_new_machine(tmp_path: Path, capsys) -> None:
-    """inflight.py: a point killed part-way is saved, its runs/ lost (a new machine),
+    """inflight.py: a point stopped part-way is saved, its runs/ lost (a new machine),
     restored and resumed by the sweep; it ends exactly like an uninterrupted run (one
-    machine). Finished points' snapshots are dropped; tampered or edited ones refused."""
-    import os
+    machine). Finished points' snapshots are dropped; a save that would go backwards, a
+    tampered, edited or half-committed snapshot and one saved by other code are refused."""
+    import shutil
     import signal
     import subprocess
     import sys
     import time
 
-    from kspin.deep.sweep import point_status
+    from kspin.deep.results import archive_run
+    from kspin.deep.sweep import FAILED, point_status
 
     mod = _module("inflight")
     root = CAMPAIGN.parents[1]
     env = {**os.environ, "PYTHONPATH": str(root)}
     cmd = [sys.executable, "-m", "kspin.deep.sweep", "--jobs", "1", "--quiet"]
     full = tmp_path / "full.toml"
-    full.write_text(INFLIGHT_SPEC.format(out=tmp_path / "full", steps=960))
+    full.write_text(INFLIGHT_SPEC.format(out=tmp_path / "full", steps=1920))
     spec = tmp_path / "spec.toml"
-    spec.write_text(INFLIGHT_SPEC.format(out=tmp_path / "runs", steps=960))
+    spec.write_text(INFLIGHT_SPEC.format(out=tmp_path / "runs", steps=1920))
     subprocess.run([*cmd, str(full)], check=True, env=env, timeout=300, capture_output=True)
     proc = subprocess.Popen([*cmd, str(spec)], env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
@@ -249,8 +251,11 @@ def test_a_snapshot_carries_a_killed_point_to_a_new_machine(tmp_path: Path, caps
         assert time.time() - t0 < 120
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGSTOP)  # held part-way (a save may also run while it trains)
+    assert not list(point.glob("groups/*/policy.pt")), "a group finished before the stop"
+    (point / FAILED).write_text('{"error": "a group was killed"}')  # not carried along
     store = tmp_path / "store"
-    assert mod.main(["save", str(spec), "--store", str(store)]) == 0
+    save = ["save", str(spec), "--store", str(store), "--tree", str(root)]
+    assert mod.main(save) == 0
     assert capsys.readouterr().out.startswith("saved    ")
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
@@ -258,49 +263,80 @@ def test_a_snapshot_carries_a_killed_point_to_a_new_machine(tmp_path: Path, caps
     while point_status(point)[0] == "running":
         assert time.time() - t0 < 30
         time.sleep(0.05)
-    manifest = json.loads(next(store.rglob("*.json")).read_text())
+    man = next(store.rglob("*.json"))
+    manifest = json.loads(man.read_text())
     assert "groups/0/checkpoint.pt" in manifest["files"] and "config.json" in manifest["files"]
-    assert not any(n.endswith((".log", "sweep.lock")) for n in manifest["files"])
-    import shutil
-
+    assert not any(n.endswith((".log", "sweep.lock", FAILED)) for n in manifest["files"])
+    assert manifest["commit"] == mod._commit(root) and manifest["dir"] == str(point)
+    keep = tmp_path / "keep"
+    shutil.copytree(store, keep)
     shutil.rmtree(tmp_path / "runs")  # a new machine: runs/ is empty
     assert mod.main(["restore", str(spec), "--store", str(store)]) == 0
     assert capsys.readouterr().out.startswith(f"restored {point.name}: saved ")
     assert point_status(point)[0] == "interrupted"
+    carried = json.loads((point / "provenance.json").read_text())["carried_across_machines"]
+    assert [c["saved_commit"] for c in carried] == [manifest["commit"]]
     assert mod.main(["restore", str(spec), "--store", str(store)]) == 0  # it has its own now
     assert "runs/ has its own checkpoint" in capsys.readouterr().out
+    # a save with less progress than the snapshot there (a point started again) is refused
+    ahead = {**manifest, "metrics_last_update": {k: 10**6 for k in manifest["metrics_last_update"]}}
+    man.write_text(json.dumps(ahead))
+    assert mod.main(save) == 0 and capsys.readouterr().out.startswith(f"kept     {point.name}")
+    assert mod.main([*save, "--force"]) == 0
+    assert capsys.readouterr().out.startswith("saved    ")
     res = subprocess.run([*cmd, str(spec)], env=env, timeout=300, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     ref = tmp_path / "full" / point.name
     for g in (0, 1):  # each group resumed from the snapshot's checkpoint, not from scratch
         segments = json.loads((point / f"groups/{g}/system.json").read_text())
         assert len(segments) == 2 and segments[1]["global_step"] > 0, segments
-    assert _metrics_rows(point) == _metrics_rows(ref) and len(_metrics_rows(ref)) == 15
+    assert _metrics_rows(point) == _metrics_rows(ref) and len(_metrics_rows(ref)) == 30
     assert json.loads((point / "eval.json").read_text()) == json.loads(
         (ref / "eval.json").read_text())
+    archive_run(point, tmp_path / "arch")  # the archive keeps where the point came from
+    assert (tmp_path / "arch" / "provenance.json").read_text() == \
+        (point / "provenance.json").read_text()
     # the finished point's snapshot is stale: restore says so, save drops it
     assert mod.main(["restore", str(spec), "--store", str(store)]) == 0
     assert capsys.readouterr().out.startswith(f"stale    {point.name}: done")
-    snap = sorted(store.rglob("*.tar.xz"))
-    keep = tmp_path / "keep"
-    shutil.copytree(store, keep)
-    assert mod.main(["save", str(spec), "--store", str(store)]) == 0
+    assert mod.main(save) == 0
     assert capsys.readouterr().out.startswith(f"dropped  {point.name}: done")
-    assert snap and not any(store.rglob("*.tar.xz"))
-    # an edited spec (another setup) refuses the snapshot; a tampered file is refused
+    assert not any(store.rglob("*.tar.xz"))
+    # refused: an edited spec, other code, a tampered file, a manifest without its .tar.xz
     shutil.rmtree(tmp_path / "runs")
+    restore = ["restore", str(spec), "--store", str(keep)]
     edited = tmp_path / "edited.toml"
-    edited.write_text(INFLIGHT_SPEC.format(out=tmp_path / "runs", steps=960)
+    edited.write_text(INFLIGHT_SPEC.format(out=tmp_path / "runs", steps=1920)
                       .replace("k = 4", "k = 3"))
     assert mod.main(["restore", str(edited), "--store", str(keep)]) == 2
     assert "it differs in k" in capsys.readouterr().err
     man = next(keep.rglob("*.json"))
-    m = json.loads(man.read_text())
-    m["files"]["config.json"]["sha256"] = "0" * 64
+    first = subprocess.run(["git", "-C", str(root), "rev-list", "--max-parents=0", "HEAD"],
+                           capture_output=True, text=True).stdout.split()[0]
+    for commit, why in ((first, "no change to kspin/ since"),
+                        ("0" * 40, "a commit of this repository to compare")):
+        man.write_text(json.dumps({**manifest, "commit": commit}))
+        assert mod.main(restore) == 2
+        assert why in capsys.readouterr().err
+    assert mod.main([*restore, "--accept-code-change"]) == 0  # taken knowingly
+    assert capsys.readouterr().out.startswith("restored ")
+    carried = json.loads((point / "provenance.json").read_text())["carried_across_machines"]
+    assert carried[-1]["code_changed"] is None  # the unknown commit: it could not tell
+    shutil.rmtree(tmp_path / "runs")
+    m = {**manifest, "files": {**manifest["files"], "config.json": {
+        **manifest["files"]["config.json"], "sha256": "0" * 64}}}
     man.write_text(json.dumps(m))
-    assert mod.main(["restore", str(spec), "--store", str(keep)]) == 2
+    assert mod.main(restore) == 2
     assert "got 'config.json', accepted: a file matching its SHA-256" in capsys.readouterr().err
-    assert not (tmp_path / "runs" / point.name / "config.json").exists()
+    assert not (tmp_path / "runs").exists()  # refused before anything was written
+    tar = next(keep.rglob("*.tar.xz"))
+    tar.unlink()
+    assert mod.main(restore) == 2
+    assert "the .tar.xz beside its manifest" in capsys.readouterr().err
+    man.unlink()
+    (tar.parent / (point.name + ".tar.xz")).write_bytes(b"cut short")
+    assert mod.main(["list", str(spec), "--store", str(keep)]) == 0
+    assert "its manifest is missing (a save cut short); not used" in capsys.readouterr().out
 
 
 def test_a_torn_checkpoint_and_an_oversized_snapshot_are_not_saved(tmp_path: Path) -> None:

@@ -4,31 +4,40 @@ A session's machine is lent for a few hours and the next session may start on an
 with an empty ``runs/``: a point still training when a session ends loses everything since
 its start, and a point that needs more than one session's time (Ant's 20 seeds, say) never
 finishes. The repository is the only thing that survives, so this puts the point's resume
-state there:
+state there (paths relative to the repository root, wherever it is run from):
 
     python benchmarks/campaign/inflight.py save      # end of a session: snapshot, then commit
     python benchmarks/campaign/inflight.py restore   # new machine (start.sh runs it first)
     python benchmarks/campaign/inflight.py list
 
-``save`` packs every started, unfinished point of the campaign's specs (its run directory:
-config.json, each checkpoint, metrics and ``system.json``, without TensorBoard files, logs
-or locks) into ``benchmarks/campaign/inflight/<out>/<point>.tar.xz`` with a manifest
-``<point>.json`` (the files' sizes and SHA-256, the metrics' last update, the CPU, the
-time). It may run while the point trains: each file is read through one open descriptor
-(a checkpoint replaced meanwhile is read whole, old or new) and every checkpoint is checked
-as a complete zip archive (its CRCs; nothing is unpickled). A group checkpointed at an
-earlier update than its metrics show is fine: a resume drops the rows after its checkpoint.
-A snapshot larger than ``--max-mb`` compressed (or whose files exceed 8 times that before
-compression) is not written: a DDPG point's replay buffers and checkpoints (~200 MB for 5
-Hopper seeds at 300k steps) do not belong in git, so its points must finish within a session. Snapshots of points that have since finished or been
+``save`` packs every started, unfinished point of the given specs (default: the campaign's)
+(its run directory: config.json, each checkpoint, metrics and ``system.json``, without
+TensorBoard files, logs, locks or a failure record) into
+``benchmarks/campaign/inflight/<out>/<point>.tar.xz`` with a manifest ``<point>.json`` (the
+files' sizes and SHA-256, how far each metrics file got, the commit of the code that trains
+the point: start.sh's work tree's HEAD, ``--tree`` to name another; the CPU, the time). It may run while the point trains: each file is read
+through one open descriptor (a checkpoint replaced meanwhile is read whole, old or new)
+and every checkpoint is checked as a complete zip archive (its CRCs; nothing is
+unpickled). A group checkpointed at an earlier update than its metrics show is fine: a
+resume drops the rows after its checkpoint. A snapshot that would hold less progress than
+the one already there (a session that forgot to restore and started the point again) is
+refused without ``--force``. A snapshot larger than ``--max-mb`` compressed (or whose files
+exceed 8 times that before compression) is not written: a DDPG point's replay buffers and
+checkpoints (~200 MB for 5 Hopper seeds at 300k steps) do not belong in git, so its points
+must finish within a session. Snapshots of points that have since finished or been
 archived are deleted.
 
 ``restore`` unpacks each snapshot into ``runs/`` where the point has no progress of its own
-(no checkpoint, not finished, not archived), after checking every file's SHA-256 and the
-snapshot's config.json against the point's resolved config in its spec (the same setup and
-seeds; bookkeeping may differ, as for the archive). The sweep then resumes the point from
-its checkpoint (``train(resume=...)``). A resume on another CPU does not continue the run bit
-for bit (float32 round-off differs) and warns; ``system.json`` records each segment's CPU.
+(no checkpoint, not finished, not archived), after checking every file's SHA-256, that the
+snapshot is this point's (its directory, and its config.json against the point's resolved
+config in its spec: the same setup and seeds; bookkeeping may differ, as for the archive),
+and that the training code (``kspin/``) at this checkout's HEAD, which start.sh resumes it
+with, is the code at the commit that saved it; a change stops the restore with the files changed, and ``--accept-code-change`` (after
+checking that they leave the arithmetic alone, e.g. with the golden runs) lets it through.
+It appends where the point came from to the run's ``provenance.json`` (which the archive
+keeps). The sweep then resumes the point from its checkpoint (``train(resume=...)``). A
+resume on another CPU does not continue the run bit for bit (float32 round-off differs)
+and warns; ``system.json`` records each segment's CPU.
 
 Checkpoints pickle environment state, so they are trusted input: ``restore`` takes only the
 snapshots committed to this repository, and only ``--resume`` (through the sweep) reads them.
@@ -43,6 +52,7 @@ import json
 import os
 import platform
 import shutil
+import subprocess
 import sys
 import tarfile
 import tempfile
@@ -54,6 +64,7 @@ from typing import Any
 
 from kspin.deep.checkpoint import CHECKPOINT, CONFIG, atomic_write_json
 from kspin.deep.sweep import (
+    FAILED,
     Point,
     Spec,
     parse_spec,
@@ -66,10 +77,12 @@ from kspin.validation import invalid
 ROOT = Path(__file__).resolve().parents[2]
 CAMPAIGN = ROOT / "benchmarks" / "campaign"
 FORMAT = 1
+PROVENANCE = "provenance.json"
 SKIP_DIRS = {"tb"}
-SKIP_FILES = {"sweep.lock"}
+SKIP_FILES = {"sweep.lock", FAILED}
 SKIP_SUFFIXES = (".log", ".tmp")
 RAW_FACTOR = 8  # files this many times --max-mb are not even compressed
+CODE = "kspin"  # the code whose change between save and restore stops a restore
 
 
 def _point_files(point_dir: Path) -> list[Path]:
@@ -113,6 +126,41 @@ def _last_update(metrics: bytes) -> int | None:
         return None
 
 
+def _progress(updates: dict[str, int | None]) -> int:
+    """A snapshot's progress: the updates its metrics files reached, summed."""
+    return sum(v for v in updates.values() if v is not None)
+
+
+def _commit(tree: Path = ROOT) -> str | None:
+    """HEAD of the git work tree ``tree`` (None outside one)."""
+    try:
+        return subprocess.run(["git", "-C", str(tree), "rev-parse", "HEAD"], check=True,
+                              capture_output=True, text=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def default_tree() -> Path:
+    """Where the campaign's code runs from: start.sh's work tree (``CAMPAIGN_TREE``, default
+    ``../campaign``) if there is one, else this checkout."""
+    tree = Path(os.environ.get("CAMPAIGN_TREE", ROOT.parent / "campaign"))
+    return tree if _commit(tree) else ROOT
+
+
+def _code_changes(saved: str | None) -> list[str] | None:
+    """The files of ``kspin/`` that differ between commit ``saved`` and this checkout's HEAD,
+    the code start.sh resumes the point with (None when that cannot be told: no commit
+    recorded, or one this history lacks)."""
+    if not saved:
+        return None
+    try:
+        out = subprocess.run(["git", "-C", str(ROOT), "diff", "--name-only", saved, "HEAD",
+                              "--", CODE], check=True, capture_output=True, text=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return [ln for ln in out.splitlines() if ln.strip()]
+
+
 def default_specs() -> list[Path]:
     return sorted(CAMPAIGN.glob("*.toml"))
 
@@ -141,8 +189,20 @@ def _has_progress(point_dir: Path) -> bool:
     return point_dir.is_dir() and any(point_dir.rglob(CHECKPOINT))
 
 
-def save_point(point: Point, store: Path, max_mb: float) -> str:
-    """Snapshot one started, unfinished point; returns a line saying what was done."""
+def _read_manifest(path: Path) -> dict[str, Any]:
+    try:
+        m = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise invalid("manifest", str(path), f"a readable snapshot manifest ({exc})") from None
+    if not isinstance(m, dict) or m.get("format") != FORMAT:
+        raise invalid("manifest", str(path), f"a snapshot manifest of format {FORMAT}")
+    return m
+
+
+def save_point(point: Point, store: Path, max_mb: float, force: bool = False,
+               tree: Path = ROOT) -> str:
+    """Snapshot one started, unfinished point (trained by the code in git work tree
+    ``tree``); returns a line saying what was done."""
     files = _point_files(point.dir)
     raw = sum((point.dir / f).stat().st_size for f in files)
     if raw > RAW_FACTOR * max_mb * 2**20:  # a replay buffer: not worth compressing
@@ -152,6 +212,14 @@ def save_point(point: Point, store: Path, max_mb: float) -> str:
     for name, blob in data.items():
         if Path(name).name == CHECKPOINT:
             _check_checkpoint(name, blob)
+    updates = {name: _last_update(blob) for name, blob in data.items()
+               if Path(name).name == "metrics.csv"}
+    tar_path, man_path = snapshot_paths(store, point)
+    if man_path.exists() and not force:
+        old = _read_manifest(man_path)
+        if _progress(updates) < _progress(old["metrics_last_update"]):
+            return (f"kept     {point.name}: the snapshot there is further on "
+                    f"({old['metrics_last_update']} against {updates}); --force replaces it")
     buf = io.BytesIO()
     with tarfile.open(fileobj=buf, mode="w:xz", preset=6) as tar:
         for name, blob in data.items():
@@ -163,24 +231,26 @@ def save_point(point: Point, store: Path, max_mb: float) -> str:
     if mb > max_mb:
         return (f"too large {point.name}: {mb:.1f} MB compressed > --max-mb {max_mb:g}; "
                 "not saved (its progress stays in runs/ only)")
-    updates = {name: _last_update(blob) for name, blob in data.items()
-               if Path(name).name == "metrics.csv"}
     manifest = {
         "format": FORMAT, "point": point.name, "dir": str(point.dir),
         "saved_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "cpu": _cpu(), "host_python": platform.python_version(),
+        "commit": _commit(tree), "cpu": _cpu(),
         "metrics_last_update": updates, "bytes_packed": len(packed),
         "files": {name: {"bytes": len(blob), "sha256": hashlib.sha256(blob).hexdigest()}
                   for name, blob in data.items()},
     }
-    tar_path, man_path = snapshot_paths(store, point)
     tar_path.parent.mkdir(parents=True, exist_ok=True)
+    man_path.unlink(missing_ok=True)  # a tar without its manifest is an orphan, never used
     tmp = tar_path.with_name(tar_path.name + ".tmp")
     tmp.write_bytes(packed)
     os.replace(tmp, tar_path)
     atomic_write_json(man_path, manifest)
-    shown = ", ".join(f"{k}: update {v}" for k, v in sorted(updates.items()) if v is not None)
-    return f"saved    {point.name}: {mb:.1f} MB ({shown}) -> {tar_path.relative_to(store)}"
+    return (f"saved    {point.name}: {mb:.1f} MB ({_shown(updates)}) -> "
+            f"{tar_path.relative_to(store)}")
+
+
+def _shown(updates: dict[str, int | None]) -> str:
+    return ", ".join(f"{k} to update {v}" for k, v in sorted(updates.items()) if v is not None)
 
 
 def _cpu() -> str:
@@ -202,7 +272,8 @@ def _drop(store: Path, point: Point) -> bool:
     return gone
 
 
-def save(specs: Iterable[Path], store: Path, max_mb: float) -> list[str]:
+def save(specs: Iterable[Path], store: Path, max_mb: float, force: bool = False,
+         tree: Path = ROOT) -> list[str]:
     """Snapshot every started, unfinished point; drop the snapshots of finished ones."""
     lines = []
     for spec, point in _points(specs):
@@ -212,23 +283,59 @@ def save(specs: Iterable[Path], store: Path, max_mb: float) -> list[str]:
                 lines.append(f"dropped  {point.name}: {status}, its snapshot is no longer needed")
             continue
         if status in ("interrupted", "running", "failed") and _has_progress(point.dir):
-            lines.append(save_point(point, store, max_mb))
+            lines.append(save_point(point, store, max_mb, force, tree))
+    return lines + _orphans(specs, store)
+
+
+def _orphans(specs: Iterable[Path], store: Path) -> list[str]:
+    """Lines for the files in ``store`` that are not one whole snapshot of the specs' points."""
+    known = {p for _, point in _points(specs) for p in snapshot_paths(store, point)}
+    lines = []
+    for f in sorted(store.rglob("*")) if store.is_dir() else []:
+        if not f.is_file():
+            continue
+        if f not in known:
+            lines.append(f"orphan   {f.relative_to(store)}: no point of these specs")
+        elif f.suffix == ".json" and not f.with_suffix(".tar.xz").exists():
+            lines.append(f"orphan   {f.relative_to(store)}: its .tar.xz is missing")
+        elif f.name.endswith(".tar.xz") and not f.with_name(
+                f.name[: -len(".tar.xz")] + ".json").exists():
+            lines.append(f"orphan   {f.relative_to(store)}: its manifest is missing (a save "
+                         "cut short); not used")
     return lines
 
 
-def _check_config(spec: Spec, point: Point, got: dict[str, Any]) -> None:
-    diff = setup_differences(got, point)
-    if diff:
-        raise invalid(f"snapshot of {point.name}", spec.path,
-                      f"a snapshot with the spec's setup and seeds; it differs in "
-                      f"{', '.join(diff[:4])} (delete the snapshot or rename the point)")
+def _unpack(tar_path: Path, manifest: dict[str, Any]) -> dict[str, bytes]:
+    """The snapshot's files, each checked against its manifest entry."""
+    try:
+        with tarfile.open(tar_path, mode="r:xz") as tar:
+            members = {m.name: m for m in tar.getmembers()}
+            if set(members) != set(manifest["files"]):
+                raise invalid(f"snapshot {tar_path.name}", sorted(members),
+                              "the files its manifest lists")
+            blobs = {}
+            for name, m in members.items():
+                if Path(name).is_absolute() or ".." in Path(name).parts:
+                    raise invalid(f"snapshot {tar_path.name}", name, "paths inside the point")
+                fh = tar.extractfile(m) if m.isfile() else None
+                if fh is None:
+                    raise invalid(f"snapshot {tar_path.name}", name, "regular files only")
+                blobs[name] = fh.read()
+    except (OSError, tarfile.TarError, EOFError) as exc:
+        raise invalid(f"snapshot {tar_path.name}", str(tar_path),
+                      f"a readable .tar.xz ({type(exc).__name__}: {exc})") from None
+    for name, blob in blobs.items():
+        if hashlib.sha256(blob).hexdigest() != manifest["files"][name]["sha256"]:
+            raise invalid(f"snapshot {tar_path.name}", name, "a file matching its SHA-256")
+    if CONFIG not in blobs:
+        raise invalid(f"snapshot {tar_path.name}", sorted(blobs), f"a {CONFIG} among its files")
+    return blobs
 
 
-def restore_point(spec: Spec, point: Point, store: Path) -> str:
+def restore_point(spec: Spec, point: Point, store: Path,
+                  accept_code_change: bool = False) -> str:
     tar_path, man_path = snapshot_paths(store, point)
-    manifest = json.loads(man_path.read_text())
-    if manifest.get("format") != FORMAT:
-        raise invalid("snapshot format", manifest.get("format"), str(FORMAT))
+    manifest = _read_manifest(man_path)
     status, _ = spec_point_status(spec, point)
     if status in ("done", "archived"):
         return f"stale    {point.name}: {status}; snapshot not needed (save drops it)"
@@ -236,57 +343,80 @@ def restore_point(spec: Spec, point: Point, store: Path) -> str:
         return f"kept     {point.name}: running here"
     if _has_progress(point.dir):
         return f"kept     {point.name}: runs/ has its own checkpoint"
-    with tarfile.open(tar_path, mode="r:xz") as tar:
-        members = {m.name: m for m in tar.getmembers()}
-        if set(members) != set(manifest["files"]):
-            raise invalid(f"snapshot {tar_path.name}", sorted(members),
-                          "the files its manifest lists")
-        blobs = {}
-        for name, m in members.items():
-            fh = tar.extractfile(m) if m.isfile() else None
-            if fh is None:
-                raise invalid(f"snapshot {tar_path.name}", name, "regular files only")
-            blobs[name] = fh.read()
-    for name, blob in blobs.items():
-        want = manifest["files"][name]["sha256"]
-        if hashlib.sha256(blob).hexdigest() != want:
-            raise invalid(f"snapshot {tar_path.name}", name, "a file matching its SHA-256")
-        if Path(name).is_absolute() or ".." in Path(name).parts:
-            raise invalid(f"snapshot {tar_path.name}", name, "paths inside the point")
-    _check_config(spec, point, json.loads(blobs[CONFIG]))
+    if manifest.get("dir") != str(point.dir):
+        raise invalid(f"snapshot {tar_path.name}", manifest.get("dir"),
+                      f"the point's own directory {point.dir}")
+    if not tar_path.is_file():
+        raise invalid(f"snapshot of {point.name}", str(tar_path),
+                      "the .tar.xz beside its manifest (commit both, or delete the manifest)")
+    changed = _code_changes(manifest.get("commit"))
+    if changed is None and not accept_code_change:
+        raise invalid(f"snapshot of {point.name}", manifest.get("commit"),
+                      f"a commit of this repository to compare {CODE}/ with "
+                      "(or --accept-code-change)")
+    if changed and not accept_code_change:
+        raise invalid(f"snapshot of {point.name}", ", ".join(changed[:6]),
+                      f"no change to {CODE}/ since {str(manifest['commit'])[:10]}, which saved "
+                      "it: the point would continue on other code; check that the change "
+                      "leaves its arithmetic alone (the golden runs), then --accept-code-change")
+    blobs = _unpack(tar_path, manifest)
+    try:
+        got = json.loads(blobs[CONFIG])
+    except json.JSONDecodeError as exc:
+        raise invalid(f"snapshot {tar_path.name}", CONFIG, f"readable JSON ({exc})") from None
+    diff = setup_differences(got, point)
+    if diff:
+        raise invalid(f"snapshot of {point.name}", spec.path,
+                      f"a snapshot with the spec's setup and seeds; it differs in "
+                      f"{', '.join(diff[:4])} (delete the snapshot or rename the point)")
     point.dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{point.dir.name}.", dir=point.dir.parent))
-    for name, blob in blobs.items():
-        (tmp / name).parent.mkdir(parents=True, exist_ok=True)
-        (tmp / name).write_bytes(blob)
-    if point.dir.exists():  # pending (only its sweep_point.json): replaced
-        shutil.rmtree(point.dir)
-    os.replace(tmp, point.dir)
-    assert point_status(point.dir)[0] == "interrupted"
-    ups = ", ".join(f"{k}: update {v}" for k, v in sorted(manifest["metrics_last_update"].items())
-                    if v is not None)
+    try:
+        for name, blob in blobs.items():
+            (tmp / name).parent.mkdir(parents=True, exist_ok=True)
+            (tmp / name).write_bytes(blob)
+        prov = json.loads(blobs[PROVENANCE]) if PROVENANCE in blobs else {}
+        prov.setdefault("carried_across_machines", []).append({
+            "saved_utc": manifest["saved_utc"], "saved_commit": manifest.get("commit"),
+            "saved_cpu": manifest.get("cpu"), "metrics_last_update":
+                manifest["metrics_last_update"],
+            "restored_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "restored_commit": _commit(), "restored_cpu": _cpu(),
+            "code_changed": changed})
+        atomic_write_json(tmp / PROVENANCE, prov)
+        if point_status(tmp)[0] != "interrupted":
+            raise invalid(f"snapshot of {point.name}", point_status(tmp)[0],
+                          "an unfinished run the sweep resumes (status 'interrupted')")
+        if point.dir.exists():  # pending (only its sweep_point.json): replaced
+            shutil.rmtree(point.dir)
+        os.replace(tmp, point.dir)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
     return (f"restored {point.name}: saved {manifest['saved_utc']} on {manifest['cpu']} "
-            f"({ups}); the sweep resumes it")
+            f"({_shown(manifest['metrics_last_update'])}); the sweep resumes it from its "
+            "checkpoints")
 
 
-def restore(specs: Iterable[Path], store: Path) -> list[str]:
+def restore(specs: Iterable[Path], store: Path, accept_code_change: bool = False) -> list[str]:
     lines = []
     for spec, point in _points(specs):
         if snapshot_paths(store, point)[1].exists():
-            lines.append(restore_point(spec, point, store))
-    return lines
+            lines.append(restore_point(spec, point, store, accept_code_change))
+    return lines + _orphans(specs, store)
 
 
 def listing(specs: Iterable[Path], store: Path) -> list[str]:
     lines = []
     for spec, point in _points(specs):
-        tar_path, man_path = snapshot_paths(store, point)
+        man_path = snapshot_paths(store, point)[1]
         if man_path.exists():
-            m = json.loads(man_path.read_text())
+            m = _read_manifest(man_path)
             status, _ = spec_point_status(spec, point)
-            lines.append(f"{point.name}: saved {m['saved_utc']}, {m['bytes_packed'] / 2**20:.1f} MB,"
-                         f" {m['metrics_last_update']}; here: {status}")
-    return lines
+            lines.append(f"{point.name}: saved {m['saved_utc']} at {str(m.get('commit'))[:10]}, "
+                         f"{m['bytes_packed'] / 2**20:.1f} MB, {_shown(m['metrics_last_update'])}"
+                         f"; here: {status}")
+    return lines + _orphans(specs, store)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -298,19 +428,36 @@ def main(argv: list[str] | None = None) -> int:
                     help="where snapshots live (default: benchmarks/campaign/inflight)")
     ap.add_argument("--max-mb", type=float, default=25.0,
                     help="largest compressed snapshot saved, in MB (default 25; > 0)")
+    ap.add_argument("--force", action="store_true",
+                    help="save: replace a snapshot that is further on than the point here")
+    ap.add_argument("--accept-code-change", action="store_true",
+                    help="restore: even though kspin/ changed since the snapshot was saved")
+    ap.add_argument("--tree", type=Path, default=None,
+                    help="save: the git work tree whose code trains the points (default: "
+                         "start.sh's, $CAMPAIGN_TREE or ../campaign, if it exists; else this "
+                         "checkout)")
     args = ap.parse_args(argv)
+    specs = [p.resolve() for p in (args.specs or default_specs())]
+    store = args.store.resolve()
+    tree = args.tree.resolve() if args.tree else default_tree()
+    cwd = os.getcwd()
+    os.chdir(ROOT)  # the specs' run directories are relative to the repository root
     try:
         if not args.max_mb > 0:
             raise invalid("--max-mb", args.max_mb, "> 0")
-        specs = args.specs or default_specs()
-        fn = {"save": lambda: save(specs, args.store, args.max_mb),
-              "restore": lambda: restore(specs, args.store),
-              "list": lambda: listing(specs, args.store)}[args.action]
-        for line in fn():
+        if args.action == "save":
+            lines = save(specs, store, args.max_mb, args.force, tree)
+        elif args.action == "restore":
+            lines = restore(specs, store, args.accept_code_change)
+        else:
+            lines = listing(specs, store)
+        for line in lines:
             print(line)
-    except ValueError as exc:
+    except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    finally:
+        os.chdir(cwd)
     return 0
 
 

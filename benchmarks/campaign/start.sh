@@ -3,9 +3,9 @@
 #
 #   benchmarks/campaign/start.sh [SPEC.toml ...]      # default: the stages still to run
 #
-# - First it restores the unfinished points that an earlier session saved into the repository
-#   (benchmarks/campaign/inflight.py save, committed at that session's end) where runs/ has
-#   no progress of its own, so that the sweep resumes them instead of starting them again.
+# - First it restores the unfinished points of these specs that an earlier session saved into
+#   the repository (benchmarks/campaign/inflight.py save, committed at that session's end)
+#   where runs/ has no progress of its own, so that the sweep resumes them instead of starting them again.
 # - The code comes from a detached git work tree at this checkout's HEAD (../campaign by
 #   default, CAMPAIGN_TREE to change it), created or moved to HEAD here, so that editing
 #   this checkout while the campaign runs cannot change a point halfway; its runs/ is a
@@ -43,6 +43,8 @@ if [ -f "$pidfile" ] && kill -0 "$(cat "$pidfile")" 2>/dev/null \
   exit 2
 fi
 python=${PYTHON:-$root/.venv/bin/python}
+# (a snapshot saved by other kspin/ code stops here, naming the files: check them, then run
+# inflight.py restore --accept-code-change and start again)
 PYTHONPATH="$root" "$python" benchmarks/campaign/inflight.py restore "${first[@]}" "${specs[@]}"
 if git -C "$tree" rev-parse --git-dir > /dev/null 2>&1; then
   git -C "$tree" checkout -q --detach "$(git rev-parse HEAD)"
@@ -65,7 +67,7 @@ phases() {
   "$python" -m kspin.deep.sweep "${specs[@]}" --jobs "$jobs"
 }
 export PYTHONPATH="$tree" MUJOCO_GL=egl
-setsid bash -c "$(declare -p first specs; declare -f phases); jobs=$jobs; first_points=$first_points; python=$python; phases" \
+setsid bash -c "$(declare -p first specs jobs first_points python; declare -f phases); phases" \
   >> runs/table2/campaign.log 2>&1 < /dev/null &
 echo $! > "$root/$pidfile"
 echo "campaign started: pid $(cat "$root/$pidfile"), code $(git rev-parse --short HEAD) in $tree," \

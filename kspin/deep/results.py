@@ -209,8 +209,9 @@ ARCHIVE_COLUMNS = ("update", "global_step", "time/elapsed_s", "charts/episodic_r
 
 def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
                 columns: Iterable[str] = ARCHIVE_COLUMNS, digits: int = 6) -> Path:
-    """Copy a run's summary to ``dest``: ``config.json``, ``eval.json`` and ``system.json``
-    (where the run computed, :mod:`kspin.deep.system`) as they are, and
+    """Copy a run's summary to ``dest``: ``config.json``, ``eval.json``, ``system.json``
+    (where the run computed, :mod:`kspin.deep.system`) and ``provenance.json`` (where a
+    tool that moved the run says so, if it did) as they are, and
     a compact ``metrics.csv`` with every row but only ``columns`` (each with its per-seed
     columns ``<name>/seed_<s>``), whole numbers (steps, updates) exactly, other numbers to
     ``digits`` significant digits, missing values as ``nan`` (as a run writes them). The copy is a
@@ -235,7 +236,7 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
     if out.resolve() == src.resolve():
         raise invalid("dest", str(out), "a directory other than the run directory itself")
     out.mkdir(parents=True, exist_ok=True)
-    for name in ("config.json", "eval.json", "system.json"):
+    for name in ("config.json", "eval.json", "system.json", "provenance.json"):
         if (src / name).is_file():
             atomic_write_text(out / name, (src / name).read_text())
         elif (out / name).is_file():  # a stale copy from an earlier archive
