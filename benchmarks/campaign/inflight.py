@@ -275,8 +275,8 @@ def _drop(store: Path, point: Point) -> bool:
 def save(specs: Iterable[Path], store: Path, max_mb: float, force: bool = False,
          tree: Path = ROOT) -> list[str]:
     """Snapshot every started, unfinished point; drop the snapshots of finished ones."""
-    lines = []
-    for spec, point in _points(specs):
+    lines, points = [], _points(specs)
+    for spec, point in points:
         status, _ = spec_point_status(spec, point)
         if status in ("done", "archived"):
             if _drop(store, point):
@@ -284,12 +284,12 @@ def save(specs: Iterable[Path], store: Path, max_mb: float, force: bool = False,
             continue
         if status in ("interrupted", "running", "failed") and _has_progress(point.dir):
             lines.append(save_point(point, store, max_mb, force, tree))
-    return lines + _orphans(specs, store)
+    return lines + _orphans(points, store)
 
 
-def _orphans(specs: Iterable[Path], store: Path) -> list[str]:
-    """Lines for the files in ``store`` that are not one whole snapshot of the specs' points."""
-    known = {p for _, point in _points(specs) for p in snapshot_paths(store, point)}
+def _orphans(points: list[tuple[Spec, Point]], store: Path) -> list[str]:
+    """Lines for the files in ``store`` that are not one whole snapshot of these points."""
+    known = {p for _, point in points for p in snapshot_paths(store, point)}
     lines = []
     for f in sorted(store.rglob("*")) if store.is_dir() else []:
         if not f.is_file():
@@ -399,16 +399,16 @@ def restore_point(spec: Spec, point: Point, store: Path,
 
 
 def restore(specs: Iterable[Path], store: Path, accept_code_change: bool = False) -> list[str]:
-    lines = []
-    for spec, point in _points(specs):
+    lines, points = [], _points(specs)
+    for spec, point in points:
         if snapshot_paths(store, point)[1].exists():
             lines.append(restore_point(spec, point, store, accept_code_change))
-    return lines + _orphans(specs, store)
+    return lines + _orphans(points, store)
 
 
 def listing(specs: Iterable[Path], store: Path) -> list[str]:
-    lines = []
-    for spec, point in _points(specs):
+    lines, points = [], _points(specs)
+    for spec, point in points:
         man_path = snapshot_paths(store, point)[1]
         if man_path.exists():
             m = _read_manifest(man_path)
@@ -416,7 +416,7 @@ def listing(specs: Iterable[Path], store: Path) -> list[str]:
             lines.append(f"{point.name}: saved {m['saved_utc']} at {str(m.get('commit'))[:10]}, "
                          f"{m['bytes_packed'] / 2**20:.1f} MB, {_shown(m['metrics_last_update'])}"
                          f"; here: {status}")
-    return lines + _orphans(specs, store)
+    return lines + _orphans(points, store)
 
 
 def main(argv: list[str] | None = None) -> int:

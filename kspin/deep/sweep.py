@@ -428,27 +428,24 @@ def _specs(spec: Spec | Sequence[Spec]) -> list[Spec]:
     return [spec] if isinstance(spec, Spec) else list(spec)
 
 
-def _todo(specs: list[Spec], retry_failed: bool) -> list[tuple[Spec, Point]]:
-    """The points to run, in spec order, then point order; a point directory that two
-    specs share is taken once."""
+def _todo(specs: list[Spec], retry_failed: bool,
+          max_points: int | None = None) -> list[tuple[Spec, Point]]:
+    """The points to run, in spec order, then point order (the first ``max_points`` of
+    them; None: all); a point directory that two specs share is taken once."""
+    if max_points is not None and (isinstance(max_points, bool)
+                                   or not isinstance(max_points, int) or max_points < 1):
+        raise invalid("max_points", max_points, "an int >= 1, or None for every point")
     seen: set[Path] = set()
     out = []
     for spec in specs:
         for p in spec.points:
+            if max_points is not None and len(out) == max_points:
+                return out
             key = p.dir.resolve()
             if key not in seen and _prepare(spec, p, retry_failed):
                 out.append((spec, p))
             seen.add(key)
     return out
-
-
-def _first(todo: list[tuple[Spec, Point]], max_points: int | None) -> list[tuple[Spec, Point]]:
-    """The first ``max_points`` points of the queue (all of it for None)."""
-    if max_points is None:
-        return todo
-    if isinstance(max_points, bool) or not isinstance(max_points, int) or max_points < 1:
-        raise invalid("max_points", max_points, "an int >= 1, or None for every point")
-    return todo[:max_points]
 
 
 def run_local(spec: Spec | Sequence[Spec], jobs: int, retry_failed: bool = False,
@@ -458,7 +455,7 @@ def run_local(spec: Spec | Sequence[Spec], jobs: int, retry_failed: bool = False
     last points into the next spec's first. ``max_points``: run only the queue's first
     ``max_points`` points still to run (finished and archived ones do not count)."""
     specs = _specs(spec)
-    todo = _first(_todo(specs, retry_failed), max_points)
+    todo = _todo(specs, retry_failed, max_points)
     running: dict[Path, tuple[subprocess.Popen, Point, Spec]] = {}
     for s in specs:
         write_index(s)
@@ -498,7 +495,7 @@ def run_ray(spec: Spec | Sequence[Spec], address: str | None, retry_failed: bool
         raise invalid("backend", "ray", "'local', or install the extra: pip install "
                       "'kspin[ray]'") from None
     specs = _specs(spec)
-    todo = _first(_todo(specs, retry_failed), max_points)
+    todo = _todo(specs, retry_failed, max_points)
     for s in specs:
         write_index(s)
     if not todo:

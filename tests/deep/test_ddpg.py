@@ -180,7 +180,9 @@ def _cli(args: list[str], out: Path) -> list[str]:
     return [sys.executable, "-m", "kspin.deep.train", *args, "--out", str(out)]
 
 
-@pytest.mark.parametrize("extra", [[], ["--algo", "ddpg-per", "--lam", "0.125"]])
+@pytest.mark.parametrize("extra", [  # DDPG+PER with the H-term (default suite) covers every
+    # piece of state plain DDPG checkpoints, and priorities and D2 besides
+    pytest.param([], marks=pytest.mark.slow), ["--algo", "ddpg-per", "--lam", "0.125"]])
 def test_resume_after_sigkill_equals_uninterrupted(extra: list[str], tmp_path: Path) -> None:
     # a 300-slot replay wraps twice in 900 steps, so slots are overwritten between checkpoints
     args = ["--env", "Pendulum-v1", "--algo", "ddpg", "--seeds", "0", "2",

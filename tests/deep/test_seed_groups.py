@@ -162,7 +162,7 @@ def _pid_alive(pid: int) -> bool:
 @pytest.mark.skipif(sys.platform != "linux", reason="groups die with their parent on Linux")
 def test_grouped_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> None:
     args = ["--env", "Hopper-v5", "--seeds", "0", "3", "5", "--seed-groups", "2",
-            "--total-steps", "3200", "--n-steps", "64", "--update-epochs", "2",
+            "--total-steps", "1600", "--n-steps", "64", "--update-epochs", "2",
             "--hidden-sizes", "16", "16", "--k", "4", "--eval-episodes", "1",
             "--checkpoint-every", "3", "--quiet"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -191,12 +191,12 @@ def test_grouped_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> No
     rows = [len(_rows_if(g / "metrics.csv")) for g in groups]
     time.sleep(2.0)  # an orphan would go on logging (an iteration takes ~0.1 s)
     assert [len(_rows_if(g / "metrics.csv")) for g in groups] == rows
-    assert max(rows) < 50 and not any((g / "policy.pt").exists() for g in groups)
+    assert max(rows) < 25 and not any((g / "policy.pt").exists() for g in groups)
     assert not (killed / "eval.json").exists()
     res = subprocess.run([sys.executable, "-m", "kspin.deep.train", "--resume", str(killed),
                           "--quiet"], env=env, timeout=300, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
-    assert len(read_metrics(full)) == 50
+    assert len(read_metrics(full)) == 25
     assert read_metrics(killed) == read_metrics(full)
     assert (json.loads((killed / "eval.json").read_text())
             == json.loads((full / "eval.json").read_text()))

@@ -310,6 +310,8 @@ def _status(spec: Path) -> list[str]:
     return status_lines(parse_spec(spec))
 
 
+@pytest.mark.slow  # ~50 s; the default suite kills and resumes a sweep in
+# tests/test_campaign.py::test_a_snapshot_carries_a_killed_point_to_a_new_machine
 def test_a_killed_sweep_resumes_and_ends_like_an_uninterrupted_one(tmp_path: Path) -> None:
     full = write_spec(tmp_path, TINY.format(out=tmp_path / "full", steps=1280), "full.toml")
     killed = write_spec(tmp_path, TINY.format(out=tmp_path / "killed", steps=1280), "k.toml")
@@ -377,6 +379,7 @@ def test_a_failed_point_is_retried_only_when_asked(tmp_path: Path) -> None:
     assert point_status(bad)[0] == "done" and not (bad / FAILED).exists()
 
 
+@pytest.mark.slow  # ~26 s starting a local Ray; the optional backend (the kspin[ray] extra)
 def test_the_ray_backend_runs_a_tiny_grid_on_a_local_ray(tmp_path: Path) -> None:
     ray = pytest.importorskip("ray")
     from kspin.deep.sweep import run_ray
