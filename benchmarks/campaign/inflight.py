@@ -368,7 +368,8 @@ def restore_point(spec: Spec, point: Point, store: Path,
     if diff:
         raise invalid(f"snapshot of {point.name}", spec.path,
                       f"a snapshot with the spec's setup and seeds; it differs in "
-                      f"{', '.join(diff[:4])} (delete the snapshot or rename the point)")
+                      f"{', '.join(k for k, _, _ in diff[:4])} (delete the snapshot or "
+                      "rename the point)")
     point.dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{point.dir.name}.", dir=point.dir.parent))
     try:

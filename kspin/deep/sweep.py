@@ -265,25 +265,25 @@ def _archived_dir(spec: Spec, point: Point) -> Path | None:
     return d if (d / EVAL).is_file() and (d / CONFIG).is_file() else None
 
 
-def setup_differences(got: dict[str, Any], point: Point) -> list[str]:
-    """The keys in which the run config ``got`` (a config.json) is not the point's setup:
-    ``"seeds"`` first if its seeds differ, then every key of
-    :func:`kspin.deep.results.comparison_key` (every key but bookkeeping) that differs."""
+def setup_differences(got: dict[str, Any], point: Point) -> list[tuple[str, Any, Any]]:
+    """Where the run config ``got`` (a config.json) is not the point's setup, as (key, its
+    value in ``got``, the point's value) with ``"<absent>"`` for a missing key: ``"seeds"``
+    first if the seeds differ, then every key of :func:`kspin.deep.results.comparison_key`
+    (every key but bookkeeping) that differs."""
     from kspin.deep.results import comparison_key
 
     want = point.config.resolved(str(point.dir)).to_dict()
     a, b = dict(comparison_key(got)), dict(comparison_key(want))
-    diff = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+    diff = [(k, a.get(k, "<absent>"), b.get(k, "<absent>"))
+            for k in sorted(a.keys() | b.keys()) if a.get(k) != b.get(k)]
     if list(got.get("seeds", [])) != list(want["seeds"]):
-        diff.insert(0, "seeds")
+        diff.insert(0, ("seeds", got.get("seeds"), want["seeds"]))
     return diff
 
 
 def _check_archived(spec: Spec, point: Point) -> None:
     """Refuse a spec whose archive holds the point with another setup or other seeds: the
     spec was edited after the point finished, and the archived result is not this point's."""
-    from kspin.deep.results import comparison_key
-
     d = _archived_dir(spec, point)
     if d is None:
         return
@@ -291,13 +291,9 @@ def _check_archived(spec: Spec, point: Point) -> None:
         got = json.loads((d / CONFIG).read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise invalid("archive", str(d / CONFIG), f"a readable config.json ({exc})") from None
-    want = point.config.resolved(str(point.dir)).to_dict()
-    a, b = dict(comparison_key(got)), dict(comparison_key(want))
     diff = setup_differences(got, point)
     if diff:
-        shown = ", ".join(f"{k}={a.get(k, '<absent>')} (spec: {b.get(k, '<absent>')})"
-                          if k != "seeds" else f"seeds={got.get('seeds')} (spec: {want['seeds']})"
-                          for k in diff[:4])
+        shown = ", ".join(f"{k}={v} (spec: {w})" for k, v, w in diff[:4])
         raise invalid(f"point {point.name}", str(d),
                       f"an archived copy with the spec's setup and seeds; it differs in {shown}"
                       " (rename the point or move the archived copy away)")
