@@ -17,7 +17,8 @@ lam 0; DDPG: algo ``ddpg``, lam 0, no PER) the std ratio and the std reduction
 ``100 * (1 - ratio)`` in percent, and the mean difference, each with a BCa bootstrap 95% CI
 over seeds (``kspin.deep.stats.compare``, rng 0). The paper's numbers
 (``paper_figs/paper_numbers.py``) stand beside each PPO / PPO+H arm of a paper task: Table 2,
-or Table 8 for runs with D2 capacity 800. Unfinished runs (no ``eval.json``) are listed
+or Table 8 for runs with D2 capacity 800. Each row names the ``--preset`` its runs used
+(:func:`preset_of`: ``paper``, ``cleanrl`` or ``custom`` with the keys that differ). Unfinished runs (no ``eval.json``) are listed
 separately. The JSON is strict (no NaN: null).
 """
 
@@ -47,7 +48,9 @@ from paper_numbers import (  # noqa: E402
     std_reductions,
 )
 
+from kspin.deep.config import ADDED_FIELDS  # noqa: E402
 from kspin.deep.results import (  # noqa: E402
+    BOOKKEEPING_KEYS,
     HTERM_KEYS,
     RunRecord,
     arm_label,
@@ -57,6 +60,7 @@ from kspin.deep.results import (  # noqa: E402
     is_baseline,
     resolve_algo,
 )
+from kspin.deep.run import ALIASES, algorithm_for  # noqa: E402
 from kspin.deep.stats import (  # noqa: E402
     DEFAULT_RESAMPLES,
     STD_DDOF,
@@ -74,6 +78,13 @@ CONFIDENCE = 0.95
 NOT_CLASSIFIED = "not classified"
 # keys that may differ between an arm and its baseline without counting as a mismatch
 _BASELINE_FREE = HTERM_KEYS | {"prioritized_replay", "per_alpha", "per_beta0", "per_eps"}
+# keys a row's preset is not read from: the task, the run's length and evaluation, the arm's
+# own switches (the H-term, PER on or off: the arm label names them) and bookkeeping (DDPG's
+# steps_per_iteration: one metrics row and the checkpoint grain, not the training)
+_PRESET_FREE = BOOKKEEPING_KEYS | HTERM_KEYS | {
+    "algo", "env_id", "env_kwargs", "max_episode_steps", "total_steps", "eval_episodes",
+    "gait_episodes", "prioritized_replay", "steps_per_iteration"}
+CUSTOM = "custom"
 
 
 # ---------------------------------------------------------------------------------------
@@ -134,6 +145,33 @@ def _baseline_of(config: dict[str, Any], candidates: list[tuple[str, dict[str, A
         if best is None or (n_diff, label) < best:
             best = (n_diff, label)
     return None if best is None else best[1]
+
+
+def preset_of(config: dict[str, Any]) -> dict[str, Any]:
+    """The named preset (``--preset``) of the algorithm's config class that a run used.
+
+    The run's config is compared with each preset on every key but the task, the run length
+    and evaluation, the arm's own switches (H-term keys, ``prioritized_replay``) and
+    bookkeeping; the preset that agrees on all of them is ``name``. None agreeing gives
+    ``name = "custom"`` and, in ``differs``, the keys where the closest preset (fewest
+    differing keys; the first in ``PRESETS`` order on a tie) differs. A run written before a
+    field existed has that field's old meaning (``kspin.deep.config.ADDED_FIELDS``).
+    """
+    algo = resolve_algo(config)
+    cls = algorithm_for(ALIASES.get(algo, (algo, {}))[0]).config_class
+    have = {**ADDED_FIELDS, **config}
+    best: tuple[str, list[str]] | None = None
+    for name in cls.PRESETS:
+        ref = json.loads(cls.preset(name).to_json())
+        differs = sorted(k for k in ref if k not in _PRESET_FREE
+                         and json.dumps(have.get(k), sort_keys=True)
+                         != json.dumps(ref[k], sort_keys=True))
+        if not differs:
+            return {"name": name, "differs": [], "closest": name}
+        if best is None or len(differs) < len(best[1]):
+            best = (name, differs)
+    assert best is not None  # every config class has the paper preset
+    return {"name": CUSTOM, "differs": best[1], "closest": best[0]}
 
 
 def _paper_for(env: str, config: dict[str, Any]) -> dict[str, Any] | None:
@@ -207,6 +245,7 @@ def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPL
             "is_baseline": is_baseline(config),
             "baseline": base,
             "config": config,
+            "preset": preset_of(config),
             "runs": [_shown(r.path) for r in recs],
             "n_seeds": len(seeds),
             "seeds": seeds,
@@ -280,6 +319,12 @@ def _paper_cell(cell: dict[str, Any]) -> str:
     return f"{cell['mean']:.1f} ± {cell['std']:.1f}"
 
 
+def _preset_cell(preset: dict[str, Any]) -> str:
+    if preset["name"] != CUSTOM:
+        return preset["name"]
+    return f"{CUSTOM} (vs {preset['closest']}: {', '.join(preset['differs'])})"
+
+
 def render_markdown(result: dict[str, Any], command: str) -> str:
     """``table2.md`` from :func:`build_table`'s result."""
     out = ["# Table 2 / Table 8 regenerated from run directories", "",
@@ -293,7 +338,12 @@ def render_markdown(result: dict[str, Any], command: str) -> str:
            "gamma, the table's D2 size). Policy types: ours are the gait labels in eval.json "
            "(kspin.deep.gaits: rules on the simulator state, the majority over each seed's "
            "recorded test episodes; validated by eye in docs/gaits.md), "
-           f"\"{NOT_CLASSIFIED}\" where a seed has none; the paper's were given by eye.", ""]
+           f"\"{NOT_CLASSIFIED}\" where a seed has none; the paper's were given by eye. "
+           "Preset: the `--preset` whose hyperparameters the run has (every config key but "
+           "the task, steps, evaluation, the arm's H-term and PER switches and bookkeeping; "
+           "config.json in each run directory): `paper` is the paper's Table 6 (PPO) or "
+           "Table 7 (DDPG), `cleanrl` PPO with CleanRL's 64x64 networks and minibatch 64; "
+           f"`{CUSTOM}` names the keys where it differs from the closest preset.", ""]
     rows = result["rows"]
     envs = list(dict.fromkeys(r["env"] for r in rows))
     if not envs:
@@ -301,10 +351,10 @@ def render_markdown(result: dict[str, Any], command: str) -> str:
     for env in envs:
         task = paper_task(env)
         out += [f"## {env}" + (f" (paper: {task}-{PAPER_GYM_VERSION})" if task else ""), "",
-                "| arm | steps/seed | seeds | policy types | mean ± std | std ratio [95% CI] "
+                "| arm | preset | steps/seed | seeds | policy types | mean ± std | std ratio [95% CI] "
                 "| std reduction % [95% CI] | mean diff [95% CI] | paper: policy types "
                 "| paper: mean ± std | paper: std reduction % |",
-                "|---|---|---|---|---|---|---|---|---|---|---|"]
+                "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in (x for x in rows if x["env"] == env):
             p = r["paper"]
             if r["baseline"] is None:
@@ -322,7 +372,8 @@ def render_markdown(result: dict[str, Any], command: str) -> str:
                 pm = f"{p['mean']:.1f} ± {p['std']:.1f} ({tab}{mark})"
                 pr = "(baseline)" if p["std_reduction_pct"] is None \
                     else _num(p["std_reduction_pct"])
-            out.append(f"| {r['arm']} | {r['config'].get('total_steps', 'n/a')} "
+            out.append(f"| {r['arm']} | {_preset_cell(r['preset'])} "
+                       f"| {r['config'].get('total_steps', 'n/a')} "
                        f"| {r['n_seeds']} | {_policies_ours(r['gait_counts'])} "
                        f"| {_num(r['mean'])} ± {_num(r['std'])} | {ratio} | {red} | {diff} "
                        f"| {pp} | {pm} | {pr} |")

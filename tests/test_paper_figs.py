@@ -236,7 +236,33 @@ def test_table2(runs: dict[str, Path], tmp_path: Path) -> None:
     assert ddpg["baseline"] is None and ddpg["std_ratio_vs_ppo"] is None  # no DDPG run
     assert [u["path"] for u in res["unfinished"]] == [str(unf.resolve())]
     assert "## Unfinished runs" in md and "not classified" in md and "Table 8" in md
-    assert "| PPO+H (K=4, lam=2^-3) | 192 | 3 |" in md
+    for r in rows.values():  # 8-unit networks: neither preset's
+        assert r["preset"]["name"] == "custom" and "hidden_sizes" in r["preset"]["differs"]
+    assert "| PPO+H (K=4, lam=2^-3) | custom (vs paper: " in md and "| 192 | 3 |" in md
+
+
+def test_table2_preset_of() -> None:
+    """A row's preset is read from its config: task, steps, H-term and PER aside."""
+    from kspin.deep.algos import DDPGConfig, PPOConfig
+
+    preset_of = _script("table2").preset_of
+
+    def cfg(cls: type, name: str, **kw: object) -> dict:
+        return json.loads(cls.preset(name, **kw).to_json())
+
+    pph = cfg(PPOConfig, "cleanrl", env_id="Ant-v5", total_steps=4096, seeds=(3, 4), lam=0.125,
+              h_reward_norm="minmax", h_gamma=0.8, eval_episodes=7, seed_groups=2)
+    assert preset_of(pph) == {"name": "cleanrl", "differs": [], "closest": "cleanrl"}
+    old = {k: v for k, v in pph.items() if k != "precision"}  # a run from before the field
+    assert preset_of(old)["name"] == "cleanrl"
+    assert preset_of(cfg(PPOConfig, "paper"))["name"] == "paper"
+    per = cfg(DDPGConfig, "paper", prioritized_replay=True, steps_per_iteration=100)
+    assert preset_of({**per, "algo": "ddpg-per"})["name"] == "paper"
+    assert preset_of(cfg(DDPGConfig, "cleanrl", lam=0.125))["name"] == "cleanrl"
+    odd = cfg(PPOConfig, "cleanrl", learning_rate=1e-3, n_steps=1024)
+    assert preset_of(odd) == {"name": "custom", "differs": ["learning_rate", "n_steps"],
+                              "closest": "cleanrl"}
+    assert preset_of(cfg(DDPGConfig, "paper", tau=0.01))["differs"] == ["tau"]
 
 
 def test_table2_paper_numbers_gaits_and_duplicates(runs: dict[str, Path],
