@@ -10,6 +10,7 @@ import os
 from pathlib import Path
 
 import pytest
+from sweep_specs import tiny_spec
 
 from kspin.deep.sweep import parse_spec
 
@@ -187,22 +188,7 @@ def test_every_campaign_spec_parses_and_the_ant_halves_are_stage_3s_point() -> N
         assert p.dir.parent == whole.dir.parent
 
 
-INFLIGHT_SPEC = """
-out = "{out}"
-seeds = [0, 1]
-[base]
-env = "Pendulum-v1"
-total_steps = {steps}
-n_steps = 64
-minibatch_size = 32
-update_epochs = 1
-hidden_sizes = [8]
-k = 4
-lam = 0.125
-eval_episodes = 1
-checkpoint_every = 1
-seed_groups = 2
-"""
+INFLIGHT_SPEC = tiny_spec("{out}", "{steps}", extra_base="lam = 0.125\nseed_groups = 2\n")
 
 
 def _metrics_rows(point_dir: Path) -> list[dict[str, str]]:
@@ -368,3 +354,67 @@ def test_a_torn_checkpoint_and_an_oversized_snapshot_are_not_saved(tmp_path: Pat
     assert line.startswith(f"too large {point.name}: 3.0 MB compressed > --max-mb 1")
     assert not (tmp_path / "store").exists()
     assert mod.main(["save", str(spec), "--max-mb", "0"]) == 2
+
+
+def _nice_of_sweeps(spec: Path) -> list[int]:
+    """Nice values of the live ``kspin.deep.sweep`` processes of ``spec`` (``/proc``)."""
+    found = []
+    for proc in Path("/proc").iterdir():
+        try:
+            argv = (proc / "cmdline").read_text().split("\0") if proc.name.isdigit() else []
+            # python -m kspin.deep.sweep ... (not `nice`'s own argv before it execs python)
+            if argv[1:3] == ["-m", "kspin.deep.sweep"] and str(spec) in argv:
+                found.append(int((proc / "stat").read_text().rsplit(")", 1)[1].split()[16]))
+        except (OSError, ValueError, IndexError):
+            continue  # gone meanwhile
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_start_sh_backfills_the_queue_at_low_priority_beside_first(tmp_path: Path) -> None:
+    """BACKFILL=1: the queue's sweep runs at once, at nice 19, beside FIRST's (start.sh), and
+    a queue with a point that is not PPO (not carried by inflight.py) is refused."""
+    import shutil
+    import subprocess
+    import sys
+    import time
+
+    root = Path(__file__).resolve().parents[1]
+    repo, tree, specs = tmp_path / "repo", tmp_path / "tree", tmp_path / "specs"
+    subprocess.run(["git", "clone", "-q", str(root), str(repo)], check=True, timeout=120)
+    shutil.copy2(root / "benchmarks/campaign/start.sh", repo / "benchmarks/campaign")  # as edited
+    specs.mkdir()
+    first, queue, ddpg = specs / "first.toml", specs / "queue.toml", specs / "ddpg.toml"
+    first.write_text(tiny_spec("runs/first", 1920))
+    queue.write_text(tiny_spec("runs/queue", 640))
+    ddpg.write_text('out = "runs/ddpg"\nseeds = [0]\n[base]\nalgo = "ddpg"\n'
+                    'env = "Pendulum-v1"\ntotal_steps = 1000\nlearning_starts = 100\n')
+    env = {**os.environ, "PYTHON": sys.executable, "CAMPAIGN_TREE": str(tree),
+           "FIRST": str(first), "BACKFILL": "1"}
+    start = [str(repo / "benchmarks/campaign/start.sh")]
+
+    def run(*args: Path, **extra: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([*start, *map(str, args)], env={**env, **extra}, text=True,
+                              capture_output=True, timeout=300)
+
+    bad = run(queue, ddpg)
+    assert bad.returncode == 2 and "must hold PPO points only" in bad.stderr
+    assert "base (ddpg) in " + str(ddpg) in bad.stderr
+    assert run(queue, BACKFILL="2").returncode == 2
+    assert "needs FIRST" in run(queue, FIRST="").stderr
+
+    ok = run(queue)
+    assert ok.returncode == 0, ok.stderr
+    pid = int((repo / "runs/table2/sweep.pid").read_text())
+    both = []  # (first's nice values, queue's) while both sweeps were alive
+    t0 = time.time()
+    while Path(f"/proc/{pid}").exists():
+        assert time.time() - t0 < 240, "the campaign did not finish"
+        f, q = _nice_of_sweeps(first), _nice_of_sweeps(queue)
+        if f and q:
+            both.append((f, q))
+        time.sleep(0.05)
+    assert both, "the queue's sweep never ran beside FIRST's"
+    assert all(set(f) == {0} and set(q) == {19} for f, q in both), both[:3]
+    for name in ("first", "queue"):
+        assert (tree / f"runs/{name}/base/eval.json").exists(), name

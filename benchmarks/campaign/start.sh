@@ -19,6 +19,13 @@
 #   kspin.deep.sweep A.toml B.toml ..., docs/sweeps.md), one at a time (JOBS to change it:
 #   the later stages train each point's seeds in two groups of processes, so one point keeps
 #   both cores busy; README). The log is appended to runs/table2/campaign.log.
+# - BACKFILL=1 runs the two phases at the same time instead, the second at the lowest CPU
+#   priority (nice 19, in the same session and so the same scheduler autogroup as the
+#   first, without which nice does nothing against it): it takes only what the first leaves
+#   idle, such as the core a DDPG point's smaller seed group frees for its last ~half hour,
+#   and both cores once the first phase ends. Its queue must then hold PPO points only (the
+#   points inflight.py can carry): a DDPG point started at low priority would not finish in
+#   the session, and could not be carried to the next.
 # - The pid written to runs/table2/sweep.pid is the background shell that runs the phases,
 #   so that benchmarks/deep_paused.sh pauses it, its sweep and their workers while something
 #   is timed; stop the campaign with kill -- -PID (its process group).
@@ -30,6 +37,7 @@ tree=${CAMPAIGN_TREE:-$root/../campaign}
 jobs=${JOBS:-1}
 read -r -a first <<< "${FIRST-}"
 first_points=${FIRST_POINTS:-1}
+backfill=${BACKFILL:-0}
 specs=("$@")
 if [ ${#specs[@]} -eq 0 ]; then
   specs=(benchmarks/campaign/stage3_ant_pph.toml benchmarks/campaign/stage4_k_ablation.toml
@@ -56,18 +64,41 @@ cd "$tree"
 for s in "${first[@]}" "${specs[@]}"; do  # every spec valid before anything starts
   PYTHONPATH="$tree" "$python" -m kspin.deep.sweep "$s" --status > /dev/null
 done
+case "$backfill" in
+  0) ;;
+  1) [ ${#first[@]} -gt 0 ] || { echo "error: BACKFILL=1 needs FIRST (the phase it backfills)" >&2; exit 2; }
+     PYTHONPATH="$tree" "$python" - "${specs[@]}" <<'PY' || exit 2
+import sys
+from kspin.deep.sweep import parse_spec
+bad = [f"{p.name} ({p.config.algo}) in {s}" for s in sys.argv[1:] for p in parse_spec(s).points
+       if p.config.algo != "ppo"]
+if bad:
+    sys.exit("error: BACKFILL=1 runs the queue at low priority beside FIRST: it must hold "
+             "PPO points only (inflight.py carries them), got " + "; ".join(bad))
+PY
+     ;;
+  *) echo "error: BACKFILL: got '$backfill', accepted: 0 or 1" >&2; exit 2 ;;
+esac
 echo "$(date -u +%FT%TZ) start $(git rev-parse --short HEAD): first ${first_points} of" \
-     "[${first[*]}], then ${specs[*]}" >> runs/table2/campaign.log
+     "[${first[*]}], then ${specs[*]}$([ "$backfill" = 1 ] && echo ' (backfill: at once, nice 19)')" \
+     >> runs/table2/campaign.log
 phases() {
   trap '' HUP
+  if [ "$backfill" = 1 ]; then
+    nice -n 19 "$python" -m kspin.deep.sweep "${specs[@]}" --jobs "$jobs" &
+  fi
   if [ ${#first[@]} -gt 0 ]; then
     "$python" -m kspin.deep.sweep "${first[@]}" --jobs "$jobs" --max-points "$first_points" \
       || true  # 1 while points remain: the second phase runs them or the others
   fi
-  "$python" -m kspin.deep.sweep "${specs[@]}" --jobs "$jobs"
+  if [ "$backfill" = 1 ]; then
+    wait
+  else
+    "$python" -m kspin.deep.sweep "${specs[@]}" --jobs "$jobs"
+  fi
 }
 export PYTHONPATH="$tree" MUJOCO_GL=egl
-setsid bash -c "$(declare -p first specs jobs first_points python; declare -f phases); phases" \
+setsid bash -c "$(declare -p first specs jobs first_points backfill python; declare -f phases); phases" \
   >> runs/table2/campaign.log 2>&1 < /dev/null &
 echo $! > "$root/$pidfile"
 echo "campaign started: pid $(cat "$root/$pidfile"), code $(git rev-parse --short HEAD) in $tree," \

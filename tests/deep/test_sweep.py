@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sweep_specs import tiny_spec
 
 from kspin.deep.sweep import (
     FAILED,
@@ -30,22 +31,7 @@ from kspin.deep.sweep import (
 ROOT = Path(__file__).resolve().parents[2]
 TIME_COLUMNS = ("time/elapsed_s", "charts/SPS")
 
-TINY = """
-out = "{out}"
-seeds = [0, 1]
-[base]
-env = "Pendulum-v1"
-total_steps = {steps}
-n_steps = 64
-minibatch_size = 32
-update_epochs = 1
-hidden_sizes = [8]
-k = 4
-eval_episodes = 1
-checkpoint_every = 1
-[grid]
-lam = [0.0, 0.125]
-"""
+TINY = tiny_spec("{out}", "{steps}", grid="lam = [0.0, 0.125]\n")
 
 
 def write_spec(tmp: Path, text: str, name: str = "spec.toml") -> Path:
