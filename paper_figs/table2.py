@@ -48,6 +48,7 @@ from paper_numbers import (  # noqa: E402
     std_reductions,
 )
 
+import kspin.deep.algos  # noqa: E402, F401 (registers the algorithms and their aliases)
 from kspin.deep.config import ADDED_FIELDS  # noqa: E402
 from kspin.deep.results import (  # noqa: E402
     BOOKKEEPING_KEYS,
@@ -84,6 +85,7 @@ _BASELINE_FREE = HTERM_KEYS | {"prioritized_replay", "per_alpha", "per_beta0", "
 _PRESET_FREE = BOOKKEEPING_KEYS | HTERM_KEYS | {
     "algo", "env_id", "env_kwargs", "max_episode_steps", "total_steps", "eval_episodes",
     "gait_episodes", "prioritized_replay", "steps_per_iteration"}
+_PER_KEYS = frozenset({"per_alpha", "per_beta0", "per_eps"})
 CUSTOM = "custom"
 
 
@@ -160,10 +162,12 @@ def preset_of(config: dict[str, Any]) -> dict[str, Any]:
     algo = resolve_algo(config)
     cls = algorithm_for(ALIASES.get(algo, (algo, {}))[0]).config_class
     have = {**ADDED_FIELDS, **config}
+    skip = _PRESET_FREE | (set() if have.get("prioritized_replay") or algo == "ddpg-per"
+                           else _PER_KEYS)  # PER's settings do nothing with PER off
     best: tuple[str, list[str]] | None = None
     for name in cls.PRESETS:
         ref = json.loads(cls.preset(name).to_json())
-        differs = sorted(k for k in ref if k not in _PRESET_FREE
+        differs = sorted(k for k in ref if k not in skip
                          and json.dumps(have.get(k), sort_keys=True)
                          != json.dumps(ref[k], sort_keys=True))
         if not differs:
@@ -342,7 +346,8 @@ def render_markdown(result: dict[str, Any], command: str) -> str:
            "Preset: the `--preset` whose hyperparameters the run has (every config key but "
            "the task, steps, evaluation, the arm's H-term and PER switches and bookkeeping; "
            "config.json in each run directory): `paper` is the paper's Table 6 (PPO) or "
-           "Table 7 (DDPG), `cleanrl` PPO with CleanRL's 64x64 networks and minibatch 64; "
+           "Table 7 (DDPG), `cleanrl` CleanRL's defaults where they differ (PPO: 64x64 "
+           "networks, minibatch 64; DDPG: its ddpg_continuous_action.py settings); "
            f"`{CUSTOM}` names the keys where it differs from the closest preset.", ""]
     rows = result["rows"]
     envs = list(dict.fromkeys(r["env"] for r in rows))

@@ -375,6 +375,7 @@ def test_start_sh_backfills_the_queue_at_low_priority_beside_first(tmp_path: Pat
     """BACKFILL=1: the queue's sweep runs at once, at nice 19, beside FIRST's (start.sh), and
     a queue with a point that is not PPO (not carried by inflight.py) is refused."""
     import shutil
+    import signal
     import subprocess
     import sys
     import time
@@ -406,15 +407,27 @@ def test_start_sh_backfills_the_queue_at_low_priority_beside_first(tmp_path: Pat
     ok = run(queue)
     assert ok.returncode == 0, ok.stderr
     pid = int((repo / "runs/table2/sweep.pid").read_text())
+
+    def alive() -> bool:  # a zombie (no reaper in some containers) counts as ended
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return False
+
+    base = os.nice(0)  # the test's own niceness: FIRST's; the queue's is 19 (the highest)
     both = []  # (first's nice values, queue's) while both sweeps were alive
     t0 = time.time()
-    while Path(f"/proc/{pid}").exists():
-        assert time.time() - t0 < 240, "the campaign did not finish"
-        f, q = _nice_of_sweeps(first), _nice_of_sweeps(queue)
-        if f and q:
-            both.append((f, q))
-        time.sleep(0.05)
+    try:
+        while alive():
+            assert time.time() - t0 < 240, "the campaign did not finish"
+            f, q = _nice_of_sweeps(first), _nice_of_sweeps(queue)
+            if f and q:
+                both.append((f, q))
+            time.sleep(0.05)
+    finally:
+        if alive():
+            os.killpg(pid, signal.SIGKILL)
     assert both, "the queue's sweep never ran beside FIRST's"
-    assert all(set(f) == {0} and set(q) == {19} for f, q in both), both[:3]
+    assert all(set(f) == {base} and set(q) == {19} for f, q in both), both[:3]
     for name in ("first", "queue"):
         assert (tree / f"runs/{name}/base/eval.json").exists(), name

@@ -25,7 +25,10 @@
 #   idle, such as the core a DDPG point's smaller seed group frees for its last ~half hour,
 #   and both cores once the first phase ends. Its queue must then hold PPO points only (the
 #   points inflight.py can carry): a DDPG point started at low priority would not finish in
-#   the session, and could not be carried to the next.
+#   the session, and could not be carried to the next. (A point in both FIRST and the queue
+#   would run at nice 19, the queue's sweep taking its lock first: keep them apart. Nice
+#   works this way where the kernel groups by session, sched_autogroup_enabled = 1, and the
+#   processes share one CPU cgroup, as here.)
 # - The pid written to runs/table2/sweep.pid is the background shell that runs the phases,
 #   so that benchmarks/deep_paused.sh pauses it, its sweep and their workers while something
 #   is timed; stop the campaign with kill -- -PID (its process group).
@@ -51,6 +54,22 @@ if [ -f "$pidfile" ] && kill -0 "$(cat "$pidfile")" 2>/dev/null \
   exit 2
 fi
 python=${PYTHON:-$root/.venv/bin/python}
+# BACKFILL's settings checked before anything is restored or moved
+case "$backfill" in
+  0) ;;
+  1) [ ${#first[@]} -gt 0 ] || { echo "error: BACKFILL=1 needs FIRST (the phase it backfills)" >&2; exit 2; }
+     PYTHONPATH="$root" "$python" - "${specs[@]}" <<'PY' || exit 2
+import sys
+from kspin.deep.sweep import parse_spec
+bad = [f"{p.name} ({p.config.algo}) in {s}" for s in sys.argv[1:] for p in parse_spec(s).points
+       if p.config.algo != "ppo"]
+if bad:
+    sys.exit("error: BACKFILL=1 runs the queue at low priority beside FIRST: it must hold "
+             "PPO points only (inflight.py carries them), got " + "; ".join(bad))
+PY
+     ;;
+  *) echo "error: BACKFILL: got '$backfill', accepted: 0 or 1" >&2; exit 2 ;;
+esac
 # (a snapshot saved by other kspin/ code stops here, naming the files: check them, then run
 # inflight.py restore --accept-code-change and start again)
 PYTHONPATH="$root" "$python" benchmarks/campaign/inflight.py restore "${first[@]}" "${specs[@]}"
@@ -64,21 +83,6 @@ cd "$tree"
 for s in "${first[@]}" "${specs[@]}"; do  # every spec valid before anything starts
   PYTHONPATH="$tree" "$python" -m kspin.deep.sweep "$s" --status > /dev/null
 done
-case "$backfill" in
-  0) ;;
-  1) [ ${#first[@]} -gt 0 ] || { echo "error: BACKFILL=1 needs FIRST (the phase it backfills)" >&2; exit 2; }
-     PYTHONPATH="$tree" "$python" - "${specs[@]}" <<'PY' || exit 2
-import sys
-from kspin.deep.sweep import parse_spec
-bad = [f"{p.name} ({p.config.algo}) in {s}" for s in sys.argv[1:] for p in parse_spec(s).points
-       if p.config.algo != "ppo"]
-if bad:
-    sys.exit("error: BACKFILL=1 runs the queue at low priority beside FIRST: it must hold "
-             "PPO points only (inflight.py carries them), got " + "; ".join(bad))
-PY
-     ;;
-  *) echo "error: BACKFILL: got '$backfill', accepted: 0 or 1" >&2; exit 2 ;;
-esac
 echo "$(date -u +%FT%TZ) start $(git rev-parse --short HEAD): first ${first_points} of" \
      "[${first[*]}], then ${specs[*]}$([ "$backfill" = 1 ] && echo ' (backfill: at once, nice 19)')" \
      >> runs/table2/campaign.log
@@ -86,13 +90,14 @@ phases() {
   trap '' HUP
   if [ "$backfill" = 1 ]; then
     nice -n 19 "$python" -m kspin.deep.sweep "${specs[@]}" --jobs "$jobs" &
+    queue=$!
   fi
   if [ ${#first[@]} -gt 0 ]; then
     "$python" -m kspin.deep.sweep "${first[@]}" --jobs "$jobs" --max-points "$first_points" \
       || true  # 1 while points remain: the second phase runs them or the others
   fi
   if [ "$backfill" = 1 ]; then
-    wait
+    wait "$queue"  # the queue's exit status is the campaign's
   else
     "$python" -m kspin.deep.sweep "${specs[@]}" --jobs "$jobs"
   fi
