@@ -78,14 +78,14 @@ RNG = 0
 CONFIDENCE = 0.95
 NOT_CLASSIFIED = "not classified"
 # keys that may differ between an arm and its baseline without counting as a mismatch
-_BASELINE_FREE = HTERM_KEYS | {"prioritized_replay", "per_alpha", "per_beta0", "per_eps"}
+_PER_KEYS = frozenset({"per_alpha", "per_beta0", "per_eps"})  # DDPG+PER's own settings
+_BASELINE_FREE = HTERM_KEYS | {"prioritized_replay"} | _PER_KEYS
 # keys a row's preset is not read from: the task, the run's length and evaluation, the arm's
 # own switches (the H-term, PER on or off: the arm label names them) and bookkeeping (DDPG's
 # steps_per_iteration: one metrics row and the checkpoint grain, not the training)
 _PRESET_FREE = BOOKKEEPING_KEYS | HTERM_KEYS | {
     "algo", "env_id", "env_kwargs", "max_episode_steps", "total_steps", "eval_episodes",
     "gait_episodes", "prioritized_replay", "steps_per_iteration"}
-_PER_KEYS = frozenset({"per_alpha", "per_beta0", "per_eps"})
 CUSTOM = "custom"
 
 
