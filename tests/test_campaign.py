@@ -373,8 +373,9 @@ def _nice_of_sweeps(spec: Path) -> list[int]:
 @pytest.mark.slow  # ~1.5 min here: a clone, four start.sh runs, two tiny sweeps
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
 def test_start_sh_backfills_the_queue_at_low_priority_beside_first(tmp_path: Path) -> None:
-    """BACKFILL=1: the queue's sweep runs at once, at nice 19, beside FIRST's (start.sh), and
-    a queue with a point that is not PPO (not carried by inflight.py) is refused."""
+    """BACKFILL=1: the queue's sweep runs at once, at nice 19, beside FIRST's (start.sh); a
+    queue with a point left to run that is not PPO (not carried by inflight.py), or one of
+    FIRST's points, is refused."""
     import shutil
     import signal
     import subprocess
@@ -404,31 +405,44 @@ def test_start_sh_backfills_the_queue_at_low_priority_beside_first(tmp_path: Pat
     assert "base (ddpg) in " + str(ddpg) in bad.stderr
     assert run(queue, BACKFILL="2").returncode == 2
     assert "needs FIRST" in run(queue, FIRST="").stderr
+    same = run(queue, first)  # FIRST's point in the queue too: it would run at nice 19
+    assert same.returncode == 2 and "in both FIRST and the queue" in same.stderr
+    assert "base in " + str(first) in same.stderr
 
-    ok = run(queue)
-    assert ok.returncode == 0, ok.stderr
-    pid = int((repo / "runs/table2/sweep.pid").read_text())
+    def campaign(*args: Path) -> list[tuple[list[int], list[int]]]:
+        """Start the campaign and wait for it: (first's nice values, queue's) while both
+        sweeps were alive."""
+        ok = run(*args)
+        assert ok.returncode == 0, ok.stderr
+        pid = int((repo / "runs/table2/sweep.pid").read_text())
 
-    def alive() -> bool:  # a zombie (no reaper in some containers) counts as ended
+        def alive() -> bool:  # a zombie (no reaper in some containers) counts as ended
+            try:
+                return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+            except OSError:
+                return False
+
+        both = []
+        t0 = time.time()
         try:
-            return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-        except OSError:
-            return False
+            while alive():
+                assert time.time() - t0 < 240, "the campaign did not finish"
+                f, q = _nice_of_sweeps(first), _nice_of_sweeps(queue)
+                if f and q:
+                    both.append((f, q))
+                time.sleep(0.05)
+        finally:
+            if alive():
+                os.killpg(pid, signal.SIGKILL)
+        return both
 
     base = os.nice(0)  # the test's own niceness: FIRST's; the queue's is 19 (the highest)
-    both = []  # (first's nice values, queue's) while both sweeps were alive
-    t0 = time.time()
-    try:
-        while alive():
-            assert time.time() - t0 < 240, "the campaign did not finish"
-            f, q = _nice_of_sweeps(first), _nice_of_sweeps(queue)
-            if f and q:
-                both.append((f, q))
-            time.sleep(0.05)
-    finally:
-        if alive():
-            os.killpg(pid, signal.SIGKILL)
+    both = campaign(queue)
     assert both, "the queue's sweep never ran beside FIRST's"
     assert all(set(f) == {base} and set(q) == {19} for f, q in both), both[:3]
     for name in ("first", "queue"):
         assert (tree / f"runs/{name}/base/eval.json").exists(), name
+    # a finished DDPG point in the queue is no reason to refuse: it does not run again
+    (repo / "runs/ddpg/base").mkdir(parents=True)
+    (repo / "runs/ddpg/base/eval.json").write_text("{}")
+    campaign(queue, ddpg)

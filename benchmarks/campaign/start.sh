@@ -25,10 +25,11 @@
 #   idle, such as the core a DDPG point's smaller seed group frees for its last ~half hour,
 #   and both cores once the first phase ends. Its queue must then hold PPO points only (the
 #   points inflight.py can carry): a DDPG point started at low priority would not finish in
-#   the session, and could not be carried to the next. (A point in both FIRST and the queue
-#   would run at nice 19, the queue's sweep taking its lock first: keep them apart. Nice
-#   works this way where the kernel groups by session, sched_autogroup_enabled = 1, and the
-#   processes share one CPU cgroup, as here.)
+#   the session, and could not be carried to the next (finished points do not count). A
+#   point left to run in both FIRST and the queue is refused too: it would run at nice 19,
+#   the queue's sweep taking its lock first. (Nice works this way where the kernel groups
+#   by session, sched_autogroup_enabled = 1, and the processes share one CPU cgroup, as
+#   here.)
 # - The pid written to runs/table2/sweep.pid is the background shell that runs the phases,
 #   so that benchmarks/deep_paused.sh pauses it, its sweep and their workers while something
 #   is timed; stop the campaign with kill -- -PID (its process group).
@@ -58,14 +59,21 @@ python=${PYTHON:-$root/.venv/bin/python}
 case "$backfill" in
   0) ;;
   1) [ ${#first[@]} -gt 0 ] || { echo "error: BACKFILL=1 needs FIRST (the phase it backfills)" >&2; exit 2; }
-     PYTHONPATH="$root" "$python" - "${specs[@]}" <<'PY' || exit 2
+     PYTHONPATH="$root" "$python" - "${first[@]}" -- "${specs[@]}" <<'PY' || exit 2
 import sys
-from kspin.deep.sweep import parse_spec
-bad = [f"{p.name} ({p.config.algo}) in {s}" for s in sys.argv[1:] for p in parse_spec(s).points
-       if p.config.algo != "ppo"]
+from kspin.deep.sweep import parse_spec, spec_point_status
+cut = sys.argv.index("--")
+first = {p.dir.resolve() for s in sys.argv[1:cut] for p in parse_spec(s).points}
+queue = [(s, sp, p) for s in sys.argv[cut + 1:] for sp in [parse_spec(s)] for p in sp.points
+         if spec_point_status(sp, p)[0] not in ("done", "archived")]  # what is left to run
+bad = [f"{p.name} ({p.config.algo}) in {s}" for s, _, p in queue if p.config.algo != "ppo"]
 if bad:
     sys.exit("error: BACKFILL=1 runs the queue at low priority beside FIRST: it must hold "
              "PPO points only (inflight.py carries them), got " + "; ".join(bad))
+both = [f"{p.name} in {s}" for s, _, p in queue if p.dir.resolve() in first]
+if both:
+    sys.exit("error: BACKFILL=1: a point in both FIRST and the queue would run at the "
+             "queue's low priority; keep them apart, got " + "; ".join(both))
 PY
      ;;
   *) echo "error: BACKFILL: got '$backfill', accepted: 0 or 1" >&2; exit 2 ;;
