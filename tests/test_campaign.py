@@ -370,7 +370,7 @@ def _nice_of_sweeps(spec: Path) -> list[int]:
     return found
 
 
-@pytest.mark.slow  # ~1.5 min here: a clone, four start.sh runs, two tiny sweeps
+@pytest.mark.slow  # ~2 min here: a clone, six start.sh runs, two of them campaigns
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
 def test_start_sh_backfills_the_queue_at_low_priority_beside_first(tmp_path: Path) -> None:
     """BACKFILL=1: the queue's sweep runs at once, at nice 19, beside FIRST's (start.sh); a
