@@ -18,8 +18,10 @@ lam 0; DDPG: algo ``ddpg``, lam 0, no PER) the std ratio and the std reduction
 over seeds (``kspin.deep.stats.compare``, rng 0). The paper's numbers
 (``paper_figs/paper_numbers.py``) stand beside each PPO / PPO+H arm of a paper task: Table 2,
 or Table 8 for runs with D2 capacity 800. Each row names the ``--preset`` its runs used
-(:func:`preset_of`: ``paper``, ``cleanrl`` or ``custom`` with the keys that differ). Unfinished runs (no ``eval.json``) are listed
-separately. The JSON is strict (no NaN: null).
+(:func:`preset_of`: ``paper``, ``cleanrl`` or ``custom`` with the keys that differ). An arm
+with fewer seeds than its baseline (half of a split point finished, say) says so in its
+seeds cell ("10 of the baseline's 20") and in ``baseline_n_seeds``: its comparisons are
+interim. Unfinished runs (no ``eval.json``) are listed separately. The JSON is strict (no NaN: null).
 """
 
 from __future__ import annotations
@@ -241,6 +243,7 @@ def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPL
         summ = summarize(means, CONFIDENCE, n_resamples, rng=RNG)
         base = None if is_baseline(config) else _baseline_of(config, per_env[env])
         cmp_: Comparison | None = None
+        base_n = None if base is None else len(data[(env, base)][0])
         if base is not None:
             cmp_ = compare(data[(env, base)][1], means, CONFIDENCE, n_resamples, rng=RNG)
         rows.append({
@@ -248,6 +251,7 @@ def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPL
             "arm": label,
             "is_baseline": is_baseline(config),
             "baseline": base,
+            "baseline_n_seeds": base_n,
             "config": config,
             "preset": preset_of(config),
             "runs": [_shown(r.path) for r in recs],
@@ -323,6 +327,12 @@ def _paper_cell(cell: dict[str, Any]) -> str:
     return f"{cell['mean']:.1f} ± {cell['std']:.1f}"
 
 
+def _seeds_cell(row: dict[str, Any]) -> str:
+    """The seeds column: n, and the baseline's n where the arm has fewer seeds."""
+    n, base_n = row["n_seeds"], row.get("baseline_n_seeds")
+    return f"{n} of the baseline's {base_n}" if base_n is not None and n < base_n else str(n)
+
+
 def _preset_cell(preset: dict[str, Any]) -> str:
     if preset["name"] != CUSTOM:
         return preset["name"]
@@ -336,7 +346,9 @@ def render_markdown(result: dict[str, Any], command: str) -> str:
            f"Statistic: {result['statistic']}. Std reduction = 100 * (1 - std ratio), "
            "std ratio = std(arm) / std(baseline); positive: the arm spreads less over seeds. "
            "Mean diff = mean(arm) - mean(baseline), reward units. Baseline: PPO (lam 0) for "
-           "PPO arms, DDPG (lam 0, no PER) for DDPG arms. Paper columns: Table 2 (Table 8 for "
+           "PPO arms, DDPG (lam 0, no PER) for DDPG arms; an arm with fewer seeds than its "
+           "baseline says so in its seeds cell (\"10 of the baseline's 20\"): its "
+           "comparisons are interim. Paper columns: Table 2 (Table 8 for "
            "runs with D2 = 800), 20 seeds x 100 test episodes, MuJoCo v3; `*` marks a run "
            "whose H-term setting is not the paper's (lam = 2^-3, raw rewards, H discount = "
            "gamma, the table's D2 size). Policy types: ours are the gait labels in eval.json "
@@ -379,7 +391,7 @@ def render_markdown(result: dict[str, Any], command: str) -> str:
                     else _num(p["std_reduction_pct"])
             out.append(f"| {r['arm']} | {_preset_cell(r['preset'])} "
                        f"| {r['config'].get('total_steps', 'n/a')} "
-                       f"| {r['n_seeds']} | {_policies_ours(r['gait_counts'])} "
+                       f"| {_seeds_cell(r)} | {_policies_ours(r['gait_counts'])} "
                        f"| {_num(r['mean'])} ± {_num(r['std'])} | {ratio} | {red} | {diff} "
                        f"| {pp} | {pm} | {pr} |")
         out.append("")

@@ -307,6 +307,32 @@ def test_table2_ddpg_baseline(runs: dict[str, Path], tmp_path: Path) -> None:
     assert rows["DDPG+PER"]["mean_diff"] == pytest.approx(0.0)
 
 
+def test_table2_flags_an_arm_with_fewer_seeds_than_its_baseline(tmp_path: Path) -> None:
+    """Half of a split point finished: the row says it has fewer seeds than its baseline."""
+    table2 = _script("table2")
+    h = ([-1.0] * 20, [-2.0] * 20)
+    _fake_run(tmp_path / "ppo", PPO_CFG, [3000.0 + 10 * s for s in range(20)], ["hopping"] * 20, *h)
+    _fake_run(tmp_path / "pph", PPH_CFG, [3000.0 + 5 * s for s in range(10)], ["hopping"] * 10,
+              h[0][:10], h[1][:10])
+    res = table2.build_table(find_runs([tmp_path]), n_resamples=99)
+    rows = {r["arm"]: r for r in res["rows"]}
+    pph = rows["PPO+H authors' variant (K=16, lam=2^-9, minmax, h_gamma 0.8)"]
+    assert (pph["n_seeds"], pph["baseline_n_seeds"]) == (10, 20)
+    assert rows["PPO"]["baseline_n_seeds"] is None
+    md = table2.render_markdown(res, "cmd")
+    assert "| 10 of the baseline's 20 |" in md and "| 20 |" in md
+    # both halves in: no flag
+    _fake_run(tmp_path / "pph2", PPH_CFG, [3000.0] * 10, ["hopping"] * 10, h[0][:10], h[1][:10])
+    (tmp_path / "pph2" / "config.json").write_text(json.dumps({**PPH_CFG,
+                                                               "seeds": list(range(10, 20))}))
+    ev = json.loads((tmp_path / "pph2" / "eval.json").read_text())
+    ev["seeds"] = {str(int(k) + 10): v for k, v in ev["seeds"].items()}
+    (tmp_path / "pph2" / "eval.json").write_text(json.dumps(ev))
+    res = table2.build_table(find_runs([tmp_path]), n_resamples=99)
+    assert [r["n_seeds"] for r in res["rows"]] == [20, 20]
+    assert "| 10 of the baseline's 20 |" not in table2.render_markdown(res, "c")
+
+
 def test_figures(runs: dict[str, Path], tmp_path: Path) -> None:
     for name in ("fig4_returns", "fig6_hvalues", "fig7_k_ablation"):
         out = tmp_path / f"{name}.png"
