@@ -19,6 +19,8 @@ POLICY = "policy.pt"
 CONFIG = "config.json"
 METRICS = "metrics.csv"
 EVAL = "eval.json"
+GROUPS_DIR = "groups"
+"""Where a run trained in seed groups keeps one run directory per group (kspin.deep.seed_groups)."""
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

@@ -37,6 +37,7 @@ from kspin.deep.checkpoint import (
     CHECKPOINT,
     CONFIG,
     EVAL,
+    GROUPS_DIR,
     METRICS,
     POLICY,
     atomic_torch_save,
@@ -48,7 +49,6 @@ from kspin.deep.checkpoint import (
 from kspin.deep.config import ADDED_FIELDS, RunConfig, bf16_unsupported
 from kspin.deep.envs import EnvSet, action_bounds, make_env, obs_encoder
 from kspin.deep.evaluate import Policy, evaluate
-from kspin.deep.seed_groups import GROUPS_DIR
 from kspin.deep.system import record_system
 
 TIME_COLUMNS = ("time/elapsed_s", "charts/SPS")

@@ -49,6 +49,7 @@ import numpy as np
 from kspin.deep.checkpoint import (
     CONFIG,
     EVAL,
+    GROUPS_DIR,
     METRICS,
     POLICY,
     atomic_torch_save,
@@ -57,7 +58,6 @@ from kspin.deep.checkpoint import (
 )
 from kspin.deep.config import RunConfig
 
-GROUPS_DIR = "groups"
 GROUP_CONFIG = "group_config.json"
 """The group's config, written by the parent before the group's first start."""
 GROUP_LOG = "group.log"
