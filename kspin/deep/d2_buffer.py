@@ -253,16 +253,19 @@ class EpisodeTracker:
         self.ret += rew
 
     def finish(self, ended: list[tuple[int, int]], pos: np.ndarray, d2: D2Buffer,
-               returns: list[list[float]], lengths: list[list[int]]) -> None:
+               returns: list[list[float]], lengths: list[list[int]],
+               to_d2: np.ndarray | None = None) -> None:
         """Close the episodes of envs ``ended`` ((seed index, env) pairs, in order): append
         their return and length to ``returns[s]`` / ``lengths[s]`` and store their windows
-        in ``d2``."""
+        in ``d2``, unless ``to_d2 [S, E]`` (bool; default all True) is False for that env
+        (DDPG: an episode with warm-up actions, which are not samples of the policy)."""
         for s, e in ended:
             length = int(pos[s, e]) + 1
             returns[s].append(float(self.ret[s, e]))
             lengths[s].append(length)
-            d2.add_episode(s, self.obs[s, e, :length], self.act[s, e, :length],
-                           self.rew[s, e, :length])
+            if to_d2 is None or to_d2[s, e]:
+                d2.add_episode(s, self.obs[s, e, :length], self.act[s, e, :length],
+                               self.rew[s, e, :length])
             self.ret[s, e] = 0.0
 
     def state_dict(self) -> dict[str, Any]:

@@ -55,6 +55,7 @@ class ReplayBuffer:
         shapes = {"obs": (obs_dim,), "act": (act_dim,), "rew": (), "next_obs": (obs_dim,),
                   "term": ()}
         self.arrays: dict[str, np.ndarray] = {}
+        self.created: list[str] = []  # files made new here (missing, unreadable, other shape)
         if directory is not None:
             directory.mkdir(parents=True, exist_ok=True)
         for name in FIELDS:
@@ -73,6 +74,7 @@ class ReplayBuffer:
                     arr = None
             if arr is None:
                 arr = np.lib.format.open_memmap(path, mode="w+", dtype=np.float32, shape=shape)
+                self.created.append(str(path))
             self.arrays[name] = arr
         self.ptr = 0
         self.size = 0
@@ -126,6 +128,12 @@ class ReplayBuffer:
         if int(d["capacity"]) != self.capacity:
             raise ValueError(f"replay: got a checkpoint of capacity {d['capacity']}, accepted: "
                              f"{self.capacity} (the run's buffer)")
+        if int(d["size"]) > 0 and self.created:
+            raise ValueError(f"replay: got a checkpoint of {int(d['size'])} stored transitions "
+                             f"per seed, but {', '.join(self.created)} was missing or not a "
+                             f"float32 array of the run's shape; accepted: the replay files "
+                             "the run wrote (the run cannot resume without them: start it "
+                             "again)")
         slots = np.asarray(d["slots"], dtype=np.int64)
         for name, arr in self.arrays.items():
             arr[:, slots] = d["preimage"][name]

@@ -99,8 +99,9 @@ def test_actor_maps_into_the_action_bounds_and_q_targets_use_terminations(tmp_pa
 
 # ------------------------------------------------------------------------------ identities
 def test_lam_zero_is_plain_ddpg(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    ref = make_run(tiny_ddpg(lam=0.0, seeds=(0, 1)), tmp_path / "a", 4)
-    with_h = make_run(tiny_ddpg(lam=0.125, seeds=(0, 1)), tmp_path / "b", 4)
+    # 5 iterations: D2's first episode (steps 200-399, after the warm-up) ends in the 4th
+    ref = make_run(tiny_ddpg(lam=0.0, seeds=(0, 1)), tmp_path / "a", 5)
+    with_h = make_run(tiny_ddpg(lam=0.125, seeds=(0, 1)), tmp_path / "b", 5)
     assert with_h.algo.d2.size.min() > 0
     monkeypatch.setattr(D2Buffer, "add_episode", lambda self, *a, **k: 0)
 
@@ -110,7 +111,7 @@ def test_lam_zero_is_plain_ddpg(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
     monkeypatch.setattr(D2Buffer, "h_batch", forbidden)
     monkeypatch.setattr(ddpg_mod, "hterm_objective", forbidden)
     plain = make_run(tiny_ddpg(lam=0.0, k=8, d2_capacity=3, windows_per_minibatch=5,
-                               seeds=(0, 1)), tmp_path / "c", 4)
+                               seeds=(0, 1)), tmp_path / "c", 5)
     p_ref, p_plain, p_h = params(ref), params(plain), params(with_h)
     for name in p_ref:
         assert torch.equal(p_ref[name], p_plain[name]), name
@@ -150,6 +151,10 @@ def test_prioritized_replay_changes_the_critic_and_anneals_beta(tmp_path: Path) 
     assert math.isnan(float(uni.rows[0]["charts/per_beta"]))
     pu, pp = params(uni), params(per)
     assert any(not torch.equal(pu[n], pp[n]) for n in pu)
+    # beta reaches 1 at the run's last step, also where total_steps is not a whole number
+    # of iterations (650 steps: 6 iterations of 100)
+    end = make_run(tiny_ddpg(prioritized_replay=True, total_steps=650), tmp_path / "e", 6)
+    assert float(end.rows[-1]["charts/per_beta"]) == 1.0
 
 
 # ------------------------------------------------------------------------------ replay on disk
@@ -174,6 +179,10 @@ def test_replay_checkpoint_restores_overwritten_slots(tmp_path: Path) -> None:
     for k in snapshot:
         np.testing.assert_array_equal(np.asarray(again.arrays[k]), snapshot[k])
     assert (again.ptr, again.size) == (2, 5)
+    # a replay file lost or damaged: the resume stops instead of training on zeros
+    (tmp_path / "replay" / "act.npy").write_bytes(b"not an array")
+    with pytest.raises(ValueError, match=r"^replay: got a checkpoint of 5 stored .*act\.npy"):
+        ReplayBuffer(2, 5, 3, 1, tmp_path / "replay").load_state_dict(state)
 
 
 def _cli(args: list[str], out: Path) -> list[str]:
@@ -213,6 +222,30 @@ def test_resume_after_sigkill_equals_uninterrupted(extra: list[str], tmp_path: P
 
 
 # ------------------------------------------------------------------------------ run directory
+@pytest.mark.parametrize("learning_starts", [100, 200])
+def test_warm_up_episodes_do_not_enter_d2(learning_starts: int, tmp_path: Path) -> None:
+    """D2 holds episodes of pi~ only: Pendulum's first 200-step episode (steps 0-199) has
+    warm-up actions, so it is not stored; the next (200-399) is, also when the warm-up ends
+    exactly at its first step; training returns count every episode."""
+    run = make_run(tiny_ddpg(lam=0.125, seeds=(0, 1), learning_starts=learning_starts),
+                   tmp_path / "a", 2)
+    d2 = run.algo.d2
+    assert d2.episodes.tolist() == [0, 0] and d2.size.tolist() == [0, 0]
+    assert float(run.rows[-1]["charts/episodes/seed_0"]) == 1  # the episode still counted
+    assert math.isnan(float(run.rows[-1]["charts/hvalue/seed_0"]))
+    for _ in range(2):
+        run.step()
+    assert d2.episodes.tolist() == [1, 1]
+    assert d2.size.tolist() == [d2.n_keep(200 - 4 + 1)] * 2
+    # the stored windows are exactly the second episode's (still in the episode tracker)
+    ep, n = run.algo.episodes, d2.size[0]
+    ref = D2Buffer(2, d2.capacity, d2.k, ep.obs.shape[-1], ep.act.shape[-1], d2.keep_fraction)
+    for s in (0, 1):
+        ref.add_episode(s, ep.obs[s, 0], ep.act[s, 0], ep.rew[s, 0])
+    for key in ("obs", "act", "rew"):
+        np.testing.assert_array_equal(getattr(d2, key)[:, :n], getattr(ref, key)[:, :n])
+
+
 def test_cli_run_writes_the_run_directory_and_policy(tmp_path: Path) -> None:
     out = tmp_path / "r"
     res = subprocess.run(

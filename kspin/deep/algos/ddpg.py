@@ -8,7 +8,8 @@ docstring says. Per environment step of every seed (lockstep):
 1. action ``a = eta(s) + eps``, ``eps ~ N(0, (delta * scale)^2)`` (Alg. 2 line 6; the first
    ``learning_starts`` steps: uniform random actions), executed clipped to the bounds;
 2. the transition goes to the seed's replay D1 (``kspin/deep/replay.py``), the step to
-   the running episode; a finished episode's best windows go to D2 (Sec. 4.1, as for PPO+H);
+   the running episode; a finished episode's best windows go to D2 (Sec. 4.1, as for PPO+H),
+   unless it began during the warm-up (its random actions are not samples of pi~);
 3. every ``train_freq`` steps (once ``learning_starts`` transitions are stored),
    ``gradient_steps`` updates, each (Alg. 2 lines 12-15): B transitions from D1 (uniform,
    or proportional to priority for DDPG+PER), critic step on
@@ -295,6 +296,7 @@ class DDPG(Algorithm):
         self.h_logstd = torch.as_tensor(np.log(np.maximum(self.noise_std, 1e-12)),
                                         dtype=torch.float32, device=dev)
         self.t = 0  # env steps per seed so far
+        self.run_steps = cfg.num_iterations * cfg.iteration_steps  # the run's last step
         self.n_updates = 0  # critic updates so far
         self.raw_obs = self.envs.reset_all()[:, 0]  # [S, d]
 
@@ -361,7 +363,7 @@ class DDPG(Algorithm):
         cfg, dev = self.cfg, self.device
         n_s = len(cfg.seeds)
         if self.per is not None:
-            beta = beta_schedule(self.t, cfg.total_steps, cfg.per_beta0)
+            beta = beta_schedule(self.t, self.run_steps, cfg.per_beta0)
             idx, w = self.per.sample(self.rngs, cfg.batch_size, self.replay.size, beta)
         else:
             idx, w = self.replay.sample_indices(self.rngs, cfg.batch_size), None
@@ -407,7 +409,9 @@ class DDPG(Algorithm):
                                      hb.actions[:, 0])  # eq. (16)'s pi~ at the stored actions
             rew = hb.rewards[:, 0]  # [S, B', K]
             h = hterm_objective(logp.view(n_s, *rew.shape[1:]), rew, hb.gamma) * hb.mask
-            loss = actor_loss - cfg.lam * h  # eq. (58)
+            # Alg. 2 line 14: eq. (56) with eq. (17)'s estimator, theta += alpha (grad J'
+            # - lam grad H'), grad H' = -grad h (eq. (58) as printed drops that minus)
+            loss = actor_loss - cfg.lam * h
             stats["hterm"] += h.detach()
         else:
             loss = actor_loss
@@ -451,7 +455,10 @@ class DDPG(Algorithm):
             if self.per is not None:
                 self.per.add(np.full(n_s, slot))
             self.episodes.record(pos, self.raw_obs[:, None], action[:, None], r)
-            self.episodes.finish(sorted(final), pos, self.d2, ep_returns, ep_lengths)
+            # D2 holds episodes of pi~ only: one that began in the warm-up (uniform random
+            # actions, first step t - pos < learning_starts) is not stored
+            self.episodes.finish(sorted(final), pos, self.d2, ep_returns, ep_lengths,
+                                 to_d2=self.t - pos >= cfg.learning_starts)
             self.raw_obs = next_raw[:, 0]
             self.t += 1
             if self.t >= cfg.learning_starts and self.t % cfg.train_freq == 0:
@@ -481,7 +488,7 @@ class DDPG(Algorithm):
             "losses/hterm": mean_of("hterm", n_a) if cfg.lam > 0 else np.zeros(n_s),
             "losses/td_abs": mean_of("td_abs", n_c),
         }
-        beta = (beta_schedule(self.t, cfg.total_steps, cfg.per_beta0)
+        beta = (beta_schedule(self.t, self.run_steps, cfg.per_beta0)
                 if self.per is not None else float("nan"))
         return {"charts/replay_size": float(self.replay.size), "charts/per_beta": beta}, per_seed
 
