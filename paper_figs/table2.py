@@ -243,8 +243,9 @@ def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPL
         summ = summarize(means, CONFIDENCE, n_resamples, rng=RNG)
         base = None if is_baseline(config) else _baseline_of(config, per_env[env])
         cmp_: Comparison | None = None
-        base_n = None if base is None else len(data[(env, base)][0])
+        base_n: int | None = None
         if base is not None:
+            base_n = len(data[(env, base)][0])
             cmp_ = compare(data[(env, base)][1], means, CONFIDENCE, n_resamples, rng=RNG)
         rows.append({
             "env": env,

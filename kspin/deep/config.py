@@ -118,6 +118,11 @@ class RunConfig:
         return self.total_steps // self.iteration_steps
 
     @property
+    def run_steps(self) -> int:
+        """Env steps per seed the run takes: whole iterations, at most ``total_steps``."""
+        return self.num_iterations * self.iteration_steps
+
+    @property
     def resolved_torch_threads(self) -> int:
         """``torch_threads``, with 0 replaced by the number of CPUs this process may use."""
         return self.torch_threads if self.torch_threads > 0 else available_cpus()

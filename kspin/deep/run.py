@@ -392,7 +392,7 @@ def train(
     from tqdm import tqdm
 
     n_iter, it_steps = cfg.num_iterations, cfg.iteration_steps
-    bar = tqdm(total=n_iter * it_steps, initial=run.global_step, unit="step", disable=quiet,
+    bar = tqdm(total=cfg.run_steps, initial=run.global_step, unit="step", disable=quiet,
                desc=f"{cfg.env_id} {cfg.algo} x{len(cfg.seeds)} seeds", dynamic_ncols=True)
     try:
         with open(metrics_path, "a", newline="") as fh:

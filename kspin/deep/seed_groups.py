@@ -225,8 +225,7 @@ def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
     done = -1  # merged rows in the run's metrics.csv so far (-1: not written yet)
     seen: tuple[tuple[int, int], ...] | None = None  # the groups' metrics files at the last merge
     merged: list[dict[str, str]] = []  # the merged rows so far (the groups only append)
-    total = cfg.num_iterations * cfg.iteration_steps
-    bar = tqdm(total=total, unit="step", disable=quiet, dynamic_ncols=True,
+    bar = tqdm(total=cfg.run_steps, unit="step", disable=quiet, dynamic_ncols=True,
                desc=f"{cfg.env_id} {cfg.algo} x{len(cfg.seeds)} seeds in {n_g} groups")
     try:
         for g, gc in enumerate(gcfgs):

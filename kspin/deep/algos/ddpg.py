@@ -158,7 +158,7 @@ class DDPGConfig(HTermConfig, RunConfig):
     @property
     def replay_capacity(self) -> int:
         """Slots allocated per seed: ``min(buffer_size, total_steps)``."""
-        return min(self.buffer_size, self.num_iterations * self.steps_per_iteration)
+        return min(self.buffer_size, self.run_steps)
 
     def _validate_fields(self) -> None:
         need = self.need
@@ -296,7 +296,6 @@ class DDPG(Algorithm):
         self.h_logstd = torch.as_tensor(np.log(np.maximum(self.noise_std, 1e-12)),
                                         dtype=torch.float32, device=dev)
         self.t = 0  # env steps per seed so far
-        self.run_steps = cfg.num_iterations * cfg.iteration_steps  # the run's last step
         self.n_updates = 0  # critic updates so far
         self.raw_obs = self.envs.reset_all()[:, 0]  # [S, d]
 
@@ -363,7 +362,7 @@ class DDPG(Algorithm):
         cfg, dev = self.cfg, self.device
         n_s = len(cfg.seeds)
         if self.per is not None:
-            beta = beta_schedule(self.t, self.run_steps, cfg.per_beta0)
+            beta = beta_schedule(self.t, cfg.run_steps, cfg.per_beta0)
             idx, w = self.per.sample(self.rngs, cfg.batch_size, self.replay.size, beta)
         else:
             idx, w = self.replay.sample_indices(self.rngs, cfg.batch_size), None
@@ -488,7 +487,7 @@ class DDPG(Algorithm):
             "losses/hterm": mean_of("hterm", n_a) if cfg.lam > 0 else np.zeros(n_s),
             "losses/td_abs": mean_of("td_abs", n_c),
         }
-        beta = (beta_schedule(self.t, self.run_steps, cfg.per_beta0)
+        beta = (beta_schedule(self.t, cfg.run_steps, cfg.per_beta0)
                 if self.per is not None else float("nan"))
         return {"charts/replay_size": float(self.replay.size), "charts/per_beta": beta}, per_seed
 

@@ -114,7 +114,7 @@ class DQNConfig(TabularEvalConfig, RunConfig):
     @property
     def replay_capacity(self) -> int:
         """Slots allocated per seed: ``min(buffer_size, total_steps)``."""
-        return min(self.buffer_size, self.num_iterations * self.steps_per_iteration)
+        return min(self.buffer_size, self.run_steps)
 
     def default_out(self) -> str:
         return f"runs/{self.env_id.replace('/', '-')}-dqn"
