@@ -10,6 +10,7 @@ import os
 from pathlib import Path
 
 import pytest
+from group_procs import hold_groups_when
 from sweep_specs import tiny_spec
 
 from kspin.deep.sweep import parse_spec
@@ -226,16 +227,12 @@ def test_a_snapshot_carries_a_killed_point_to_a_new_machine(tmp_path: Path, caps
                             stderr=subprocess.DEVNULL, start_new_session=True)
     point = parse_spec(spec).points[0].dir
 
-    def started(g: int) -> bool:
-        m = point / f"groups/{g}/metrics.csv"
-        return (point / f"groups/{g}/checkpoint.pt").exists() and m.exists() and len(
+    def started(gdir: Path) -> bool:  # a few updates checkpointed
+        m = gdir / "metrics.csv"
+        return (gdir / "checkpoint.pt").exists() and m.exists() and len(
             m.read_text().splitlines()) >= 4
 
-    t0 = time.time()
-    while not (started(0) and started(1)):
-        assert proc.poll() is None, "the sweep finished before it could be killed"
-        assert time.time() - t0 < 120
-        time.sleep(0.05)
+    hold_groups_when(proc, [point / f"groups/{g}" for g in (0, 1)], started)
     os.killpg(proc.pid, signal.SIGSTOP)  # held part-way (a save may also run while it trains)
     assert not list(point.glob("groups/*/policy.pt")), "a group finished before the stop"
     (point / FAILED).write_text('{"error": "a group was killed"}')  # not carried along

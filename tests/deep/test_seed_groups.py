@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from group_procs import hold_groups_when
 
 from kspin.deep import DDPGConfig, load_policy, train
 from kspin.deep.checkpoint import load_policy_file
@@ -177,13 +178,10 @@ def test_grouped_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> No
     proc = subprocess.Popen(cli(killed), env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     groups = [killed / "groups" / g for g in ("0", "1")]
-    t0 = time.time()
-    while min(len(_rows_if(g / "metrics.csv")) for g in groups) < 4:  # both well under way
-        assert proc.poll() is None, "run finished before it could be killed"
-        assert time.time() - t0 < 180, "timeout waiting for metrics rows"
-        time.sleep(0.02)
+    held = hold_groups_when(proc, groups, lambda g: len(_rows_if(g / "metrics.csv")) >= 4,
+                            timeout=180)  # each group well under way, held there
     children = _children(proc.pid)
-    assert len(children) == 2
+    assert sorted(children) == sorted(held)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     t0 = time.time()
