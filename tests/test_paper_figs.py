@@ -322,12 +322,8 @@ def test_table2_flags_an_arm_with_fewer_seeds_than_its_baseline(tmp_path: Path) 
     md = table2.render_markdown(res, "cmd")
     assert "| 10 of the baseline's 20 |" in md and "| 20 |" in md
     # both halves in: no flag
-    _fake_run(tmp_path / "pph2", PPH_CFG, [3000.0] * 10, ["hopping"] * 10, h[0][:10], h[1][:10])
-    (tmp_path / "pph2" / "config.json").write_text(json.dumps({**PPH_CFG,
-                                                               "seeds": list(range(10, 20))}))
-    ev = json.loads((tmp_path / "pph2" / "eval.json").read_text())
-    ev["seeds"] = {str(int(k) + 10): v for k, v in ev["seeds"].items()}
-    (tmp_path / "pph2" / "eval.json").write_text(json.dumps(ev))
+    _fake_run(tmp_path / "pph2", PPH_CFG, [3000.0] * 10, ["hopping"] * 10, h[0][:10], h[1][:10],
+              first_seed=10)
     res = table2.build_table(find_runs([tmp_path]), n_resamples=99)
     assert [r["n_seeds"] for r in res["rows"]] == [20, 20]
     assert "| 10 of the baseline's 20 |" not in table2.render_markdown(res, "c")
@@ -390,11 +386,12 @@ PPH_CFG = {**PPO_CFG, "lam": 2.0 ** -9, "h_reward_norm": "minmax", "h_gamma": 0.
 
 
 def _fake_run(path: Path, config: dict, seed_means: list[float], gaits: list[str],
-              h_first: list[float], h_last: list[float]) -> Path:
-    """A finished run directory: config.json, eval.json (one test episode per seed, its gait
-    label) and a metrics.csv whose charts/hvalue goes from ``h_first`` to ``h_last``."""
+              h_first: list[float], h_last: list[float], first_seed: int = 0) -> Path:
+    """A finished run directory of seeds ``first_seed``, ``first_seed + 1``, ...: config.json,
+    eval.json (one test episode per seed, its gait label) and a metrics.csv whose
+    charts/hvalue goes from ``h_first`` to ``h_last``."""
     path.mkdir(parents=True)
-    seeds = list(range(len(seed_means)))
+    seeds = list(range(first_seed, first_seed + len(seed_means)))
     (path / "config.json").write_text(json.dumps({**config, "seeds": seeds}))
     (path / "eval.json").write_text(json.dumps({"seeds": {
         str(s): {"returns": [m], "mean": m, "gait": {"label": g}}
@@ -402,7 +399,7 @@ def _fake_run(path: Path, config: dict, seed_means: list[float], gaits: list[str
     cols = ["update", "global_step"] + [f"charts/hvalue/seed_{s}" for s in seeds]
     lines = [",".join(cols)]
     for t in range(20):  # the first and last 2 rows (10% each) are h_first and h_last
-        vals = [h_first[s] if t < 10 else h_last[s] for s in seeds]
+        vals = [h_first[i] if t < 10 else h_last[i] for i in range(len(seeds))]
         lines.append(",".join(str(v) for v in [t, 50 * (t + 1), *vals]))
     (path / "metrics.csv").write_text("\n".join(lines) + "\n")
     return path
