@@ -10,7 +10,7 @@ import os
 from pathlib import Path
 
 import pytest
-from group_procs import hold_groups_when
+from held_runs import stop_at_env, wait_groups_stopped
 from sweep_specs import tiny_spec
 
 from kspin.deep.sweep import parse_spec
@@ -223,16 +223,11 @@ def test_a_snapshot_carries_a_killed_point_to_a_new_machine(tmp_path: Path, caps
     spec = tmp_path / "spec.toml"
     spec.write_text(INFLIGHT_SPEC.format(out=tmp_path / "runs", steps=1920))
     subprocess.run([*cmd, str(full)], check=True, env=env, timeout=300, capture_output=True)
-    proc = subprocess.Popen([*cmd, str(spec)], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen([*cmd, str(spec)], env=stop_at_env(env, 3),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
     point = parse_spec(spec).points[0].dir
-
-    def started(gdir: Path) -> bool:  # a few updates checkpointed
-        m = gdir / "metrics.csv"
-        return (gdir / "checkpoint.pt").exists() and m.exists() and len(
-            m.read_text().splitlines()) >= 4
-
-    hold_groups_when(proc, [point / f"groups/{g}" for g in (0, 1)], started)
+    wait_groups_stopped(proc, [point / f"groups/{g}" for g in (0, 1)])  # 3 updates checkpointed
     os.killpg(proc.pid, signal.SIGSTOP)  # held part-way (a save may also run while it trains)
     assert not list(point.glob("groups/*/policy.pt")), "a group finished before the stop"
     (point / FAILED).write_text('{"error": "a group was killed"}')  # not carried along

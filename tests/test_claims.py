@@ -17,7 +17,7 @@ def audit(tmp_path_factory) -> dict:
     out = tmp_path_factory.mktemp("claims")
     proc = subprocess.run([sys.executable, str(ROOT / "paper_figs/claims.py"), "--quick",
                            "--out", str(out)], capture_output=True, text=True, cwd=ROOT,
-                          timeout=120)
+                          timeout=600)  # a hang guard: ~12 s alone, longer on a loaded machine
     assert proc.returncode == 0, proc.stderr
     data = json.loads((out / "claims.json").read_text())
     return {"json": data, "md": (out / "claims.md").read_text(),

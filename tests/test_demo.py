@@ -10,7 +10,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_demo_runs_under_10_seconds_and_writes_a_figure(tmp_path):
+def test_demo_runs_in_seconds_and_writes_a_figure(tmp_path):
     t0 = time.perf_counter()
     out = subprocess.run(
         [sys.executable, str(ROOT / "examples" / "blackmailer.py"), "--out", str(tmp_path)],
@@ -18,7 +18,9 @@ def test_demo_runs_under_10_seconds_and_writes_a_figure(tmp_path):
     )
     elapsed = time.perf_counter() - t0
     assert out.returncode == 0, out.stderr
-    assert elapsed < 10.0, f"demo took {elapsed:.1f} s"
+    # ~2-5 s, nearly all of it imports and the figure: 30 s leaves room for a loaded or cold
+    # machine (first matplotlib font cache) and still catches a demo that has become slow
+    assert elapsed < 30.0, f"demo took {elapsed:.1f} s"
     text = out.stdout
     assert "gamma = 1 (Fig. 1(b))" in text and "gamma = 0.9 (Fig. 5(b))" in text
     assert "distinct limit(s) of V(1): 1" in text

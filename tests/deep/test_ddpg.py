@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from held_runs import stop_at_env, wait_stopped
 
 import kspin.deep.algos.ddpg as ddpg_mod
 from kspin.deep import DDPGConfig, load_policy, train
@@ -23,7 +24,7 @@ from kspin.deep.networks import StackedQCritic, gaussian_log_prob, soft_update
 from kspin.deep.replay import ReplayBuffer
 from kspin.deep.run import Run
 
-from .test_training import _wait_rows, read_metrics
+from .test_training import read_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -202,13 +203,13 @@ def test_resume_after_sigkill_equals_uninterrupted(extra: list[str], tmp_path: P
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     full, killed = tmp_path / "full", tmp_path / "killed"
     subprocess.run(_cli(args, full), check=True, env=env, timeout=300, capture_output=True)
-    proc = subprocess.Popen(_cli(args, killed), env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    _wait_rows(killed / "metrics.csv", 11, proc)
+    proc = subprocess.Popen(_cli(args, killed), env=stop_at_env(env, 11),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wait_stopped(proc)  # after update 11: its last checkpoint is update 9's
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (killed / "eval.json").exists()
-    assert len(read_metrics(killed)) < 18
+    assert len(read_metrics(killed)) == 11
     res = subprocess.run([sys.executable, "-m", "kspin.deep.train", "--resume", str(killed),
                           "--quiet"], env=env, timeout=300, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr

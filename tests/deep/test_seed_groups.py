@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from group_procs import hold_groups_when
+from held_runs import stop_at_env, wait_groups_stopped
 
 from kspin.deep import DDPGConfig, load_policy, train
 from kspin.deep.checkpoint import load_policy_file
@@ -175,11 +175,10 @@ def test_grouped_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> No
 
     full, killed = tmp_path / "full", tmp_path / "killed"
     subprocess.run(cli(full), check=True, env=env, timeout=300, capture_output=True)
-    proc = subprocess.Popen(cli(killed), env=env, stdout=subprocess.DEVNULL,
+    proc = subprocess.Popen(cli(killed), env=stop_at_env(env, 4), stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     groups = [killed / "groups" / g for g in ("0", "1")]
-    held = hold_groups_when(proc, groups, lambda g: len(_rows_if(g / "metrics.csv")) >= 4,
-                            timeout=180)  # each group well under way, held there
+    held = wait_groups_stopped(proc, groups)  # each after update 4 (checkpointed at 3)
     children = _children(proc.pid)
     assert sorted(children) == sorted(held)
     proc.send_signal(signal.SIGKILL)
@@ -191,7 +190,7 @@ def test_grouped_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> No
     rows = [len(_rows_if(g / "metrics.csv")) for g in groups]
     time.sleep(2.0)  # an orphan would go on logging (an iteration takes ~0.1 s)
     assert [len(_rows_if(g / "metrics.csv")) for g in groups] == rows
-    assert max(rows) < 25 and not any((g / "policy.pt").exists() for g in groups)
+    assert rows == [4, 4] and not any((g / "policy.pt").exists() for g in groups)
     assert not (killed / "eval.json").exists()
     res = subprocess.run([sys.executable, "-m", "kspin.deep.train", "--resume", str(killed),
                           "--quiet"], env=env, timeout=300, capture_output=True, text=True)

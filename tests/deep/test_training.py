@@ -9,7 +9,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from held_runs import stop_at_env, wait_stopped
 
 import kspin.deep.algos.ppo as ppo_algo_mod
 import kspin.deep.ppo_update as ppo_mod
@@ -145,17 +145,6 @@ def test_load_policy_round_trip(tmp_path: Path) -> None:
         load_policy(out, 9)
 
 
-def _wait_rows(path: Path, n: int, proc: subprocess.Popen, timeout: float = 120.0) -> None:
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        if path.exists() and len(path.read_text().splitlines()) >= n + 1:
-            return
-        if proc.poll() is not None:
-            raise AssertionError("run finished before it could be killed")
-        time.sleep(0.02)
-    raise AssertionError("timeout waiting for metrics rows")
-
-
 @pytest.mark.parametrize("precision", ["fp32", "bf16"])
 def test_resume_after_sigkill_equals_uninterrupted(precision: str, tmp_path: Path) -> None:
     # checkpoints every 3 updates: the rows logged after the last one are dropped on resume
@@ -171,14 +160,13 @@ def test_resume_after_sigkill_equals_uninterrupted(precision: str, tmp_path: Pat
     full, killed = tmp_path / "full", tmp_path / "killed"
     subprocess.run([*cmd, "--out", str(full)], check=True, env=env, timeout=300,
                    capture_output=True)
-    proc = subprocess.Popen([*cmd, "--out", str(killed)], env=env,
+    proc = subprocess.Popen([*cmd, "--out", str(killed)], env=stop_at_env(env, 8),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    _wait_rows(killed / "metrics.csv", 8, proc)
+    wait_stopped(proc)  # after update 8; its last checkpoint is update 6's
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (killed / "eval.json").exists()
-    rows_at_kill = len(read_metrics(killed))
-    assert rows_at_kill < 30
+    assert len(read_metrics(killed)) == 8
     res = subprocess.run([*cmd[:3], "--resume", str(killed), "--quiet"], env=env,
                          timeout=300, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr

@@ -1,0 +1,65 @@
+"""Runs held at a known iteration, for the tests that kill a run part-way and resume it (a
+module with a unique name on the tests' import path, shared by tests/deep and tests/).
+
+:func:`stop_at_env` makes every training process of a run stop itself (SIGSTOP) right
+after its N-th iteration (``tests/stop_at/sitecustomize.py``); :func:`wait_stopped` and
+:func:`wait_groups_stopped` wait for that. Polling a run's files and killing it "once it is
+under way" races it instead: on a loaded machine a run, or one of its seed groups, can
+finish before the poller looks (one seed group finished before the other began, once).
+Linux: it reads /proc."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from pathlib import Path
+
+STOP_DIR = Path(__file__).resolve().parent / "stop_at"
+
+
+def stop_at_env(env: dict[str, str], n: int) -> dict[str, str]:
+    """``env`` with the self-stop after iteration ``n`` switched on."""
+    path = env.get("PYTHONPATH")
+    return {**env, "KSPIN_TEST_STOP_AT": str(n),
+            "PYTHONPATH": str(STOP_DIR) + (os.pathsep + path if path else "")}
+
+
+def wait_stopped(proc: subprocess.Popen) -> None:
+    """Block until the single training process ``proc`` has stopped itself."""
+    _, status = os.waitpid(proc.pid, os.WUNTRACED)
+    assert os.WIFSTOPPED(status), f"the run ended (status {status}) before it stopped itself"
+
+
+def _state(pid: int) -> str | None:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return None
+
+
+def seed_group_pid(gdir: Path) -> int | None:
+    """The pid of the running ``python -m kspin.deep.seed_groups GDIR`` process, or None."""
+    want = [b"-m", b"kspin.deep.seed_groups", str(gdir).encode()]
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            args = cmdline.read_bytes().split(b"\0")[:-1]  # NUL-terminated arguments
+        except OSError:
+            continue  # a process that ended while it was read
+        if args[-len(want):] == want:
+            return int(cmdline.parent.name)
+    return None
+
+
+def wait_groups_stopped(proc: subprocess.Popen, gdirs: list[Path],
+                        timeout: float = 240.0) -> list[int]:
+    """Wait until every group process of ``gdirs`` has stopped itself; their pids, in
+    ``gdirs``' order. Fails if ``proc`` (the run's parent) ends or ``timeout`` passes."""
+    t0 = time.time()
+    while True:
+        assert proc.poll() is None, "the run ended before its groups stopped themselves"
+        assert time.time() - t0 < timeout, "timeout waiting for the groups to stop themselves"
+        pids = [seed_group_pid(g) for g in gdirs]
+        if all(p is not None and _state(p) == "T" for p in pids):
+            return [p for p in pids if p is not None]
+        time.sleep(0.05)
