@@ -31,11 +31,30 @@ def wait_stopped(proc: subprocess.Popen) -> None:
     assert os.WIFSTOPPED(status), f"the run ended (status {status}) before it stopped itself"
 
 
-def _state(pid: int) -> str | None:
+def _stat(path: Path) -> list[str] | None:
+    """The fields of a /proc/PID/stat after the command name (state, ppid, ...), or None."""
     try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        return path.read_text().rsplit(")", 1)[1].split()
     except OSError:
-        return None
+        return None  # no such process (any more)
+
+
+def process_state(pid: int) -> str | None:
+    """The process's state letter (R, S, T, Z, ...), or None when there is no such process."""
+    fields = _stat(Path(f"/proc/{pid}/stat"))
+    return fields[0] if fields else None
+
+
+def alive(pid: int) -> bool:
+    """Whether the process runs; a zombie (ended, not yet reaped: no reaper in some
+    containers) counts as ended."""
+    return process_state(pid) not in (None, "Z")
+
+
+def children(pid: int) -> list[int]:
+    """The pids of the processes whose parent is ``pid``."""
+    return [int(stat.parent.name) for stat in Path("/proc").glob("[0-9]*/stat")
+            if (fields := _stat(stat)) and int(fields[1]) == pid]
 
 
 def seed_group_pid(gdir: Path) -> int | None:
@@ -60,6 +79,6 @@ def wait_groups_stopped(proc: subprocess.Popen, gdirs: list[Path],
         assert proc.poll() is None, "the run ended before its groups stopped themselves"
         assert time.time() - t0 < timeout, "timeout waiting for the groups to stop themselves"
         pids = [seed_group_pid(g) for g in gdirs]
-        if all(p is not None and _state(p) == "T" for p in pids):
+        if all(p is not None and process_state(p) == "T" for p in pids):
             return [p for p in pids if p is not None]
         time.sleep(0.05)

@@ -10,7 +10,7 @@ import os
 from pathlib import Path
 
 import pytest
-from held_runs import stop_at_env, wait_groups_stopped
+from held_runs import alive, stop_at_env, wait_groups_stopped
 from sweep_specs import tiny_spec
 
 from kspin.deep.sweep import parse_spec
@@ -408,23 +408,17 @@ def test_start_sh_backfills_the_queue_at_low_priority_beside_first(tmp_path: Pat
         assert ok.returncode == 0, ok.stderr
         pid = int((repo / "runs/table2/sweep.pid").read_text())
 
-        def alive() -> bool:  # a zombie (no reaper in some containers) counts as ended
-            try:
-                return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-            except OSError:
-                return False
-
         both = []
         t0 = time.time()
         try:
-            while alive():
+            while alive(pid):
                 assert time.time() - t0 < 240, "the campaign did not finish"
                 f, q = _nice_of_sweeps(first), _nice_of_sweeps(queue)
                 if f and q:
                     both.append((f, q))
                 time.sleep(0.05)
         finally:
-            if alive():
+            if alive(pid):
                 os.killpg(pid, signal.SIGKILL)
         return both
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from held_runs import stop_at_env, wait_groups_stopped
+from held_runs import alive, children, stop_at_env, wait_groups_stopped
 
 from kspin.deep import DDPGConfig, load_policy, train
 from kspin.deep.checkpoint import load_policy_file
@@ -151,15 +151,6 @@ def test_bad_seed_groups_are_refused(tmp_path: Path) -> None:
     assert not (tmp_path / "dqn").exists()  # refused before any work
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:  # a zombie (killed, not yet reaped by init) counts as gone
-        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
-    except OSError:
-        return False
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="groups die with their parent on Linux")
@@ -179,14 +170,14 @@ def test_grouped_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> No
                             stderr=subprocess.DEVNULL)
     groups = [killed / "groups" / g for g in ("0", "1")]
     held = wait_groups_stopped(proc, groups)  # each after update 4 (checkpointed at 3)
-    children = _children(proc.pid)
-    assert sorted(children) == sorted(held)
+    kids = children(proc.pid)
+    assert sorted(kids) == sorted(held)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     t0 = time.time()
-    while any(_pid_alive(c) for c in children) and time.time() - t0 < 10:
+    while any(alive(c) for c in kids) and time.time() - t0 < 10:
         time.sleep(0.05)
-    assert not any(_pid_alive(c) for c in children), "a group outlived its killed parent"
+    assert not any(alive(c) for c in kids), "a group outlived its killed parent"
     rows = [len(_rows_if(g / "metrics.csv")) for g in groups]
     time.sleep(2.0)  # an orphan would go on logging (an iteration takes ~0.1 s)
     assert [len(_rows_if(g / "metrics.csv")) for g in groups] == rows
@@ -272,18 +263,6 @@ def test_runs_pool_across_groups_and_with_runs_from_before_the_new_fields() -> N
            if k not in ("seed_groups", "precision")}
     assert comparison_key(new) == comparison_key(old)
     assert comparison_key(tiny_config(precision="bf16").to_dict()) != comparison_key(old)
-
-
-def _children(pid: int) -> list[int]:
-    out = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            out.append(int(stat.parent.name))
-    return out
 
 
 def _rows_if(path: Path) -> list[str]:
