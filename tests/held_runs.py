@@ -45,6 +45,25 @@ def process_state(pid: int) -> str | None:
     return fields[0] if fields else None
 
 
+def niceness(pid: int) -> int | None:
+    """The process's nice value, or None when there is no such process."""
+    fields = _stat(Path(f"/proc/{pid}/stat"))
+    return int(fields[16]) if fields else None
+
+
+def argv(pid: int) -> list[str] | None:
+    """The process's arguments, or None when there is no such process (any more)."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().decode().split("\0")[:-1]
+    except OSError:
+        return None
+
+
+def pids() -> list[int]:
+    """The pids of every process there is."""
+    return [int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit()]
+
+
 def alive(pid: int) -> bool:
     """Whether the process runs; a zombie (ended, not yet reaped: no reaper in some
     containers) counts as ended."""
@@ -59,15 +78,21 @@ def children(pid: int) -> list[int]:
 
 def seed_group_pid(gdir: Path) -> int | None:
     """The pid of the running ``python -m kspin.deep.seed_groups GDIR`` process, or None."""
-    want = [b"-m", b"kspin.deep.seed_groups", str(gdir).encode()]
-    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
-        try:
-            args = cmdline.read_bytes().split(b"\0")[:-1]  # NUL-terminated arguments
-        except OSError:
-            continue  # a process that ended while it was read
-        if args[-len(want):] == want:
-            return int(cmdline.parent.name)
-    return None
+    want = ["-m", "kspin.deep.seed_groups", str(gdir)]
+    return next((pid for pid in pids() if (argv(pid) or [])[-len(want):] == want), None)
+
+
+def wait_children_stopped(proc: subprocess.Popen, n: int, timeout: float = 240.0) -> list[int]:
+    """Wait until ``n`` child processes of ``proc`` (a sweep's point workers) have stopped
+    themselves; their pids. Fails if ``proc`` ends or ``timeout`` passes."""
+    t0 = time.time()
+    while True:
+        assert proc.poll() is None, "the run ended before its workers stopped themselves"
+        assert time.time() - t0 < timeout, "timeout waiting for the workers to stop themselves"
+        stopped = [c for c in children(proc.pid) if process_state(c) == "T"]
+        if len(stopped) == n:
+            return stopped
+        time.sleep(0.05)
 
 
 def wait_groups_stopped(proc: subprocess.Popen, gdirs: list[Path],

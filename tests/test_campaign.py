@@ -10,7 +10,7 @@ import os
 from pathlib import Path
 
 import pytest
-from held_runs import alive, stop_at_env, wait_groups_stopped
+from held_runs import alive, argv, niceness, pids, stop_at_env, wait_groups_stopped
 from sweep_specs import tiny_spec
 
 from kspin.deep.sweep import parse_spec
@@ -351,14 +351,12 @@ def test_a_torn_checkpoint_and_an_oversized_snapshot_are_not_saved(tmp_path: Pat
 def _nice_of_sweeps(spec: Path) -> list[int]:
     """Nice values of the live ``kspin.deep.sweep`` processes of ``spec`` (``/proc``)."""
     found = []
-    for proc in Path("/proc").iterdir():
-        try:
-            argv = (proc / "cmdline").read_text().split("\0") if proc.name.isdigit() else []
-            # python -m kspin.deep.sweep ... (not `nice`'s own argv before it execs python)
-            if argv[1:3] == ["-m", "kspin.deep.sweep"] and str(spec) in argv:
-                found.append(int((proc / "stat").read_text().rsplit(")", 1)[1].split()[16]))
-        except (OSError, ValueError, IndexError):
-            continue  # gone meanwhile
+    for pid in pids():
+        args = argv(pid) or []
+        # python -m kspin.deep.sweep ... (not `nice`'s own argv before it execs python)
+        if args[1:3] == ["-m", "kspin.deep.sweep"] and str(spec) in args \
+                and (nice := niceness(pid)) is not None:
+            found.append(nice)
     return found
 
 

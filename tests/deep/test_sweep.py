@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from held_runs import stop_at_env, wait_children_stopped
 from sweep_specs import tiny_spec
 
 from kspin.deep.sweep import (
@@ -304,14 +305,10 @@ def test_a_killed_sweep_resumes_and_ends_like_an_uninterrupted_one(tmp_path: Pat
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, "-m", "kspin.deep.sweep", "--jobs", "2", "--quiet"]
     subprocess.run([*cmd, str(full)], check=True, env=env, timeout=300, capture_output=True)
-    proc = subprocess.Popen([*cmd, str(killed)], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    metrics = tmp_path / "killed" / "lam=0.125" / "metrics.csv"
-    t0 = time.time()
-    while not (metrics.exists() and len(metrics.read_text().splitlines()) >= 6):
-        assert proc.poll() is None, "the sweep finished before it could be killed"
-        assert time.time() - t0 < 120
-        time.sleep(0.05)
+    proc = subprocess.Popen([*cmd, str(killed)], env=stop_at_env(env, 5),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    wait_children_stopped(proc, 2)  # both points' workers, after their 5th update
     os.killpg(proc.pid, signal.SIGKILL)  # the scheduler and its workers
     proc.wait()
     names = ("lam=0.0", "lam=0.125")
@@ -320,7 +317,8 @@ def test_a_killed_sweep_resumes_and_ends_like_an_uninterrupted_one(tmp_path: Pat
         assert time.time() - t0 < 30, "a killed worker still holds its lock"
         time.sleep(0.05)
     status = [point_status(tmp_path / "killed" / n)[0] for n in names]
-    assert "interrupted" in status and "done" not in status[1:]
+    assert status == ["interrupted", "interrupted"], status
+    assert [len(rows(tmp_path / "killed" / n)) for n in names] == [5, 5]
     res = subprocess.run([*cmd, str(killed)], env=env, timeout=300, capture_output=True,
                          text=True)
     assert res.returncode == 0, res.stderr
