@@ -90,6 +90,23 @@ def test_the_larger_average_ratio_wins_and_the_spec_keeps_5a_arms(tmp_path: Path
     assert "picked: ddpgh-paper-lam2^-3" in out.read_text()
 
 
+def test_the_spec_before_the_pick_holds_the_same_ddpg_and_per_points(tmp_path: Path) -> None:
+    mod = _module()
+    early, full = tmp_path / "early.toml", tmp_path / "full.toml"
+    assert mod.main(["--before-pick", "--write", str(early)]) == 0  # no 5a archive needed
+    arch = _archive(tmp_path / "a", _means((1.0, 1.0), (1.1, 1.0)))
+    assert mod.main(["--archive", str(arch), "--write", str(full)]) == 0
+    pts_early, pts_full = parse_spec(early).points, parse_spec(full).points
+    assert [a["name"] for a in parse_spec(early).raw["arms"]] == ["ddpg", "ddpg-per"]
+    by_name = {p.name: p for p in pts_full}
+    assert len(pts_early) == 4 and len(pts_full) == 6
+    for p in pts_early:  # the rewritten spec keeps these points as they were: same dir, config
+        assert p.dir == by_name[p.name].dir and p.config == by_name[p.name].config
+    assert "not picked yet" in early.read_text() and "not picked yet" not in full.read_text()
+    with pytest.raises(SystemExit):
+        mod.main(["--before-pick"])  # nothing to write
+
+
 def test_a_tie_goes_to_the_authors_reading(tmp_path: Path) -> None:
     mod = _module()
     # averages 1.0002 and 1.0 are equal to 3 decimals

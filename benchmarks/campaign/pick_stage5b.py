@@ -14,6 +14,13 @@ and the winner exactly as 5a defines them (so ``paper_figs/table2.py`` pools eac
 5a half), the outcome in its header. Every point of 5a must be archived and finished::
 
     python benchmarks/campaign/pick_stage5b.py --write benchmarks/campaign/stage5b_ddpg.toml
+
+With ``--before-pick`` it writes 5b's spec with DDPG and DDPG+PER only, which the rule does
+not choose, so that they can start while 5a's last points still run; ``--write`` without
+it later rewrites the file with the picked reading added (the two arms' points unchanged,
+so the sweep keeps what they have done)::
+
+    python benchmarks/campaign/pick_stage5b.py --before-pick --write benchmarks/campaign/stage5b_ddpg.toml
 """
 
 from __future__ import annotations
@@ -127,12 +134,16 @@ def _key(k: str) -> str:
     return k
 
 
-def spec_5b(spec: Spec, winner: str, lines: list[str], name: str) -> str:
+def spec_5b(spec: Spec, winner: str | None, lines: list[str], name: str) -> str:
     """Stage 5b's spec text (to be written as ``name``): 5a's base and grid, seeds 5-9, DDPG,
-    DDPG+PER and ``winner``. Raises ``ValueError`` on a value with no plain TOML form."""
+    DDPG+PER and ``winner`` (None: not picked yet, the first two alone). Raises
+    ``ValueError`` on a value with no plain TOML form."""
     raw = spec.raw
     keep = [a for a in raw["arms"]
             if _is_ddpg(a) or a.get("algo") == "ddpg-per" or a["name"] == winner]
+    if winner is None:
+        lines = ["not picked yet (5a unfinished): DDPG and DDPG+PER only, which the rule does",
+                 "not choose; pick_stage5b.py --write adds the picked reading when 5a is done"]
     out = ["# Table 2 at CPU scale, stage 5b: seeds 5-9 of DDPG, DDPG+PER and the DDPG+H",
            "# reading that the rule of benchmarks/campaign/README.md picked from stage 5a",
            f"# ({spec.path.name}); the same settings, so paper_figs/table2.py pools each arm",
@@ -163,13 +174,21 @@ def main(argv: list[str] | None = None) -> int:
                     help="the directory 5a's points were archived to (sweep --archive; "
                          "default: the spec's 'archive')")
     ap.add_argument("--write", type=Path, default=None, help="write 5b's spec here")
+    ap.add_argument("--before-pick", action="store_true",
+                    help="with --write: DDPG and DDPG+PER only, without the pick (5a may be "
+                         "unfinished)")
     a = ap.parse_args(argv)
     spec = parse_spec(a.spec)
-    archive = a.archive if a.archive is not None else spec.archive
-    if archive is None:
-        ap.error(f"--archive: {a.spec} has no 'archive' key; name the directory")
-    winner, _, lines = pick(spec, archive)
-    print("\n".join(lines))
+    if a.before_pick:
+        if a.write is None:
+            ap.error("--before-pick: needs --write (it picks nothing to print)")
+        winner, lines = None, []
+    else:
+        archive = a.archive if a.archive is not None else spec.archive
+        if archive is None:
+            ap.error(f"--archive: {a.spec} has no 'archive' key; name the directory")
+        winner, _, lines = pick(spec, archive)
+        print("\n".join(lines))
     if a.write is not None:
         text = spec_5b(spec, winner, lines, a.write.name)
         with tempfile.TemporaryDirectory() as tmp:  # valid before it is written
