@@ -41,6 +41,8 @@ def _archive(root: Path, means: dict[tuple[str, str], float], skip: str = "",
         cfg = p.config.to_dict()
         if p.name == lam_of:
             cfg["lam"] = 0.5
+        if p.name == "ddpg,env_id=HalfCheetah-v5":
+            cfg["seed_groups"] = None  # bookkeeping: the adopted run trained in one process
         (d / "config.json").write_text(json.dumps(cfg))
         if p.name == unfinished:
             continue
@@ -134,6 +136,11 @@ def test_an_unfinished_or_other_setup_stops_the_pick(tmp_path: Path) -> None:
         mod.pick(parse_spec(SPEC_5A), arch)
     arch = _archive(tmp_path / "b", means, lam_of="ddpgh-paper-lam2^-3,env_id=HalfCheetah-v5")
     with pytest.raises(SystemExit, match=r"another setup .*lam=0.5, not 0.125"):
+        mod.pick(parse_spec(SPEC_5A), arch)
+    arch = _archive(tmp_path / "c", means)  # seeds are compared, other bookkeeping is not
+    cfg_file = arch / "ddpg,env_id=Hopper-v5" / "config.json"
+    cfg_file.write_text(json.dumps({**json.loads(cfg_file.read_text()), "seeds": [5, 6]}))
+    with pytest.raises(SystemExit, match=r"another setup .*seeds=\[5, 6\], not \[0, 1, 2, 3, 4\]"):
         mod.pick(parse_spec(SPEC_5A), arch)
 
 

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from kspin.deep.checkpoint import atomic_write_text
-from kspin.deep.results import load_run
+from kspin.deep.results import BOOKKEEPING_KEYS, load_run
 from kspin.deep.stats import seed_means
 from kspin.deep.sweep import _ALIASES, Spec, parse_spec
 
@@ -52,8 +52,9 @@ def _set_fields(raw: dict[str, Any], point: Any) -> dict[str, Any]:
     validated config holds them (JSON-like: tuples as lists), and its seeds."""
     arm = next(a for a in raw["arms"] if a["name"] == point.name.split(",", 1)[0])
     keys = {_ALIASES.get(k, k) for part in (raw.get("base", {}), raw.get("grid", {}), arm)
-            for k in part} - {"name", "algo"} | {"seeds", "prioritized_replay"}
-    # (algo is not compared: "ddpg-per" is stored as algo "ddpg" with prioritized_replay)
+            for k in part} - {"name", "algo"} - BOOKKEEPING_KEYS | {"seeds", "prioritized_replay"}
+    # (algo is not compared: "ddpg-per" is stored as algo "ddpg" with prioritized_replay;
+    # nor bookkeeping such as seed_groups: the adopted DDPG run trained in one process)
     cfg = vars(point.config)
     return {k: list(cfg[k]) if isinstance(cfg[k], tuple) else cfg[k] for k in sorted(keys)
             if k in cfg}
