@@ -72,8 +72,8 @@ def alive(pid: int) -> bool:
 
 def children(pid: int) -> list[int]:
     """The pids of the processes whose parent is ``pid``."""
-    return [int(stat.parent.name) for stat in Path("/proc").glob("[0-9]*/stat")
-            if (fields := _stat(stat)) and int(fields[1]) == pid]
+    return [child for child in pids()
+            if (fields := _stat(Path(f"/proc/{child}/stat"))) and int(fields[1]) == pid]
 
 
 def seed_group_pid(gdir: Path) -> int | None:
