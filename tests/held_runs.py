@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 STOP_DIR = Path(__file__).resolve().parent / "stop_at"
@@ -31,23 +32,23 @@ def wait_stopped(proc: subprocess.Popen) -> None:
     assert os.WIFSTOPPED(status), f"the run ended (status {status}) before it stopped itself"
 
 
-def _stat(path: Path) -> list[str] | None:
-    """The fields of a /proc/PID/stat after the command name (state, ppid, ...), or None."""
+def _stat(pid: int) -> list[str] | None:
+    """The fields of /proc/PID/stat after the command name (state, ppid, ...), or None."""
     try:
-        return path.read_text().rsplit(")", 1)[1].split()
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     except OSError:
         return None  # no such process (any more)
 
 
 def process_state(pid: int) -> str | None:
     """The process's state letter (R, S, T, Z, ...), or None when there is no such process."""
-    fields = _stat(Path(f"/proc/{pid}/stat"))
+    fields = _stat(pid)
     return fields[0] if fields else None
 
 
 def niceness(pid: int) -> int | None:
     """The process's nice value, or None when there is no such process."""
-    fields = _stat(Path(f"/proc/{pid}/stat"))
+    fields = _stat(pid)
     return int(fields[16]) if fields else None
 
 
@@ -73,7 +74,7 @@ def alive(pid: int) -> bool:
 def children(pid: int) -> list[int]:
     """The pids of the processes whose parent is ``pid``."""
     return [child for child in pids()
-            if (fields := _stat(Path(f"/proc/{child}/stat"))) and int(fields[1]) == pid]
+            if (fields := _stat(child)) and int(fields[1]) == pid]
 
 
 def seed_group_pid(gdir: Path) -> int | None:
@@ -82,28 +83,34 @@ def seed_group_pid(gdir: Path) -> int | None:
     return next((pid for pid in pids() if (argv(pid) or [])[-len(want):] == want), None)
 
 
+def _wait_stopped(proc: subprocess.Popen, what: str, timeout: float,
+                  stopped: Callable[[], list[int] | None]) -> list[int]:
+    """Poll ``stopped`` (the pids once every awaited process has stopped itself, else None)
+    until it answers; fails if ``proc`` ends or ``timeout`` passes."""
+    t0 = time.time()
+    while True:
+        assert proc.poll() is None, f"the run ended before its {what} stopped themselves"
+        assert time.time() - t0 < timeout, f"timeout waiting for the {what} to stop themselves"
+        if (found := stopped()) is not None:
+            return found
+        time.sleep(0.05)
+
+
 def wait_children_stopped(proc: subprocess.Popen, n: int, timeout: float = 240.0) -> list[int]:
     """Wait until ``n`` child processes of ``proc`` (a sweep's point workers) have stopped
     themselves; their pids. Fails if ``proc`` ends or ``timeout`` passes."""
-    t0 = time.time()
-    while True:
-        assert proc.poll() is None, "the run ended before its workers stopped themselves"
-        assert time.time() - t0 < timeout, "timeout waiting for the workers to stop themselves"
-        stopped = [c for c in children(proc.pid) if process_state(c) == "T"]
-        if len(stopped) == n:
-            return stopped
-        time.sleep(0.05)
+    def stopped() -> list[int] | None:
+        held = [c for c in children(proc.pid) if process_state(c) == "T"]
+        return held if len(held) == n else None
+    return _wait_stopped(proc, "workers", timeout, stopped)
 
 
 def wait_groups_stopped(proc: subprocess.Popen, gdirs: list[Path],
                         timeout: float = 240.0) -> list[int]:
     """Wait until every group process of ``gdirs`` has stopped itself; their pids, in
     ``gdirs``' order. Fails if ``proc`` (the run's parent) ends or ``timeout`` passes."""
-    t0 = time.time()
-    while True:
-        assert proc.poll() is None, "the run ended before its groups stopped themselves"
-        assert time.time() - t0 < timeout, "timeout waiting for the groups to stop themselves"
-        pids = [seed_group_pid(g) for g in gdirs]
-        if all(p is not None and process_state(p) == "T" for p in pids):
-            return [p for p in pids if p is not None]
-        time.sleep(0.05)
+    def stopped() -> list[int] | None:
+        held = [seed_group_pid(g) for g in gdirs]
+        ok = all(p is not None and process_state(p) == "T" for p in held)
+        return [p for p in held if p is not None] if ok else None
+    return _wait_stopped(proc, "groups", timeout, stopped)
