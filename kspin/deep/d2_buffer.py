@@ -15,6 +15,11 @@ Observations, actions and rewards are stored raw (unnormalised observations and 
 the *sampled* pre-clipping actions whose log-density the H-term differentiates);
 observations are normalised with the seed's current normaliser when a window is used.
 Sampling (uniform, with replacement) uses the seed's own ``numpy.random.Generator``.
+
+With the H-term off (lam = 0) nothing reads a window's observations or actions: only Fig.
+6's H value (:meth:`D2Buffer.h_values`), from the rewards. ``rewards_only=True`` keeps the
+rewards alone (the same windows, chosen by their rewards), which for Humanoid's 348
+observation dimensions is ~95% of D2's memory and of a checkpoint's size.
 """
 
 from __future__ import annotations
@@ -27,6 +32,16 @@ from typing import Any
 import numpy as np
 import torch
 from numpy.lib.stride_tricks import sliding_window_view
+
+
+def _obs_act_arrays(lead: tuple[int, ...], obs_dim: int, act_dim: int, rewards_only: bool
+                    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Zeroed float32 observation and action arrays ``lead + (dim,)``; ``None`` for a
+    rewards-only buffer."""
+    if rewards_only:
+        return None, None
+    return (np.zeros((*lead, obs_dim), dtype=np.float32),
+            np.zeros((*lead, act_dim), dtype=np.float32))
 
 
 @dataclass
@@ -58,6 +73,8 @@ class D2Buffer:
         obs_dim: observation size.
         act_dim: action size.
         keep_fraction: share of each episode's windows kept, best first.
+        rewards_only: store the windows' rewards only (the H-term off: lam = 0); then
+            :meth:`gather` and :meth:`h_batch` raise, and ``obs`` and ``act`` are ``None``.
     """
 
     def __init__(
@@ -68,12 +85,14 @@ class D2Buffer:
         obs_dim: int,
         act_dim: int,
         keep_fraction: float = 0.8,
+        rewards_only: bool = False,
     ) -> None:
         self.capacity = capacity
         self.k = k
         self.keep_fraction = keep_fraction
-        self.obs = np.zeros((n_seeds, capacity, k, obs_dim), dtype=np.float32)
-        self.act = np.zeros((n_seeds, capacity, k, act_dim), dtype=np.float32)
+        self.rewards_only = rewards_only
+        self.obs, self.act = _obs_act_arrays((n_seeds, capacity, k), obs_dim, act_dim,
+                                             rewards_only)
         self.rew = np.zeros((n_seeds, capacity, k), dtype=np.float64)
         self.ptr = np.zeros(n_seeds, dtype=np.int64)
         self.size = np.zeros(n_seeds, dtype=np.int64)
@@ -85,13 +104,15 @@ class D2Buffer:
             return 0
         return min(self.capacity, max(1, math.ceil(self.keep_fraction * n_windows - 1e-9)))
 
-    def add_episode(self, s: int, obs: np.ndarray, act: np.ndarray, rew: np.ndarray) -> int:
+    def add_episode(self, s: int, obs: np.ndarray | None, act: np.ndarray | None,
+                    rew: np.ndarray) -> int:
         """Store the best windows of one finished episode of seed index ``s``.
 
         Args:
             s: seed index in ``[0, S)``.
-            obs: ``[T, obs_dim]`` raw observations ``s_0..s_{T-1}``.
-            act: ``[T, act_dim]`` actions ``a_0..a_{T-1}``.
+            obs: ``[T, obs_dim]`` raw observations ``s_0..s_{T-1}`` (``None`` if
+                ``rewards_only``).
+            act: ``[T, act_dim]`` actions ``a_0..a_{T-1}`` (``None`` if ``rewards_only``).
             rew: ``[T]`` raw rewards ``r_0..r_{T-1}``.
 
         Returns:
@@ -106,9 +127,10 @@ class D2Buffer:
         m = self.n_keep(n)
         keep = np.sort(np.argsort(-sums, kind="stable")[:m])  # top m, in time order
         pos = (self.ptr[s] + np.arange(m)) % self.capacity
-        # sliding_window_view(x [T, d], K, axis=0) -> [n, d, K]
-        self.obs[s, pos] = np.swapaxes(sliding_window_view(obs, self.k, axis=0)[keep], 1, 2)
-        self.act[s, pos] = np.swapaxes(sliding_window_view(act, self.k, axis=0)[keep], 1, 2)
+        if self.obs is not None and self.act is not None:
+            # sliding_window_view(x [T, d], K, axis=0) -> [n, d, K]
+            self.obs[s, pos] = np.swapaxes(sliding_window_view(obs, self.k, axis=0)[keep], 1, 2)
+            self.act[s, pos] = np.swapaxes(sliding_window_view(act, self.k, axis=0)[keep], 1, 2)
         self.rew[s, pos] = sliding_window_view(rew, self.k)[keep]
         self.ptr[s] = (self.ptr[s] + m) % self.capacity
         self.size[s] = min(self.capacity, self.size[s] + m)
@@ -125,8 +147,16 @@ class D2Buffer:
                 out[s] = rng.integers(0, self.size[s], size=n)
         return out
 
+    def _need_windows(self, what: str) -> None:
+        if self.rewards_only:
+            raise ValueError(f"D2Buffer.{what}: this buffer keeps the windows' rewards only "
+                             "(rewards_only=True, for lam = 0); accepted: a buffer made "
+                             "with rewards_only=False")
+
     def gather(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Windows at ``idx [S, n]``: obs ``[S, n, K, d]``, act ``[S, n, K, a]``, rew ``[S, n, K]``."""
+        self._need_windows("gather")
+        assert self.obs is not None and self.act is not None
         s_idx = np.arange(idx.shape[0])[:, None]
         return self.obs[s_idx, idx], self.act[s_idx, idx], self.rew[s_idx, idx]
 
@@ -159,6 +189,7 @@ class D2Buffer:
                 input (float32), e.g. the seed's current observation normalisation.
             device: torch device of the batch.
         """
+        self._need_windows("h_batch")  # before any draw from the generators
         bp, k = windows_per_minibatch, self.k
         n_s = len(self.size)
         idx = self.sample_indices(rngs, n_minibatches * bp)
@@ -208,18 +239,18 @@ class D2Buffer:
         return out
 
     def state_dict(self) -> dict[str, Any]:
-        return {
-            "obs": self.obs.copy(),
-            "act": self.act.copy(),
-            "rew": self.rew.copy(),
-            "ptr": self.ptr.copy(),
-            "size": self.size.copy(),
-            "episodes": self.episodes.copy(),
-        }
+        out = {"rew": self.rew.copy(), "ptr": self.ptr.copy(), "size": self.size.copy(),
+               "episodes": self.episodes.copy()}
+        if self.obs is not None and self.act is not None:
+            out |= {"obs": self.obs.copy(), "act": self.act.copy()}
+        return out
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
-        for key in ("obs", "act", "rew", "ptr", "size", "episodes"):
-            getattr(self, key)[...] = d[key]
+        """Restore :meth:`state_dict`'s output. A rewards-only buffer also takes a full
+        buffer's state (ignoring its observations and actions: a checkpoint written before
+        lam = 0 runs kept rewards only); a full buffer needs them."""
+        _load_arrays(self, d, ("rew", "ptr", "size", "episodes"),
+                     () if self.rewards_only else ("obs", "act"), "D2Buffer")
 
 
 class EpisodeTracker:
@@ -232,12 +263,14 @@ class EpisodeTracker:
         t_max: the time limit (longest episode).
         obs_dim: observation size.
         act_dim: action size.
+        rewards_only: track the rewards only (for a rewards-only :class:`D2Buffer`).
     """
 
     def __init__(self, n_seeds: int, num_envs: int, t_max: int, obs_dim: int,
-                 act_dim: int) -> None:
-        self.obs = np.zeros((n_seeds, num_envs, t_max, obs_dim), dtype=np.float32)
-        self.act = np.zeros((n_seeds, num_envs, t_max, act_dim), dtype=np.float32)
+                 act_dim: int, rewards_only: bool = False) -> None:
+        self.rewards_only = rewards_only
+        self.obs, self.act = _obs_act_arrays((n_seeds, num_envs, t_max), obs_dim, act_dim,
+                                             rewards_only)
         self.rew = np.zeros((n_seeds, num_envs, t_max), dtype=np.float64)
         self.ret = np.zeros((n_seeds, num_envs))
         self._s, self._e = np.meshgrid(np.arange(n_seeds), np.arange(num_envs), indexing="ij")
@@ -247,8 +280,9 @@ class EpisodeTracker:
         """One step of every env: ``pos [S, E]`` its index in the running episode, the raw
         observation ``[S, E, d]`` the action was taken in, the action ``[S, E, a]``, the
         reward ``[S, E]``."""
-        self.obs[self._s, self._e, pos] = raw_obs
-        self.act[self._s, self._e, pos] = act
+        if self.obs is not None and self.act is not None:
+            self.obs[self._s, self._e, pos] = raw_obs
+            self.act[self._s, self._e, pos] = act
         self.rew[self._s, self._e, pos] = rew
         self.ret += rew
 
@@ -264,14 +298,35 @@ class EpisodeTracker:
             returns[s].append(float(self.ret[s, e]))
             lengths[s].append(length)
             if to_d2 is None or to_d2[s, e]:
-                d2.add_episode(s, self.obs[s, e, :length], self.act[s, e, :length],
-                               self.rew[s, e, :length])
+                if d2.rewards_only != self.rewards_only:
+                    raise ValueError(f"EpisodeTracker.finish: d2.rewards_only = "
+                                     f"{d2.rewards_only} but the tracker's is "
+                                     f"{self.rewards_only}; accepted: the same setting")
+                obs = None if self.obs is None else self.obs[s, e, :length]
+                act = None if self.act is None else self.act[s, e, :length]
+                d2.add_episode(s, obs, act, self.rew[s, e, :length])
             self.ret[s, e] = 0.0
 
     def state_dict(self) -> dict[str, Any]:
-        return {"obs": self.obs.copy(), "act": self.act.copy(), "rew": self.rew.copy(),
-                "ret": self.ret.copy()}
+        out = {"rew": self.rew.copy(), "ret": self.ret.copy()}
+        if self.obs is not None and self.act is not None:
+            out |= {"obs": self.obs.copy(), "act": self.act.copy()}
+        return out
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
-        for key in ("obs", "act", "rew", "ret"):
-            getattr(self, key)[...] = d[key]
+        """As :meth:`D2Buffer.load_state_dict`."""
+        _load_arrays(self, d, ("rew", "ret"), () if self.rewards_only else ("obs", "act"),
+                     "EpisodeTracker")
+
+
+def _load_arrays(obj: Any, d: dict[str, Any], keys: tuple[str, ...],
+                 full_keys: tuple[str, ...], what: str) -> None:
+    """Copy ``d[key]`` into ``obj.key`` for ``keys`` and ``full_keys`` (the observations
+    and actions of a full buffer), with a clear error for a rewards-only state."""
+    missing = [k for k in full_keys if k not in d]
+    if missing:
+        raise ValueError(f"{what}.load_state_dict: the state has no {missing} (it was saved "
+                         f"by a rewards-only buffer, lam = 0); accepted: the state of a full "
+                         f"buffer (rewards_only=False)")
+    for key in keys + full_keys:
+        getattr(obj, key)[...] = d[key]

@@ -1,9 +1,10 @@
 import numpy as np
 import pytest
+import torch
 from hypothesis import given
 from hypothesis import strategies as st
 
-from kspin.deep.d2_buffer import D2Buffer
+from kspin.deep.d2_buffer import D2Buffer, EpisodeTracker
 
 
 def episode(t_len: int, rew: np.ndarray | None = None, start: float = 0.0):
@@ -92,3 +93,77 @@ def test_d2_invariants(lengths: list[int], k: int, cap: int, frac: float) -> Non
         o = buf.obs[0, w, :, 0]
         np.testing.assert_array_equal(np.diff(o), 1.0)  # one episode, consecutive steps
         assert int(o[0] // 1000) == int(o[-1] // 1000)
+
+
+@given(lengths=st.lists(st.integers(1, 40), min_size=1, max_size=6), k=st.integers(1, 8),
+       cap=st.integers(1, 60), frac=st.floats(0.1, 1.0))
+def test_rewards_only_keeps_the_same_windows(lengths: list[int], k: int, cap: int,
+                                             frac: float) -> None:
+    """With the H-term off, D2 keeps the windows' rewards alone: the same windows (they are
+    chosen by their rewards), so the same sizes and H values as a full buffer."""
+    full = D2Buffer(2, capacity=cap, k=k, obs_dim=2, act_dim=1, keep_fraction=frac)
+    lean = D2Buffer(2, capacity=cap, k=k, obs_dim=2, act_dim=1, keep_fraction=frac,
+                    rewards_only=True)
+    rng = np.random.default_rng(0)
+    for i, t_len in enumerate(lengths):
+        obs, act, _ = episode(t_len, start=1000.0 * i)
+        rew = rng.normal(size=t_len)
+        assert full.add_episode(i % 2, obs, act, rew) == lean.add_episode(i % 2, None, None, rew)
+    for key in ("rew", "ptr", "size", "episodes"):
+        np.testing.assert_array_equal(getattr(lean, key), getattr(full, key))
+    np.testing.assert_array_equal(lean.h_values(0.8, minmax=True), full.h_values(0.8, minmax=True))
+    assert lean.obs is None and lean.act is None
+    assert set(lean.state_dict()) == {"rew", "ptr", "size", "episodes"}
+
+
+def test_rewards_only_refuses_window_reads_before_drawing() -> None:
+    buf = D2Buffer(1, capacity=10, k=2, obs_dim=2, act_dim=1, rewards_only=True)
+    buf.add_episode(0, None, None, np.arange(5.0))
+    rng = np.random.default_rng(3)
+    before = rng.bit_generator.state
+    with pytest.raises(ValueError, match="rewards_only"):
+        buf.h_batch([rng], 1, 4, 0.8, False, lambda x: x.astype(np.float32),
+                    torch.device("cpu"))
+    assert rng.bit_generator.state == before  # nothing drawn
+    with pytest.raises(ValueError, match="rewards_only"):
+        buf.gather(np.zeros((1, 3), dtype=np.int64))
+
+
+def test_rewards_only_state_round_trips_and_takes_a_full_state() -> None:
+    """A rewards-only buffer loads its own state and a full buffer's (checkpoints written
+    before lam = 0 runs kept rewards only); a full buffer refuses a rewards-only state."""
+    full = D2Buffer(1, capacity=10, k=2, obs_dim=2, act_dim=1)
+    full.add_episode(0, *episode(6))
+    lean = D2Buffer(1, capacity=10, k=2, obs_dim=2, act_dim=1, rewards_only=True)
+    lean.load_state_dict(full.state_dict())
+    np.testing.assert_array_equal(lean.rew, full.rew)
+    again = D2Buffer(1, capacity=10, k=2, obs_dim=2, act_dim=1, rewards_only=True)
+    again.load_state_dict(lean.state_dict())
+    np.testing.assert_array_equal(again.rew, full.rew)
+    assert again.size.tolist() == full.size.tolist()
+    with pytest.raises(ValueError, match=r"D2Buffer.load_state_dict.*rewards_only=False"):
+        D2Buffer(1, capacity=10, k=2, obs_dim=2, act_dim=1).load_state_dict(lean.state_dict())
+
+
+def test_episode_tracker_rewards_only() -> None:
+    """The tracker of a rewards-only D2 records rewards alone, hands D2 the same windows'
+    rewards, and refuses a D2 of the other kind."""
+    obs = np.arange(12.0).reshape(2, 1, 3, 2)[:, :, 0]  # [S=2, E=1, d=2]
+    act = np.ones((2, 1, 1))
+    trackers = {ro: EpisodeTracker(2, 1, 5, 2, 1, rewards_only=ro) for ro in (False, True)}
+    buffers = {ro: D2Buffer(2, 10, 2, 2, 1, rewards_only=ro) for ro in (False, True)}
+    for t in range(4):
+        pos = np.full((2, 1), t)
+        for tr in trackers.values():
+            tr.record(pos, obs, act, np.array([[t], [2.0 * t]]))
+    for ro, tr in trackers.items():
+        tr.finish([(0, 0), (1, 0)], np.full((2, 1), 3), buffers[ro], [[], []], [[], []])
+    np.testing.assert_array_equal(buffers[True].rew, buffers[False].rew)
+    assert trackers[True].obs is None and set(trackers[True].state_dict()) == {"rew", "ret"}
+    lean = EpisodeTracker(2, 1, 5, 2, 1, rewards_only=True)
+    lean.load_state_dict(trackers[False].state_dict())  # a full tracker's state
+    np.testing.assert_array_equal(lean.rew, trackers[False].rew)
+    with pytest.raises(ValueError, match="EpisodeTracker.load_state_dict"):
+        EpisodeTracker(2, 1, 5, 2, 1).load_state_dict(lean.state_dict())
+    with pytest.raises(ValueError, match="rewards_only"):
+        trackers[True].finish([(0, 0)], np.full((2, 1), 0), buffers[False], [[], []], [[], []])

@@ -46,6 +46,18 @@ def read_metrics(run_dir: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in r.items() if k not in TIME_COLUMNS} for r in csv.DictReader(f)]
 
 
+def assert_continue_alike(a: Run, b: Run, updates: int) -> None:
+    """``updates`` more updates of ``a`` and ``b`` log the same rows and end with the same
+    parameters."""
+    for _ in range(updates):
+        ra, rb = a.step(), b.step()
+        assert {k: v for k, v in ra.items() if k not in TIME_COLUMNS} == {
+            k: v for k, v in rb.items() if k not in TIME_COLUMNS}
+    for (n, pa), pb in zip(a.algo.model.state_dict().items(), b.algo.model.state_dict().values(),
+                           strict=True):
+        assert torch.equal(pa, pb), n
+
+
 def test_lam_zero_is_plain_ppo(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     ref = run_updates(tiny_config(lam=0.0, k=4, seeds=(0, 1)), tmp_path, 3)
     with_h = run_updates(tiny_config(lam=0.125, k=4, seeds=(0, 1)), tmp_path, 3)
@@ -223,13 +235,37 @@ def test_state_dict_round_trip_continues_exactly(env_id: str, tmp_path: Path) ->
     state = a.state_dict()
     b = Run(cfg, tmp_path)  # fresh envs, networks, generators ...
     b.load_state_dict(state)  # ... replaced by the checkpointed ones
-    for _ in range(2):
-        ra, rb = a.step(), b.step()
-        assert {k: v for k, v in ra.items() if k not in TIME_COLUMNS} == {
-            k: v for k, v in rb.items() if k not in TIME_COLUMNS}
-    for (n, pa), pb in zip(a.algo.model.state_dict().items(), b.algo.model.state_dict().values(),
-                           strict=True):
-        assert torch.equal(pa, pb), n
+    assert_continue_alike(a, b, 2)
+
+
+def test_lam_zero_checkpoints_keep_d2_rewards_only_and_take_full_ones(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """With lam = 0 D2 and the episode tracker keep rewards only (Fig. 6's H value), so a
+    checkpoint holds no window observations; a checkpoint with them (written while every
+    run kept full windows) resumes into a run that continues it exactly."""
+    cfg = tiny_config(env_id="Hopper-v5", seeds=(0, 2), total_steps=320, k=4, lam=0.0)
+    lean = run_updates(cfg, tmp_path / "lean", 1)
+    assert set(lean.state_dict()["algo"]["d2"]) == {"rew", "ptr", "size", "episodes"}
+    assert lean.algo.d2.size.min() > 0 and lean.algo.episodes.obs is None
+
+    class FullD2(D2Buffer):
+        def __init__(self, *args: object, rewards_only: bool = False, **kw: object) -> None:
+            super().__init__(*args, **kw)  # type: ignore[arg-type]
+
+    class FullTracker(ppo_algo_mod.EpisodeTracker):
+        def __init__(self, *args: object, rewards_only: bool = False, **kw: object) -> None:
+            super().__init__(*args, **kw)  # type: ignore[arg-type]
+
+    with monkeypatch.context() as m:
+        m.setattr(ppo_algo_mod, "D2Buffer", FullD2)
+        m.setattr(ppo_algo_mod, "EpisodeTracker", FullTracker)
+        a = run_updates(cfg, tmp_path / "full", 2)
+    state = a.state_dict()
+    assert state["algo"]["d2"]["obs"].size > 0
+    b = Run(cfg, tmp_path / "b")
+    b.load_state_dict(state)
+    assert b.algo.d2.obs is None
+    assert_continue_alike(a, b, 2)
 
 
 def test_update_threads_do_not_change_the_result(tmp_path: Path) -> None:

@@ -289,8 +289,10 @@ class DDPG(Algorithm):
         self.replay = ReplayBuffer(n_s, cap, d, a, replay_dir)
         self.per = (PrioritizedSampler(n_s, cap, cfg.per_alpha, cfg.per_eps)
                     if cfg.prioritized_replay else None)
-        self.d2 = D2Buffer(n_s, cfg.d2_capacity, cfg.k, d, a, cfg.keep_fraction)
-        self.episodes = EpisodeTracker(n_s, 1, self.t_max, d, a)
+        # lam = 0: D2 feeds Fig. 6's H value only, from the windows' rewards
+        self.d2 = D2Buffer(n_s, cfg.d2_capacity, cfg.k, d, a, cfg.keep_fraction,
+                           rewards_only=cfg.lam == 0)
+        self.episodes = EpisodeTracker(n_s, 1, self.t_max, d, a, rewards_only=cfg.lam == 0)
         # exploration: std delta in units of the action half-range (eq. (16)'s Gaussian)
         self.noise_std = (cfg.exploration_noise * (self.envs.high - self.envs.low) / 2)
         self.h_logstd = torch.as_tensor(np.log(np.maximum(self.noise_std, 1e-12)),

@@ -189,8 +189,10 @@ class PPO(Algorithm):
         self.obs_norm = ObsNormalizer(n_s, d, cfg.clip_obs, enabled=cfg.normalize_obs)
         self.rew_norm = RewardNormalizer(n_s, n_e, cfg.gamma, cfg.clip_reward,
                                          enabled=cfg.normalize_reward)
-        self.d2 = D2Buffer(n_s, cfg.d2_capacity, cfg.k, d, a, cfg.keep_fraction)
-        self.episodes = EpisodeTracker(n_s, n_e, self.t_max, d, a)
+        # lam = 0: D2 feeds Fig. 6's H value only, from the windows' rewards
+        self.d2 = D2Buffer(n_s, cfg.d2_capacity, cfg.k, d, a, cfg.keep_fraction,
+                           rewards_only=cfg.lam == 0)
+        self.episodes = EpisodeTracker(n_s, n_e, self.t_max, d, a, rewards_only=cfg.lam == 0)
         raw = self.envs.reset_all()
         self.obs_norm.update(raw)
         self.raw_obs = raw
