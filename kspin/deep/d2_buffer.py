@@ -239,11 +239,7 @@ class D2Buffer:
         return out
 
     def state_dict(self) -> dict[str, Any]:
-        out = {"rew": self.rew.copy(), "ptr": self.ptr.copy(), "size": self.size.copy(),
-               "episodes": self.episodes.copy()}
-        if self.obs is not None and self.act is not None:
-            out |= {"obs": self.obs.copy(), "act": self.act.copy()}
-        return out
+        return _save_arrays(self, ("rew", "ptr", "size", "episodes"))
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`'s output. A rewards-only buffer also takes a full
@@ -308,15 +304,19 @@ class EpisodeTracker:
             self.ret[s, e] = 0.0
 
     def state_dict(self) -> dict[str, Any]:
-        out = {"rew": self.rew.copy(), "ret": self.ret.copy()}
-        if self.obs is not None and self.act is not None:
-            out |= {"obs": self.obs.copy(), "act": self.act.copy()}
-        return out
+        return _save_arrays(self, ("rew", "ret"))
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
         """As :meth:`D2Buffer.load_state_dict`."""
         _load_arrays(self, d, ("rew", "ret"), () if self.rewards_only else ("obs", "act"),
                      "EpisodeTracker")
+
+
+def _save_arrays(obj: Any, keys: tuple[str, ...]) -> dict[str, Any]:
+    """Copies of ``obj.key`` for ``keys``, and of the observations and actions where ``obj``
+    keeps them (not rewards-only)."""
+    kept = keys if obj.obs is None else (*keys, "obs", "act")
+    return {key: getattr(obj, key).copy() for key in kept}
 
 
 def _load_arrays(obj: Any, d: dict[str, Any], keys: tuple[str, ...],
