@@ -20,6 +20,11 @@ With the H-term off (lam = 0) nothing reads a window's observations or actions: 
 6's H value (:meth:`D2Buffer.h_values`), from the rewards. ``rewards_only=True`` keeps the
 rewards alone (the same windows, chosen by their rewards), which for Humanoid's 348
 observation dimensions is ~95% of D2's memory and of a checkpoint's size.
+
+In memory a window holds its ``K`` steps (a sample is one gather), so the kept windows of one
+episode, which mostly start one step apart, repeat each step up to ``K`` times. A checkpoint
+stores each step once (:func:`pack_windows`, :func:`unpack_windows`: the same arrays, bit for
+bit): ~10x smaller for K = 16 (a Humanoid PPO+H group's D2: 111 MB as windows, 11 MB packed).
 """
 
 from __future__ import annotations
@@ -42,6 +47,48 @@ def _obs_act_arrays(lead: tuple[int, ...], obs_dim: int, act_dim: int, rewards_o
         return None, None
     return (np.zeros((*lead, obs_dim), dtype=np.float32),
             np.zeros((*lead, act_dim), dtype=np.float32))
+
+
+def pack_windows(windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Windows as their distinct steps: each window that is the one before it shifted by one
+    step (its first ``K - 1`` steps equal, bit for bit, the last ``K - 1`` of the window
+    before, as for the kept windows of one episode that start one step apart) adds its last
+    step only; any other window, a chain's first, adds all ``K``.
+
+    Args:
+        windows: ``[C, K, d]`` (any dtype; compared bit for bit, so -0.0 and NaN survive).
+
+    Returns:
+        ``steps [N, d]`` (``K <= N <= C * K``; ``N = 0`` if ``C = 0``) and ``chain_start [C]``
+        (bool): window ``c`` begins a chain. :func:`unpack_windows` inverts it exactly.
+    """
+    if windows.ndim != 3:
+        raise ValueError(f"pack_windows: windows has shape {windows.shape}; accepted: "
+                         "[C, K, d]")
+    n_win, k = windows.shape[:2]
+    bits = np.ascontiguousarray(windows).view(f"u{windows.itemsize}")
+    chain_start = np.ones(n_win, dtype=bool)
+    if n_win > 1 and k > 1:
+        chain_start[1:] = ~np.all(bits[1:, :-1] == bits[:-1, 1:], axis=(1, 2))
+    new_steps = np.where(chain_start, k, 1)  # steps each window adds
+    added = np.arange(k)[None, :] >= k - new_steps[:, None]  # [C, K]: its last new_steps
+    return windows[added], chain_start
+
+
+def unpack_windows(steps: np.ndarray, chain_start: np.ndarray, k: int) -> np.ndarray:
+    """The windows ``[C, K, d]`` of :func:`pack_windows`'s ``steps [N, d]`` and
+    ``chain_start [C]``: window ``c`` is ``steps[e_c - K : e_c]``, ``e_c`` the number of
+    steps added by windows ``0..c`` (``K`` for a chain's first, 1 for the others)."""
+    chain_start = np.asarray(chain_start, dtype=bool)
+    n_added = np.where(chain_start, k, 1)
+    end = np.cumsum(n_added)
+    n_steps = int(end[-1]) if len(end) else 0
+    if steps.ndim != 2 or steps.shape[0] != n_steps or (len(end) and not chain_start[0]):
+        raise ValueError(f"unpack_windows: steps {steps.shape} and chain_start (length "
+                         f"{len(chain_start)}, first {bool(chain_start[0]) if len(end) else None}"
+                         f") do not fit; accepted: pack_windows' output ([{n_steps}, d], the "
+                         "first window a chain's first)")
+    return steps[end[:, None] - k + np.arange(k)[None, :]]
 
 
 @dataclass
@@ -76,6 +123,8 @@ class D2Buffer:
         rewards_only: store the windows' rewards only (the H-term off: lam = 0); then
             :meth:`gather` and :meth:`h_batch` raise, and ``obs`` and ``act`` are ``None``.
     """
+
+    _KEYS = ("rew", "ptr", "size", "episodes")
 
     def __init__(
         self,
@@ -239,14 +288,39 @@ class D2Buffer:
         return out
 
     def state_dict(self) -> dict[str, Any]:
-        return _save_arrays(self, ("rew", "ptr", "size", "episodes"))
+        """Rewards, ring pointers, sizes, episode counts and, unless rewards-only, the
+        windows' observations and actions packed (:func:`pack_windows` over all seeds'
+        windows, observation and action side by side): ``window_steps [N, obs_dim +
+        act_dim]`` and ``window_chain_start [S * capacity]``."""
+        d = {key: getattr(self, key).copy() for key in self._KEYS}
+        if self.obs is not None and self.act is not None:
+            both = np.concatenate([self.obs, self.act], axis=-1)  # [S, C, K, d + a]
+            d["window_steps"], d["window_chain_start"] = pack_windows(
+                both.reshape(-1, self.k, both.shape[-1]))
+        return d
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
-        """Restore :meth:`state_dict`'s output. A rewards-only buffer also takes a full
-        buffer's state (ignoring its observations and actions: a checkpoint written before
-        lam = 0 runs kept rewards only); a full buffer needs them."""
-        _load_arrays(self, d, ("rew", "ptr", "size", "episodes"),
-                     () if self.rewards_only else ("obs", "act"), "D2Buffer")
+        """Restore :meth:`state_dict`'s output, or a state with the windows unpacked
+        (``obs``, ``act``: checkpoints written before 2026-12-18). A rewards-only buffer also
+        takes a full buffer's state (ignoring its observations and actions: a checkpoint
+        written before lam = 0 runs kept rewards only); a full buffer needs them."""
+        if self.rewards_only or "window_steps" not in d:
+            _load_arrays(self, d, self._KEYS, () if self.rewards_only else ("obs", "act"),
+                         "D2Buffer")
+            return
+        assert self.obs is not None and self.act is not None
+        n_s, cap, k, obs_dim = self.obs.shape
+        width = obs_dim + self.act.shape[-1]
+        steps = d["window_steps"]
+        if steps.ndim != 2 or steps.shape[1] != width or len(d["window_chain_start"]) != n_s * cap:
+            raise ValueError(f"D2Buffer.load_state_dict: packed windows of width "
+                             f"{steps.shape[1:]} for {len(d['window_chain_start'])} windows; "
+                             f"accepted: width obs_dim + act_dim = {width} for S * capacity "
+                             f"= {n_s * cap} windows (the same buffer's shape)")
+        both = unpack_windows(steps, d["window_chain_start"], k).reshape(n_s, cap, k, width)
+        _load_arrays(self, d, self._KEYS, (), "D2Buffer")
+        self.obs[...] = both[..., :obs_dim]
+        self.act[...] = both[..., obs_dim:]
 
 
 class EpisodeTracker:

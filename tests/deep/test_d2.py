@@ -4,7 +4,7 @@ import torch
 from hypothesis import given
 from hypothesis import strategies as st
 
-from kspin.deep.d2_buffer import D2Buffer, EpisodeTracker
+from kspin.deep.d2_buffer import D2Buffer, EpisodeTracker, pack_windows, unpack_windows
 
 
 def episode(t_len: int, rew: np.ndarray | None = None, start: float = 0.0):
@@ -167,3 +167,88 @@ def test_episode_tracker_rewards_only() -> None:
         EpisodeTracker(2, 1, 5, 2, 1).load_state_dict(lean.state_dict())
     with pytest.raises(ValueError, match="rewards_only"):
         trackers[True].finish([(0, 0)], np.full((2, 1), 0), buffers[False], [[], []], [[], []])
+
+
+@given(n_win=st.integers(0, 12), k=st.integers(1, 5), d=st.integers(1, 3),
+       shifts=st.lists(st.booleans(), min_size=12, max_size=12), seed=st.integers(0, 2**16))
+def test_pack_windows_round_trips_bit_for_bit(n_win: int, k: int, d: int, shifts: list[bool],
+                                              seed: int) -> None:
+    """Windows built as chains (window c the one before shifted by a step where shifts[c])
+    with -0.0, NaN and inf among the values: unpacking gives the same bits back, and each
+    shifted window costs one step."""
+    rng = np.random.default_rng(seed)
+    special = np.array([0.0, -0.0, np.nan, np.inf, 1.0], dtype=np.float32)
+    win = np.empty((n_win, k, d), dtype=np.float32)
+    for c in range(n_win):
+        new = special[rng.integers(0, len(special), size=(k, d))]
+        if c > 0 and shifts[c]:
+            new[:-1] = win[c - 1, 1:]
+        win[c] = new
+    steps, start = pack_windows(win)
+    back = unpack_windows(steps, start, k)
+    assert back.dtype == win.dtype and back.shape == win.shape
+    np.testing.assert_array_equal(back.view(np.uint32), win.view(np.uint32))
+    assert steps.shape[0] == k * start.sum() + (~start).sum()
+    if n_win:
+        assert start[0] and steps.shape[0] <= k + sum(1 if s else k for s in shifts[1:n_win])
+
+
+def test_unpack_windows_refuses_steps_that_do_not_fit() -> None:
+    steps, start = pack_windows(np.arange(12.0).reshape(3, 2, 2))
+    with pytest.raises(ValueError, match="unpack_windows.*accepted"):
+        unpack_windows(steps[:-1], start, 2)
+    with pytest.raises(ValueError, match="unpack_windows.*first window"):
+        unpack_windows(steps, ~start, 2)
+    with pytest.raises(ValueError, match=r"pack_windows.*\[C, K, d\]"):
+        pack_windows(np.zeros((3, 2)))
+
+
+@given(lengths=st.lists(st.integers(1, 40), min_size=1, max_size=6), k=st.integers(1, 8),
+       cap=st.integers(1, 60), frac=st.floats(0.1, 1.0))
+def test_state_packs_each_step_once_and_restores_the_windows(lengths: list[int], k: int,
+                                                             cap: int, frac: float) -> None:
+    """A checkpoint holds D2's windows as their distinct steps (never more than the windows'
+    own K steps each) and restores the same buffer; a buffer restored from it goes on
+    exactly as the original."""
+    bufs = [D2Buffer(2, capacity=cap, k=k, obs_dim=2, act_dim=1, keep_fraction=frac)
+            for _ in range(2)]
+    rng = np.random.default_rng(0)
+    for i, t_len in enumerate(lengths):
+        obs, act, _ = episode(t_len, start=1000.0 * i)
+        bufs[0].add_episode(i % 2, obs, act, rng.normal(size=t_len))
+    state = bufs[0].state_dict()
+    assert "obs" not in state and "act" not in state
+    assert state["window_steps"].shape[0] <= 2 * cap * k
+    bufs[1].load_state_dict(state)
+    for key in ("obs", "act", "rew", "ptr", "size", "episodes"):
+        np.testing.assert_array_equal(getattr(bufs[1], key), getattr(bufs[0], key))
+    more = episode(k + 3, start=9000.0)
+    for b in bufs:
+        b.add_episode(0, *more)
+    np.testing.assert_array_equal(bufs[1].obs, bufs[0].obs)
+
+
+def test_one_episodes_windows_pack_to_its_steps() -> None:
+    """All T - K + 1 windows of one T-step episode (keep_fraction 1) are T steps packed, not
+    (T - K + 1) K; the empty rest of the ring, zeros, is one chain of its own."""
+    buf = D2Buffer(1, capacity=100, k=16, obs_dim=3, act_dim=2, keep_fraction=1.0)
+    obs, act, rew = episode(200)
+    buf.add_episode(0, np.repeat(obs[:, :1], 3, 1), np.repeat(act, 2, 1), rew)
+    state = buf.state_dict()
+    assert buf.size[0] == 100 and state["window_steps"].shape == (115, 5)  # windows 0..99
+    assert state["window_chain_start"].sum() == 1
+
+
+def test_unpacked_states_of_older_checkpoints_load() -> None:
+    """A state with the windows as arrays (``obs``, ``act``; checkpoints before the packed
+    form) loads into a full buffer; packed windows of another width are refused by name."""
+    buf = D2Buffer(2, capacity=10, k=3, obs_dim=2, act_dim=1)
+    buf.add_episode(1, *episode(8))
+    old = {key: getattr(buf, key).copy() for key in ("rew", "ptr", "size", "episodes",
+                                                     "obs", "act")}
+    again = D2Buffer(2, capacity=10, k=3, obs_dim=2, act_dim=1)
+    again.load_state_dict(old)
+    np.testing.assert_array_equal(again.obs, buf.obs)
+    np.testing.assert_array_equal(again.act, buf.act)
+    with pytest.raises(ValueError, match=r"D2Buffer.load_state_dict.*obs_dim \+ act_dim = 4"):
+        D2Buffer(2, capacity=10, k=3, obs_dim=3, act_dim=1).load_state_dict(buf.state_dict())

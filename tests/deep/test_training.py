@@ -238,6 +238,20 @@ def test_state_dict_round_trip_continues_exactly(env_id: str, tmp_path: Path) ->
     assert_continue_alike(a, b, 2)
 
 
+def test_checkpoints_with_unpacked_d2_windows_continue_exactly(tmp_path: Path) -> None:
+    """A PPO+H checkpoint written before D2 packed its windows (``obs`` and ``act`` as
+    ``[S, capacity, K, .]`` arrays) resumes into a run that continues it exactly."""
+    cfg = tiny_config(env_id="Hopper-v5", seeds=(0, 2), total_steps=320, k=4)
+    a = run_updates(cfg, tmp_path / "a", 2)
+    state = a.state_dict()
+    d2 = state["algo"]["d2"]
+    del d2["window_steps"], d2["window_chain_start"]
+    d2["obs"], d2["act"] = a.algo.d2.obs.copy(), a.algo.d2.act.copy()
+    b = Run(cfg, tmp_path / "b")
+    b.load_state_dict(state)
+    assert_continue_alike(a, b, 2)
+
+
 def test_lam_zero_checkpoints_keep_d2_rewards_only_and_take_full_ones(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """With lam = 0 D2 and the episode tracker keep rewards only (Fig. 6's H value), so a
@@ -261,7 +275,7 @@ def test_lam_zero_checkpoints_keep_d2_rewards_only_and_take_full_ones(
         m.setattr(ppo_algo_mod, "EpisodeTracker", FullTracker)
         a = run_updates(cfg, tmp_path / "full", 2)
     state = a.state_dict()
-    assert state["algo"]["d2"]["obs"].size > 0
+    assert state["algo"]["d2"]["window_steps"].size > 0
     b = Run(cfg, tmp_path / "b")
     b.load_state_dict(state)
     assert b.algo.d2.obs is None
