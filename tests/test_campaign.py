@@ -407,7 +407,8 @@ def test_start_sh_backfills_the_queue_at_low_priority_beside_first(tmp_path: Pat
     ddpg.write_text('out = "runs/ddpg"\nseeds = [0]\n[base]\nalgo = "ddpg"\n'
                     'env = "Pendulum-v1"\ntotal_steps = 1000\nlearning_starts = 100\n')
     env = {**os.environ, "PYTHON": sys.executable, "CAMPAIGN_TREE": str(tree),
-           "FIRST": str(first), "BACKFILL": "1"}
+           "FIRST": str(first), "BACKFILL": "1",
+           "STACK_CHECK": "0"}  # the stack check is tested on its own (stack.py)
     start = [str(repo / "benchmarks/campaign/start.sh")]
 
     def run(*args: Path, **extra: str) -> subprocess.CompletedProcess[str]:
@@ -454,3 +455,45 @@ def test_start_sh_backfills_the_queue_at_low_priority_beside_first(tmp_path: Pat
     (repo / "runs/ddpg/base").mkdir(parents=True)
     (repo / "runs/ddpg/base/eval.json").write_text("{}")
     campaign(queue, ddpg)
+
+
+def test_the_stack_check_names_each_package_off_the_pinned_stack(tmp_path: Path,
+                                                                  capsys) -> None:
+    """stack.py (start.sh's first check): a version off the pin or a missing package is an
+    error naming it and the install command; a local build tag (+cpu) is the same version."""
+    stack = _module("stack")
+    pins = tmp_path / "constraints.txt"
+    pins.write_text("# the stack\ntorch==2.13.0\n\nMuJoCo==4.1.0  # physics\nnumpy==2.4.6\n")
+    assert stack.read_constraints(pins) == {"torch": "2.13.0", "mujoco": "4.1.0",
+                                            "numpy": "2.4.6"}
+    have = {"torch": "2.13.0+cpu", "mujoco": "4.2.0"}
+
+    def installed(name: str) -> str:
+        if name not in have:
+            raise stack.metadata.PackageNotFoundError(name)
+        return have[name]
+
+    assert stack.mismatches(stack.read_constraints(pins), installed) == [
+        "mujoco: installed 4.2.0, pinned 4.1.0", "numpy: not installed, pinned 2.4.6"]
+    have.update(mujoco="4.1.0", numpy="2.4.6")
+    assert stack.mismatches(stack.read_constraints(pins), installed) == []
+    pins.write_text("torch>=2.4\n")
+    with pytest.raises(ValueError, match="line 1 .* accepted: 'name==version'"):
+        stack.read_constraints(pins)
+    pins.write_text("kspin-no-such-package==1.0\n")
+    assert stack.main(["--constraints", str(pins)]) == 2
+    err = capsys.readouterr().err
+    assert "kspin-no-such-package: not installed" in err and "pip install -c" in err
+
+
+def test_the_pinned_stack_is_the_one_stage_5b_ran_under() -> None:
+    """constraints.txt pins what the archived stage 5b points' system.json recorded."""
+    stack = _module("stack")
+    pins = stack.read_constraints(stack.CONSTRAINTS)
+    assert set(pins) == {"torch", "numpy", "gymnasium", "mujoco"}
+    root = Path(__file__).resolve().parents[1] / "docs/results/table2/stage5b_ddpg"
+    systems = sorted(root.glob("*/system.json"))
+    assert len(systems) >= 5
+    for path in systems:
+        for entry in json.loads(path.read_text()):
+            assert {k: entry[k].split("+")[0] for k in pins} == pins, path

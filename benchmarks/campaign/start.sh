@@ -33,7 +33,9 @@
 # - The pid written to runs/table2/sweep.pid is the background shell that runs the phases,
 #   so that benchmarks/deep_paused.sh pauses it, its sweep and their workers while something
 #   is timed; stop the campaign with kill -- -PID (its process group).
-# - It refuses to start while a sweep of this campaign is still running.
+# - It refuses to start while a sweep of this campaign is still running, and where the
+#   installed torch, numpy, Gymnasium or MuJoCo is not the version every point ran under
+#   (constraints.txt, checked by stack.py; STACK_CHECK=0 skips the check).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 root=$(pwd)
@@ -55,6 +57,12 @@ if [ -f "$pidfile" ] && kill -0 "$(cat "$pidfile")" 2>/dev/null \
   exit 2
 fi
 python=${PYTHON:-$root/.venv/bin/python}
+# every point runs under the pinned stack (constraints.txt; STACK_CHECK=0 to skip)
+case "${STACK_CHECK:-1}" in
+  1) "$python" benchmarks/campaign/stack.py || exit 2 ;;
+  0) ;;
+  *) echo "error: STACK_CHECK: got '${STACK_CHECK}', accepted: 0 or 1" >&2; exit 2 ;;
+esac
 # BACKFILL's settings checked before anything is restored or moved
 case "$backfill" in
   0) ;;

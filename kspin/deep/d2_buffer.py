@@ -56,7 +56,8 @@ def pack_windows(windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     step only; any other window, a chain's first, adds all ``K``.
 
     Args:
-        windows: ``[C, K, d]`` (any dtype; compared bit for bit, so -0.0 and NaN survive).
+        windows: ``[C, K, d]``, of any dtype whose items are 1, 2, 4 or 8 bytes (floats,
+            ints, bools; compared bit for bit, so -0.0 and NaN survive).
 
     Returns:
         ``steps [N, d]`` (``K <= N <= C * K``; ``N = 0`` if ``C = 0``) and ``chain_start [C]``
@@ -65,6 +66,10 @@ def pack_windows(windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if windows.ndim != 3:
         raise ValueError(f"pack_windows: windows has shape {windows.shape}; accepted: "
                          "[C, K, d]")
+    if windows.itemsize not in (1, 2, 4, 8):
+        raise ValueError(f"pack_windows: windows has dtype {windows.dtype} "
+                         f"({windows.itemsize} bytes per item); accepted: a dtype of 1, 2, 4 "
+                         "or 8 bytes per item (float16/32/64, ints, bool)")
     n_win, k = windows.shape[:2]
     bits = np.ascontiguousarray(windows).view(f"u{windows.itemsize}")
     chain_start = np.ones(n_win, dtype=bool)
@@ -292,7 +297,7 @@ class D2Buffer:
         windows' observations and actions packed (:func:`pack_windows` over all seeds'
         windows, observation and action side by side): ``window_steps [N, obs_dim +
         act_dim]`` and ``window_chain_start [S * capacity]``."""
-        d = {key: getattr(self, key).copy() for key in self._KEYS}
+        d = _save_arrays(self, self._KEYS, windows=False)
         if self.obs is not None and self.act is not None:
             both = np.concatenate([self.obs, self.act], axis=-1)  # [S, C, K, d + a]
             d["window_steps"], d["window_chain_start"] = pack_windows(
@@ -386,10 +391,10 @@ class EpisodeTracker:
                      "EpisodeTracker")
 
 
-def _save_arrays(obj: Any, keys: tuple[str, ...]) -> dict[str, Any]:
-    """Copies of ``obj.key`` for ``keys``, and of the observations and actions where ``obj``
-    keeps them (not rewards-only)."""
-    kept = keys if obj.obs is None else (*keys, "obs", "act")
+def _save_arrays(obj: Any, keys: tuple[str, ...], windows: bool = True) -> dict[str, Any]:
+    """Copies of ``obj.key`` for ``keys``, and, with ``windows``, of the observations and
+    actions where ``obj`` keeps them (not rewards-only; :class:`D2Buffer` packs its own)."""
+    kept = keys if obj.obs is None or not windows else (*keys, "obs", "act")
     return {key: getattr(obj, key).copy() for key in kept}
 
 

@@ -201,6 +201,17 @@ def test_unpack_windows_refuses_steps_that_do_not_fit() -> None:
         unpack_windows(steps, ~start, 2)
     with pytest.raises(ValueError, match=r"pack_windows.*\[C, K, d\]"):
         pack_windows(np.zeros((3, 2)))
+    with pytest.raises(ValueError, match=r"pack_windows.*complex128.*1, 2, 4 or 8 bytes"):
+        pack_windows(np.zeros((3, 2, 2), dtype=np.complex128))
+
+
+@pytest.mark.parametrize("dtype", [np.bool_, np.int8, np.float16, np.int32, np.float64])
+def test_pack_windows_takes_every_item_size(dtype: type) -> None:
+    win = np.lib.stride_tricks.sliding_window_view(np.arange(14) % 3, 4)[:, :, None]
+    win = np.ascontiguousarray(win).astype(dtype)  # [11, 4, 1], one chain
+    steps, start = pack_windows(win)
+    assert steps.dtype == dtype and start.tolist() == [True] + [False] * 10
+    np.testing.assert_array_equal(unpack_windows(steps, start, 4), win)
 
 
 @given(lengths=st.lists(st.integers(1, 40), min_size=1, max_size=6), k=st.integers(1, 8),
