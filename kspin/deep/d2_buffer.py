@@ -391,6 +391,106 @@ class EpisodeTracker:
                      "EpisodeTracker")
 
 
+class RolloutEpisodes:
+    """Finished episodes of fixed-length rollouts, for D2: the rollout layout of
+    Stable-Baselines3's ``RolloutBuffer`` and of CleanRL's PPO (``[T, E, ...]`` per rollout,
+    ``E`` envs of one seed, an ``episode_starts`` flag per step).
+
+    ``episode_starts[t, e]`` is True where step ``t`` of env ``e`` is the first of an episode
+    (SB3's ``episode_starts``, CleanRL's ``dones``), and ``next_episode_starts[e]`` is the flag
+    of the step after the rollout (SB3's ``_last_episode_starts``, CleanRL's ``next_done``):
+    an episode ends at step ``t`` when the flag of step ``t + 1`` is set. An episode that runs
+    on past a rollout's end is kept, per env, until it ends in a later rollout, so that its
+    windows never cross an episode boundary and an episode cut across rollouts still gives
+    all its windows. Steps of an episode whose beginning was not seen (after :meth:`cut`, or
+    the first rollout flagging no start) are skipped until the env's next episode start, and
+    an episode left unfinished when a rollout's first step is flagged as a start (an env
+    reset, e.g. SB3's ``set_env``) is dropped: only whole episodes reach D2.
+
+    Args:
+        num_envs: ``E``.
+    """
+
+    def __init__(self, num_envs: int) -> None:
+        if not (isinstance(num_envs, int) and num_envs >= 1):
+            raise ValueError(f"num_envs: got {num_envs!r}, accepted: an int >= 1")
+        self.num_envs = num_envs
+        self._pending: list[list[tuple[np.ndarray | None, np.ndarray | None, np.ndarray]]] = [
+            [] for _ in range(num_envs)]
+        self._seen_start = np.zeros(num_envs, dtype=bool)  # the pending episode's start seen
+
+    def cut(self) -> None:
+        """Forget every env's unfinished episode (its steps will not all be seen: a rollout
+        stopped early, an env reset): each env's next steps count from its next start."""
+        self._pending = [[] for _ in range(self.num_envs)]
+        self._seen_start[:] = False
+
+    def add(self, d2: D2Buffer, seed_index: int, obs: np.ndarray | None,
+            act: np.ndarray | None, rew: np.ndarray, episode_starts: np.ndarray,
+            next_episode_starts: np.ndarray) -> int:
+        """Store in ``d2`` (seed ``seed_index``) every episode that ends in this rollout.
+
+        Args:
+            d2: the buffer (:meth:`D2Buffer.add_episode` cuts and ranks the windows).
+            seed_index: the seed's index in ``d2``.
+            obs: ``[T, E, obs_dim]`` the observations the actions were taken in (``None``
+                for a rewards-only ``d2``).
+            act: ``[T, E, act_dim]`` the sampled actions (``None`` for a rewards-only ``d2``).
+            rew: ``[T, E]`` the rewards of the H-term's reading (raw env rewards for the
+                paper's).
+            episode_starts: ``[T, E]`` bool, step ``t`` begins an episode.
+            next_episode_starts: ``[E]`` bool, the step after the rollout begins one.
+
+        Returns:
+            The number of episodes stored. Episodes are stored in the order they end
+            (by step, then env), as a step-by-step trainer would.
+        """
+        rew = np.asarray(rew, dtype=np.float64)
+        if rew.ndim != 2 or rew.shape[1] != self.num_envs:
+            raise ValueError(f"rew: got shape {rew.shape}, accepted: [T, {self.num_envs}]")
+        t_len = rew.shape[0]
+        starts = np.asarray(episode_starts, dtype=bool).reshape(t_len, self.num_envs)
+        nxt = np.asarray(next_episode_starts, dtype=bool).reshape(self.num_envs)
+        full = obs is not None and act is not None
+        if full != (not d2.rewards_only):
+            raise ValueError("obs, act: got " + ("arrays" if full else "None") + ", accepted: "
+                             + ("None (d2 keeps rewards only)" if d2.rewards_only
+                                else "[T, E, dim] arrays (d2 keeps whole windows)"))
+        if full:
+            obs = np.asarray(obs, dtype=np.float32).reshape(t_len, self.num_envs, -1)
+            act = np.asarray(act, dtype=np.float32).reshape(t_len, self.num_envs, -1)
+        ends = np.vstack([starts[1:], nxt[None]])  # step t is an episode's last
+        finished: list[tuple[int, int, tuple]] = []
+        for e in range(self.num_envs):
+            begin = 0
+            for t in range(t_len):
+                if starts[t, e]:  # a new episode: whatever was pending did not finish
+                    self._pending[e] = []
+                    self._seen_start[e] = True
+                    begin = t
+                if ends[t, e]:
+                    if self._seen_start[e]:
+                        chunk = (None if not full else obs[begin:t + 1, e],  # type: ignore[index]
+                                 None if not full else act[begin:t + 1, e],  # type: ignore[index]
+                                 rew[begin:t + 1, e])
+                        parts = [*self._pending[e], chunk]
+                        finished.append((t, e, tuple(
+                            None if parts[0][i] is None else np.concatenate([p[i] for p in parts])
+                            for i in range(3))))
+                    self._pending[e] = []
+                    self._seen_start[e] = False
+                    begin = t + 1
+            if self._seen_start[e] and begin < t_len:
+                sl = slice(begin, t_len)
+                self._pending[e].append((None if not full else obs[sl, e].copy(),  # type: ignore[index]
+                                         None if not full else act[sl, e].copy(),  # type: ignore[index]
+                                         rew[sl, e].copy()))
+        finished.sort(key=lambda x: (x[0], x[1]))
+        for _, _, (o, a, r) in finished:
+            d2.add_episode(seed_index, o, a, r)
+        return len(finished)
+
+
 def _save_arrays(obj: Any, keys: tuple[str, ...], windows: bool = True) -> dict[str, Any]:
     """Copies of ``obj.key`` for ``keys``, and, with ``windows``, of the observations and
     actions where ``obj`` keeps them (not rewards-only; :class:`D2Buffer` packs its own)."""

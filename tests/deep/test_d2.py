@@ -4,7 +4,13 @@ import torch
 from hypothesis import given
 from hypothesis import strategies as st
 
-from kspin.deep.d2_buffer import D2Buffer, EpisodeTracker, pack_windows, unpack_windows
+from kspin.deep.d2_buffer import (
+    D2Buffer,
+    EpisodeTracker,
+    RolloutEpisodes,
+    pack_windows,
+    unpack_windows,
+)
 
 
 def episode(t_len: int, rew: np.ndarray | None = None, start: float = 0.0):
@@ -263,3 +269,82 @@ def test_unpacked_states_of_older_checkpoints_load() -> None:
     np.testing.assert_array_equal(again.act, buf.act)
     with pytest.raises(ValueError, match=r"D2Buffer.load_state_dict.*obs_dim \+ act_dim = 4"):
         D2Buffer(2, capacity=10, k=3, obs_dim=3, act_dim=1).load_state_dict(buf.state_dict())
+
+
+# ------------------------------------------------------------ RolloutEpisodes (SB3 / CleanRL)
+def _episode_stream(lengths: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """One env's steps: obs = (episode id, t), the start flag of each step."""
+    ids = np.concatenate([np.full(n, i) for i, n in enumerate(lengths)])
+    ts = np.concatenate([np.arange(n) for n in lengths])
+    return np.stack([ids, ts], -1).astype(np.float32), ts == 0
+
+
+@given(lengths=st.lists(st.lists(st.integers(1, 12), min_size=1, max_size=6), min_size=1,
+                        max_size=3),
+       t_roll=st.integers(1, 9), k=st.integers(1, 4))
+def test_rollout_episodes_equal_whole_episodes_whatever_the_rollout_cuts(lengths, t_roll, k):
+    """Cut into rollouts of any length, the envs' streams give D2 exactly the windows of their
+    whole episodes (added whole, in the order they end), and no window crosses an episode."""
+    n_envs = len(lengths)
+    streams = [_episode_stream([*ls, 1]) for ls in lengths]  # a last start after them
+    total = min(len(s[0]) for s in streams) - 1
+    n_roll = total // t_roll
+    if n_roll == 0:
+        return
+    obs = np.stack([s[0][:n_roll * t_roll + 1] for s in streams], 1)  # [T+1, E, 2]
+    starts = np.stack([s[1][:n_roll * t_roll + 1] for s in streams], 1)
+    rew = obs[..., 1].astype(np.float64) + 100 * obs[..., 0]
+    got = D2Buffer(1, 500, k, 2, 1, keep_fraction=1.0)
+    eps = RolloutEpisodes(n_envs)
+    for r in range(n_roll):
+        sl = slice(r * t_roll, (r + 1) * t_roll)
+        eps.add(got, 0, obs[sl], obs[sl, :, :1], rew[sl], starts[sl], starts[(r + 1) * t_roll])
+    want = D2Buffer(1, 500, k, 2, 1, keep_fraction=1.0)
+    ended = []  # (last step, env, episode) of every episode ending before the cut
+    for e, ls in enumerate(lengths):
+        end = np.cumsum(ls) - 1
+        for i, t in enumerate(end):
+            if t < n_roll * t_roll:
+                ended.append((t, e, i))
+    for _t, e, i in sorted(ended):
+        m = obs[:, e, 0] == i
+        want.add_episode(0, obs[m, e], obs[m, e, :1], rew[m, e])
+    np.testing.assert_array_equal(got.size, want.size)
+    np.testing.assert_array_equal(got.obs, want.obs)
+    np.testing.assert_array_equal(got.rew, want.rew)
+    w = got.obs[0, :got.size[0]]
+    assert (w[:, :, 0] == w[:, :1, 0]).all()  # one episode id per window
+    np.testing.assert_array_equal(np.diff(w[:, :, 1], axis=1), 1.0)  # consecutive steps
+
+
+def test_rollout_episodes_drop_what_they_did_not_see_whole() -> None:
+    """An episode whose start was not seen (after cut(), or the first rollout flagging no
+    start) and one cut short by a reset (a flagged start with an episode pending) never
+    reach D2; the next whole episode does."""
+    d2 = D2Buffer(1, 100, 2, 1, 1, keep_fraction=1.0, rewards_only=True)
+    eps = RolloutEpisodes(1)
+    f, t = False, True
+    # no start seen: steps 0-2 skipped, the episode 3-5 stored when step 6 starts the next
+    eps.add(d2, 0, None, None, np.zeros((6, 1)), [[f], [f], [f], [t], [f], [f]], [t])
+    assert d2.episodes[0] == 1 and d2.size[0] == 2
+    eps.add(d2, 0, None, None, np.ones((3, 1)), [[t], [f], [f]], [f])  # running on
+    eps.add(d2, 0, None, None, np.ones((2, 1)), [[t], [f]], [f])  # a reset: the 3 steps dropped
+    assert d2.episodes[0] == 1
+    eps.cut()
+    eps.add(d2, 0, None, None, 2 * np.ones((2, 1)), [[f], [f]], [t])  # its start not seen
+    assert d2.episodes[0] == 1
+    eps.add(d2, 0, None, None, 3 * np.ones((4, 1)), [[t], [f], [f], [f]], [t])
+    assert d2.episodes[0] == 2 and d2.size[0] == 5
+    np.testing.assert_array_equal(d2.rew[0, 2:5], 3.0)
+
+
+def test_rollout_episodes_refuse_mismatched_arrays() -> None:
+    d2 = D2Buffer(1, 10, 2, 1, 1)
+    eps = RolloutEpisodes(2)
+    with pytest.raises(ValueError, match=r"rew: got shape \(3, 1\), accepted: \[T, 2\]"):
+        eps.add(d2, 0, np.zeros((3, 1, 1)), np.zeros((3, 1, 1)), np.zeros((3, 1)),
+                np.zeros((3, 1), bool), np.zeros(1, bool))
+    with pytest.raises(ValueError, match="obs, act: got None"):
+        eps.add(d2, 0, None, None, np.zeros((3, 2)), np.zeros((3, 2), bool), np.zeros(2, bool))
+    with pytest.raises(ValueError, match="num_envs: got 0"):
+        RolloutEpisodes(0)
