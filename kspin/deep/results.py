@@ -208,7 +208,8 @@ ARCHIVE_COLUMNS = ("update", "global_step", "time/elapsed_s", "charts/episodic_r
 
 
 def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
-                columns: Iterable[str] = ARCHIVE_COLUMNS, digits: int = 6) -> Path:
+                columns: Iterable[str] = ARCHIVE_COLUMNS, digits: int = 6,
+                policies: bool = False) -> Path:
     """Copy a run's summary to ``dest``: ``config.json``, ``eval.json``, ``system.json``
     (where the run computed, :mod:`kspin.deep.system`) and ``provenance.json`` (where a
     tool that moved the run says so, if it did) as they are, and
@@ -217,7 +218,9 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
     ``digits`` significant digits, missing values as ``nan`` (as a run writes them). The copy is a
     run directory that :func:`load_run` / :func:`find_runs` (and ``paper_figs/``) read
     like the original: how finished results are kept in the repository without policies,
-    checkpoints or replay buffers. Files are written atomically.
+    checkpoints or replay buffers. With ``policies`` the final policies (``policy.pt``) are
+    copied too, so that :func:`kspin.deep.load_policy` works on the copy. Files are written
+    atomically.
 
     Returns:
         ``dest`` as a ``Path``.
@@ -241,6 +244,13 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
             atomic_write_text(out / name, (src / name).read_text())
         elif (out / name).is_file():  # a stale copy from an earlier archive
             (out / name).unlink()
+    if policies:
+        from kspin.deep.checkpoint import POLICY, atomic_write_bytes, load_policy_file
+
+        if not (src / POLICY).is_file():
+            raise invalid("run_dir", str(src), f"a finished run with its {POLICY} (policies=True)")
+        load_policy_file(src / POLICY)  # tensors only, or refused naming the file
+        atomic_write_bytes(out / POLICY, (src / POLICY).read_bytes())
     metrics = _read_metrics(src / "metrics.csv")
     cols = [c for c in metrics if c in keep or c.rsplit("/seed_", 1)[0] in keep]
     if cols:

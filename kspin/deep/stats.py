@@ -78,11 +78,16 @@ from kspin.validation import invalid
 
 __all__ = [
     "STD_DDOF",
+    "AgreementComparison",
     "Comparison",
     "Interval",
     "Summary",
     "compare",
+    "compare_agreement",
     "iqm",
+    "pairwise_action_distance",
+    "policy_disagreement",
+    "probe_states",
     "seed_means",
     "summarize",
 ]
@@ -464,3 +469,194 @@ def compare(
         confidence=conf,
         n_resamples=nres,
     )
+
+
+# ---------------------------------------------------------------------------------------
+# cross-seed policy agreement (docs/results.md, "Cross-seed policy agreement")
+#
+# The paper's claim is that the H-term makes training converge to one stationary policy
+# whatever the seed. Measured directly: the seeds' deterministic actions on one common set
+# of probe states, and how far apart they are.
+
+
+def probe_states(episode_obs: Sequence[Any], per_episode: int, *, rng: Rng) -> tuple[
+        np.ndarray, np.ndarray]:
+    """The probe set: ``per_episode`` states drawn uniformly without replacement from each
+    recorded test episode (all of its states if it is shorter), concatenated.
+
+    Args:
+        episode_obs: one ``[T_i, obs_dim]`` array of raw observations per test episode (one
+            episode per seed of every arm compared: the same set for all arms).
+        per_episode: states drawn per episode, >= 1.
+        rng: int seed or numpy Generator (the draws, episode after episode).
+
+    Returns:
+        ``(states [P, obs_dim], origin [P])``: the states, and the index in
+        ``episode_obs`` of the episode each came from.
+    """
+    if isinstance(per_episode, bool) or not isinstance(per_episode, int | np.integer) \
+            or per_episode < 1:
+        raise invalid("per_episode", per_episode, "an int >= 1")
+    gen = _options(0.95, 1, rng)
+    if len(episode_obs) == 0:
+        raise invalid("episode_obs", got="no episodes", accepted="one [T, obs_dim] array per "
+                      "test episode, at least one")
+    chosen, origin = [], []
+    dim = None
+    for i, ep in enumerate(episode_obs):
+        x = np.asarray(ep, dtype=np.float64)
+        if x.ndim != 2 or x.shape[0] == 0 or (dim is not None and x.shape[1] != dim):
+            raise ValueError(f"episode_obs[{i}]: got shape {x.shape}, accepted: [T >= 1, "
+                             f"{'obs_dim' if dim is None else dim}]")
+        dim = x.shape[1]
+        take = np.sort(gen.choice(x.shape[0], min(per_episode, x.shape[0]), replace=False))
+        chosen.append(x[take])
+        origin.append(np.full(take.size, i))
+    return np.concatenate(chosen), np.concatenate(origin)
+
+
+def _actions(actions: Any, low: Any, high: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
+    a = np.asarray(actions, dtype=np.float64)
+    if a.ndim != 3 or a.shape[0] < 1 or a.shape[1] < 1:
+        raise ValueError(f"{name}: got shape {a.shape}, accepted: [n_seeds, n_probe_states, "
+                         "act_dim]")
+    if not np.isfinite(a).all():
+        raise invalid(name, got="non-finite entries", accepted="finite actions")
+    lo = np.broadcast_to(np.asarray(low, dtype=np.float64), a.shape[-1:])
+    hi = np.broadcast_to(np.asarray(high, dtype=np.float64), a.shape[-1:])
+    width = hi - lo
+    if not (np.isfinite(width).all() and (width > 0).all()):
+        raise invalid("high", got=f"high - low = {width.tolist()}", accepted="finite action "
+                      "bounds with high > low in every dimension")
+    return a, width
+
+
+def pairwise_action_distance(actions: Any, low: Any, high: Any) -> np.ndarray:
+    """``D[i, j]``: how far apart seeds ``i`` and ``j`` act on the probe set.
+
+        D[i, j] = mean_x sqrt( mean_d ((a_i(x)_d - a_j(x)_d) / (high_d - low_d))^2 )
+
+    the root-mean-square difference of the two deterministic actions per probe state, each
+    action dimension in units of its range (so 0 <= D <= 1 for actions within the bounds),
+    averaged over the probe states.
+
+    Args:
+        actions: ``[n_seeds, P, act_dim]``, seed ``i``'s deterministic action on probe state
+            ``x`` (clipped to the bounds, as it acts in the env).
+        low, high: the action bounds, ``[act_dim]`` (or scalars).
+
+    Returns:
+        ``[n_seeds, n_seeds]``, symmetric, zero diagonal.
+    """
+    a, width = _actions(actions, low, high, "actions")
+    z = a / width
+    diff = z[:, None] - z[None, :]  # [S, S, P, d]
+    dist = np.sqrt(np.mean(diff**2, axis=-1)).mean(axis=-1)
+    np.fill_diagonal(dist, 0.0)
+    return dist
+
+
+def _pair_mean(dist: np.ndarray, idx: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Mean of ``dist[p, q]`` over the pairs of resampled seeds ``idx`` that are two
+    different seeds (a seed drawn twice is not a pair of seeds); NaN if there is none."""
+    idx = np.moveaxis(np.asarray(idx), axis, -1).astype(np.int64)
+    vals = dist[idx[..., :, None], idx[..., None, :]]
+    distinct = idx[..., :, None] != idx[..., None, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (vals * distinct).sum((-1, -2)) / distinct.sum((-1, -2))
+
+
+def policy_disagreement(actions: Any, low: Any, high: Any) -> float:
+    """The mean pairwise action distance between seeds (:func:`pairwise_action_distance`
+    over all pairs ``i < j``): 0 when every seed acts alike on every probe state."""
+    a, _ = _actions(actions, low, high, "actions")
+    if a.shape[0] < 2:
+        raise ValueError(f"actions: got {a.shape[0]} seed, accepted: at least 2 seeds")
+    d = pairwise_action_distance(a, low, high)
+    return float(d[np.triu_indices(a.shape[0], 1)].mean())
+
+
+@dataclass(frozen=True)
+class AgreementComparison:
+    """Cross-seed disagreement of configuration ``b`` against ``a`` on one probe set.
+
+    Attributes:
+        n_a, n_b: numbers of seeds.
+        disagreement_a, disagreement_b: mean pairwise action distance between seeds
+            (:func:`policy_disagreement`; fractions of the action range).
+        ratio: ``disagreement_b / disagreement_a`` (below 1: ``b``'s seeds agree more).
+        ratio_ci: bootstrap CI over seeds (each configuration's seeds resampled
+            independently; pairs of a seed with itself left out).
+        n_probe_states: probe states.
+        confidence, n_resamples: as in :class:`Summary`.
+    """
+
+    n_a: int
+    n_b: int
+    disagreement_a: float
+    disagreement_b: float
+    ratio: float
+    ratio_ci: Interval
+    n_probe_states: int
+    confidence: float
+    n_resamples: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict of the fields (the CI as a dict)."""
+        return {f.name: _jsonable(getattr(self, f.name)) for f in fields(self)}
+
+
+def compare_agreement(
+    actions_a: Any,
+    actions_b: Any,
+    low: Any,
+    high: Any,
+    confidence: float = 0.95,
+    n_resamples: int = DEFAULT_RESAMPLES,
+    *,
+    rng: Rng,
+) -> AgreementComparison:
+    """How much more (ratio < 1) or less the seeds of ``b`` agree than those of ``a``.
+
+    Args:
+        actions_a: ``[n_a, P, act_dim]`` deterministic actions of ``a``'s seeds (e.g. PPO)
+            on the probe set, at least 2 seeds.
+        actions_b: ``[n_b, P, act_dim]`` of ``b``'s seeds (e.g. PPO+H) on the *same* probe
+            states (the same ``P``).
+        low, high: the action bounds.
+        confidence, n_resamples: of the bootstrap CI (BCa, percentile where BCa is
+            undefined, as :func:`compare`).
+        rng: int seed or numpy Generator.
+
+    Returns:
+        :class:`AgreementComparison`; its values do not depend on the order of the seeds.
+    """
+    a, _ = _actions(actions_a, low, high, "actions_a")
+    b, _ = _actions(actions_b, low, high, "actions_b")
+    if a.shape[1:] != b.shape[1:]:
+        raise ValueError(f"actions_b: got shape {b.shape}, accepted: [n_b, {a.shape[1]}, "
+                         f"{a.shape[2]}] (the same probe states and action size as actions_a)")
+    for name, x in (("actions_a", a), ("actions_b", b)):
+        if x.shape[0] < 2:
+            raise ValueError(f"{name}: got {x.shape[0]} seed, accepted: at least 2 seeds")
+    gen = _options(confidence, n_resamples, rng)
+    # the seeds in a canonical order (by their actions' bytes), so that the bootstrap's
+    # draws, and so the interval too, do not depend on the order the seeds were given in
+    a = a[sorted(range(len(a)), key=lambda i: a[i].tobytes())]
+    b = b[sorted(range(len(b)), key=lambda i: b[i].tobytes())]
+    da, db = pairwise_action_distance(a, low, high), pairwise_action_distance(b, low, high)
+    dis_a = float(da[np.triu_indices(len(da), 1)].mean())
+    dis_b = float(db[np.triu_indices(len(db), 1)].mean())
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = float(np.float64(dis_b) / dis_a)
+
+    def stat(ia: np.ndarray, ib: np.ndarray, axis: int = -1) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return _pair_mean(db, ib, axis) / _pair_mean(da, ia, axis)
+
+    idx = (np.arange(len(da), dtype=np.float64), np.arange(len(db), dtype=np.float64))
+    return AgreementComparison(
+        n_a=len(da), n_b=len(db), disagreement_a=dis_a, disagreement_b=dis_b, ratio=ratio,
+        ratio_ci=_ci(idx, stat, ratio, float(confidence), int(n_resamples), gen),
+        n_probe_states=int(a.shape[1]), confidence=float(confidence),
+        n_resamples=int(n_resamples))

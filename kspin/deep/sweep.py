@@ -47,7 +47,10 @@ pending) and starts nothing.
 points' summaries there (``kspin.deep.results.archive_run``), small enough to commit, and a
 point whose copy is there counts as finished (``archived``) where its run directory is gone
 (a fresh clone, a new machine): it is not run again. An archived copy whose setup or seeds
-differ from the point's (a spec edited afterwards) is refused before anything runs.
+differ from the point's (a spec edited afterwards) is refused before anything runs. With
+``archive_policies = true`` the copy keeps the final policies too (``policy.pt``: tensors,
+read with ``weights_only=True``), so that ``load_policy``, rendering and the cross-seed
+agreement (``kspin.deep.agreement``) work on the archive.
 
 **Several specs** (``python -m kspin.deep.sweep A.toml B.toml ...``): all are validated
 first, then their points run as one queue in the order given, so that the cores stay busy
@@ -93,7 +96,7 @@ FAILED = "sweep_failed.json"
 POINT = "sweep_point.json"
 INDEX = "index.json"
 STATUSES = ("done", "archived", "running", "interrupted", "failed", "pending")
-_TOP_KEYS = {"out", "archive", "seeds", "num_cpus", "base", "grid", "arms"}
+_TOP_KEYS = {"out", "archive", "archive_policies", "seeds", "num_cpus", "base", "grid", "arms"}
 _ALIASES = {"env": "env_id"}  # flag name -> field name
 
 
@@ -142,6 +145,8 @@ class Spec:
     raw: dict[str, Any]
     archive: Path | None = None
     """Where the finished points' summaries are kept (the spec's ``archive``), or None."""
+    archive_policies: bool = False
+    """Whether the archive keeps each point's ``policy.pt`` (the spec's ``archive_policies``)."""
 
 
 def _fields(cfg_cls: type[RunConfig]) -> set[str]:
@@ -175,6 +180,9 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
     archive = raw.get("archive")
     if archive is not None and (not isinstance(archive, str) or not archive):
         raise invalid("archive", archive, "a non-empty directory path")
+    archive_policies = raw.get("archive_policies", False)
+    if not isinstance(archive_policies, bool):
+        raise invalid("archive_policies", archive_policies, "true or false")
     for name in ("base", "grid"):
         if not isinstance(raw.get(name, {}), dict):
             raise invalid(name, raw[name], "a TOML table")
@@ -250,7 +258,7 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
     if len(set(names_seen)) != len(names_seen):
         raise invalid("grid", grid, "values that give distinct point names")
     spec = Spec(path, out, tuple(points), num_cpus, raw,
-                Path(archive) if archive is not None else None)
+                Path(archive) if archive is not None else None, archive_policies)
     for p in points:
         _check_archived(spec, p)
     return spec
@@ -553,7 +561,7 @@ def archive_points(spec: Spec, dest: Path | None = None) -> list[str]:
     for p in spec.points:
         status, _ = spec_point_status(spec, p)
         if status == "done":
-            archive_run(p.dir, dest / p.name)
+            archive_run(p.dir, dest / p.name, policies=spec.archive_policies)
             lines.append(f"archived    {p.name} -> {dest / p.name}")
         elif status == "archived" and dest.resolve() == spec.archive.resolve():
             lines.append(f"archived    {p.name} (kept: {dest / p.name})")

@@ -267,3 +267,84 @@ def test_compare_and_iqm_errors_name_the_parameter() -> None:
         iqm([])
     with pytest.raises(TypeError):
         summarize([1.0, 2.0])  # type: ignore[call-arg]  # rng is required
+
+
+# ------------------------------------------------------------ cross-seed policy agreement
+from kspin.deep.stats import (  # noqa: E402
+    compare_agreement,
+    pairwise_action_distance,
+    policy_disagreement,
+    probe_states,
+)
+
+
+def _seed_actions(n_seeds: int = 6, n_probe: int = 40, act_dim: int = 3, spread: float = 0.2,
+                  seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    base = rng.uniform(-0.5, 0.5, size=(n_probe, act_dim))
+    return np.clip(base + spread * rng.normal(size=(n_seeds, n_probe, act_dim)), -1, 1)
+
+
+def test_identical_policies_disagree_by_zero() -> None:
+    a = np.repeat(_seed_actions(1), 5, axis=0)
+    assert policy_disagreement(a, -1, 1) == 0.0
+    np.testing.assert_array_equal(pairwise_action_distance(a, -1, 1), np.zeros((5, 5)))
+
+
+def test_a_known_shift_gives_its_known_distance() -> None:
+    """Seed j acting as seed 0 shifted by j * c of the action range in every dimension:
+    D[i, j] = |i - j| c exactly, and the mean over the 3 pairs of 3 seeds is 4c / 3."""
+    low, high = np.array([-1.0, -2.0]), np.array([1.0, 2.0])  # widths 2 and 4
+    base = np.random.default_rng(1).uniform(-0.3, 0.3, size=(50, 2)) * (high - low) / 2
+    c = 0.1
+    a = np.stack([base + j * c * (high - low) for j in range(3)])
+    d = pairwise_action_distance(a, low, high)
+    np.testing.assert_allclose(d, c * np.abs(np.subtract.outer(range(3), range(3))), atol=1e-12)
+    assert policy_disagreement(a, low, high) == pytest.approx(4 * c / 3, abs=1e-12)
+    one_dim = a.copy()
+    one_dim[..., 1] = base[..., 1]  # only dimension 0 differs: RMS over the 2 dims
+    assert pairwise_action_distance(one_dim, low, high)[0, 1] == pytest.approx(c / np.sqrt(2))
+
+
+def test_agreement_does_not_depend_on_the_order_of_seeds() -> None:
+    a, b = _seed_actions(7, seed=2), _seed_actions(6, spread=0.1, seed=3)
+    first = compare_agreement(a, b, -1, 1, n_resamples=500, rng=0).to_dict()
+    perm_a, perm_b = np.random.default_rng(4).permutation(7), np.random.default_rng(5).permutation(6)
+    again = compare_agreement(a[perm_a], b[perm_b], -1, 1, n_resamples=500, rng=0).to_dict()
+    assert first == again
+    assert first["ratio"] == pytest.approx(policy_disagreement(b, -1, 1)
+                                           / policy_disagreement(a, -1, 1))
+    assert first["ratio"] < 1  # b's seeds spread half as much
+    ci = first["ratio_ci"]
+    assert ci["low"] < first["ratio"] < ci["high"] and ci["method"] == "BCa"
+
+
+def test_agreement_ci_covers_no_difference_for_the_same_distribution() -> None:
+    a, b = _seed_actions(10, seed=6), _seed_actions(10, seed=7)
+    r = compare_agreement(a, b, -1, 1, n_resamples=1000, rng=1)
+    assert r.ratio_ci.contains(1.0)
+    assert r.n_a == r.n_b == 10 and r.n_probe_states == 40
+
+
+def test_probe_states_draw_per_episode_without_replacement() -> None:
+    eps = [np.arange(30.0).reshape(10, 3), 100 + np.arange(6.0).reshape(2, 3)]
+    x, origin = probe_states(eps, 4, rng=0)
+    assert x.shape == (6, 3) and origin.tolist() == [0] * 4 + [1] * 2
+    assert len({tuple(r) for r in x[:4]}) == 4  # distinct states of episode 0
+    y, _ = probe_states(eps, 4, rng=0)
+    np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize(("call", "message"), [
+    (lambda: policy_disagreement(np.zeros((1, 3, 2)), -1, 1), r"actions: got 1 seed"),
+    (lambda: policy_disagreement(np.zeros((3, 2)), -1, 1), r"actions: got shape \(3, 2\)"),
+    (lambda: policy_disagreement(np.zeros((2, 3, 2)), 1, 1), r"high: got high - low"),
+    (lambda: compare_agreement(np.zeros((2, 3, 2)), np.zeros((2, 4, 2)), -1, 1, rng=0),
+     r"actions_b: got shape \(2, 4, 2\)"),
+    (lambda: probe_states([np.zeros((3, 2))], 0, rng=0), r"per_episode: got 0"),
+    (lambda: probe_states([np.zeros((3, 2)), np.zeros((3, 4))], 2, rng=0),
+     r"episode_obs\[1\]: got shape \(3, 4\)"),
+])
+def test_agreement_refuses_bad_input_naming_it(call, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        call()

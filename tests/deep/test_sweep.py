@@ -394,3 +394,17 @@ def test_max_points_runs_only_the_first_points_still_to_run(tmp_path: Path, caps
     assert "max-points: got 0, accepted: an int >= 1" in capsys.readouterr().err
     with pytest.raises(ValueError, match="max_points: got True"):
         run_local(parse_spec(spec), jobs=1, max_points=True)
+
+
+def test_archive_policies_is_a_spec_switch(tmp_path: Path) -> None:
+    """``archive_policies = true`` makes ``--archive`` keep each point's policy.pt (tested
+    through archive_run in tests/deep/test_agreement.py); anything but a bool is refused."""
+    from kspin.deep.sweep import parse_spec
+
+    text = TINY.format(out="runs", steps=128)
+    assert parse_spec(write_spec(tmp_path, text)).archive_policies is False
+    spec = write_spec(tmp_path, "archive_policies = true\n" + text)
+    assert parse_spec(spec).archive_policies is True
+    write_spec(tmp_path, 'archive_policies = "yes"\n' + text)
+    with pytest.raises(ValueError, match="archive_policies: got 'yes', accepted: true or false"):
+        parse_spec(spec)
