@@ -9,10 +9,17 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
+
+try:  # numpy >= 2
+    from numpy._core import multiarray as np_multiarray
+except ImportError:  # numpy 1.x
+    from numpy.core import multiarray as np_multiarray  # type: ignore[no-redef]
 
 CHECKPOINT = "checkpoint.pt"
 POLICY = "policy.pt"
@@ -51,31 +58,131 @@ def atomic_torch_save(path: Path, obj: Any) -> None:
     os.replace(tmp, path)
 
 
-def load_checkpoint(run_dir: Path) -> dict[str, Any]:
-    """The latest checkpoint of ``run_dir`` (a dict; see ``kspin.deep.run.Run.state_dict``).
+_DATA_DTYPES = sorted({type(np.dtype(c)) for c in "?bhilqBHILQefdgFDGSUV"}, key=str)
+"""The classes of numpy's non-object dtypes (bools, ints, floats, complex, bytes, str,
+void): the items of an array of these are data."""
 
-    A checkpoint pickles env state (``mujoco.MjData``, numpy generator states), so it is
-    read with ``weights_only=False``: trusted files only. Only ``--resume`` reads it.
+DATA_GLOBALS: list[Any] = [np.ndarray, np.dtype, np_multiarray._reconstruct,
+                           np_multiarray.scalar, bytes, *_DATA_DTYPES]
+"""What ``torch.load(weights_only=True)`` may build besides tensors and plain values: numpy
+arrays, dtypes and scalars (an array's items are built by the same restricted unpickler;
+``bytes`` carries the data of some arrays).
+No other class or function, so a planted pickle (``__reduce__``) is refused, not run."""
+
+
+def load_data_file(path: Path, what: str, accepted: str) -> Any:
+    """``torch.load(path, weights_only=True)`` allowing numpy arrays (:data:`DATA_GLOBALS`)
+    and nothing else that runs code; anything else (a planted pickle, a damaged or
+    truncated file) is a ``ValueError`` ``"<what>: <path> ...; accepted: <accepted>"``."""
+    try:
+        with torch.serialization.safe_globals(DATA_GLOBALS):
+            return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # UnpicklingError for a forbidden global, zip errors, EOFError
+        lines = str(exc).splitlines()
+        first = lines[0] if lines else ""
+        if isinstance(exc, pickle.UnpicklingError):
+            first = next((ln.strip() for ln in lines if "Unsupported global" in ln
+                          or "but got" in ln or "Unsupported operand" in ln),
+                         "a forbidden object")
+            why = "it holds objects other than tensors, arrays and plain values"
+        else:
+            why = "it is not a complete torch file"
+        raise ValueError(f"{what}: {path} was refused: {why} ({type(exc).__name__}: "
+                         f"{first[:300]}); accepted: {accepted}") from None
+
+
+LEGACY_ENV_STATE = ("mjdata", "dict")
+"""Keys of a format-2 checkpoint's env state: pickles of ``MjData`` / an env's ``__dict__``."""
+
+
+def load_checkpoint(run_dir: Path) -> dict[str, Any]:
+    """The latest checkpoint of ``run_dir`` (a dict; see ``kspin.deep.run.Run.state_dict``),
+    read as data (:func:`load_data_file`: tensors, arrays, plain values; never unpickling
+    code). A checkpoint written before the env state was stored as arrays (format 2) is
+    refused with the command that converts it (``python -m kspin.deep.checkpoint upgrade``).
     """
     path = Path(run_dir) / CHECKPOINT
     if not path.exists():
         raise ValueError(f"resume: {run_dir} has no {CHECKPOINT}; accepted: a run directory "
                          "with at least one checkpoint")
-    return torch.load(path, map_location="cpu", weights_only=False)
+    state = load_data_file(path, "checkpoint", "a checkpoint.pt that kspin wrote (tensors, "
+                           "arrays and plain values only, read with weights_only=True)")
+    if not isinstance(state, dict):
+        raise ValueError(f"checkpoint: {path} holds a {type(state).__name__}; accepted: the "
+                         "dict of a kspin checkpoint")
+    envs = state.get("envs", {}).get("envs", []) if isinstance(state.get("envs"), dict) else []
+    if any(isinstance(e, dict) and any(k in e for k in LEGACY_ENV_STATE) for e in envs):
+        raise ValueError(
+            f"checkpoint: {path} stores the simulator state as a pickle (written by kspin "
+            "before checkpoint format 3), which kspin no longer unpickles; accepted: a format-3 "
+            "checkpoint. If you wrote it yourself, convert it (this unpickles it once) and "
+            f"resume: python -m kspin.deep.checkpoint upgrade {run_dir} --trust-pickles")
+    return state
 
 
 def load_policy_file(path: Path) -> dict[str, Any]:
-    """A ``policy.pt`` read with ``torch.load(weights_only=True)``.
+    """A ``policy.pt`` read as data (:func:`load_data_file`).
 
     A policy file is what users share: it may hold tensors, numbers, strings and plain
     containers only, so a crafted file cannot run code on the reader's machine; anything
     else is refused with a ``ValueError`` naming the file.
     """
-    try:
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # pickle.UnpicklingError for forbidden globals, EOFError, ...
-        raise ValueError(
-            f"policy: {path} is not a plain policy file ({type(exc).__name__}: "
-            f"{str(exc).splitlines()[0] if str(exc) else ''}); accepted: a policy.pt holding "
-            "tensors, numbers and plain containers only (loaded with weights_only=True)"
-        ) from None
+    return load_data_file(path, "policy", "a policy.pt holding tensors, numbers and plain "
+                          "containers only (loaded with weights_only=True)")
+
+
+class _AttrsHolder:
+    """Carries a format-2 env ``__dict__`` to :func:`kspin.deep.envs.env_attrs_state`."""
+
+
+def upgrade(run_dir: Path) -> list[Path]:
+    """Convert the format-2 checkpoints of ``run_dir`` (and of its seed groups) to format 3:
+    each env's pickled state becomes arrays (:func:`kspin.deep.envs.mjdata_state`,
+    :func:`kspin.deep.envs.env_attrs_state`). **Unpickles the files**: only for checkpoints
+    you wrote. Written atomically; returns the files converted."""
+    from kspin.deep.envs import env_attrs_state, mjdata_state
+
+    done = []
+    for path in [Path(run_dir) / CHECKPOINT, *sorted(Path(run_dir).glob(f"{GROUPS_DIR}/*/{CHECKPOINT}"))]:
+        if not path.is_file():
+            continue
+        state = torch.load(path, map_location="cpu", weights_only=False)  # trusted by the caller
+        changed = False
+        for st in state["envs"]["envs"]:
+            if "mjdata" in st:
+                st["mujoco"] = mjdata_state(pickle.loads(st.pop("mjdata")))
+                changed = True
+            elif "dict" in st:
+                holder = _AttrsHolder()
+                holder.__dict__.update(pickle.loads(st.pop("dict")))
+                st["attrs"] = env_attrs_state(holder)  # type: ignore[arg-type]
+                changed = True
+        if changed:
+            state["format"] = 3
+            atomic_torch_save(path, state)
+            done.append(path)
+    return done
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m kspin.deep.checkpoint",
+                                description="Convert checkpoints written before format 3.")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    u = sub.add_parser("upgrade", help="format-2 checkpoints of a run (and its seed groups) "
+                       "to format 3; unpickles them: only for files you wrote")
+    u.add_argument("run_dir", type=Path)
+    u.add_argument("--trust-pickles", action="store_true",
+                   help="required: you wrote these checkpoints (unpickling one can run code)")
+    a = p.parse_args(argv)
+    if not a.trust_pickles:
+        p.error("--trust-pickles: not given, accepted: the flag, saying that you wrote these "
+                "checkpoints (unpickling a file can run code)")
+    for path in upgrade(a.run_dir):
+        print(f"upgraded {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -25,7 +25,9 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import gymnasium as gym
+import numpy as np
 
+from kspin.deep.envs import check_env_id
 from kspin.validation import invalid
 
 
@@ -131,7 +133,7 @@ class RunConfig:
         """Time limit in steps (from the env spec when not set)."""
         if self.max_episode_steps is not None:
             return self.max_episode_steps
-        spec = gym.spec(self.env_id)
+        spec = gym.spec(check_env_id(self.env_id))
         if spec.max_episode_steps is None:
             raise ValueError(
                 f"max_episode_steps: env {self.env_id!r} has no time limit in its spec; "
@@ -206,9 +208,13 @@ class RunConfig:
                   "a dict of keyword names to JSON values (numbers, strings, booleans, None, "
                   "lists, dicts)")
         self._validate_fields()
+        self.need(not is_int(self.total_steps) or self.total_steps <= MAX_TOTAL_STEPS,
+                  "total_steps", f"an int <= {MAX_TOTAL_STEPS:_} (environment steps per seed)")
 
         self.need(isinstance(self.env_id, str) and len(self.env_id) > 0, "env_id",
                   "a registered Gymnasium id such as 'Hopper-v5'")
+        if ":" in self.env_id:  # gymnasium would import the module before the lookup
+            check_env_id(self.env_id)
         try:
             gym.spec(self.env_id)
         except gym.error.Error as exc:
@@ -227,10 +233,34 @@ class RunConfig:
             ) from None
         try:
             act_space, obs_space = env.action_space, env.observation_space
+            self._try_a_step(env)
         finally:
             env.close()
         self._validate_env(obs_space, act_space)
         return self
+
+    def _try_a_step(self, env: gym.Env) -> None:
+        """A reset and one step with a fixed action, so that values the env accepts at
+        construction but cannot run with (``healthy_reward="abc"``) are refused before the
+        run directory is written, not by a traceback mid-run."""
+        space = env.action_space
+        if isinstance(space, gym.spaces.Box):
+            low = np.where(np.isfinite(space.low), space.low, -1.0)
+            high = np.where(np.isfinite(space.high), space.high, 1.0)
+            action: Any = ((low + high) / 2).astype(space.dtype)
+        elif isinstance(space, gym.spaces.Discrete):
+            action = int(space.start)
+        else:
+            return  # refused by _validate_env
+        try:
+            env.reset(seed=0)
+            _, reward, *_ = env.step(action)
+            float(reward)
+        except Exception as exc:
+            name = "env_kwargs" if self.env_kwargs else "env_id"
+            raise invalid(name, self.env_kwargs if self.env_kwargs else self.env_id,
+                          f"an env that runs: {self.env_id!r} was built but a reset and one "
+                          f"step failed ({type(exc).__name__}: {exc})") from None
 
     def _validate_fields(self) -> None:
         """The algorithm's own field checks (called by :meth:`validate`)."""
@@ -393,6 +423,10 @@ class HTermConfig:
         return {"windows_per_minibatch": self.resolved_windows_per_minibatch,
                 "h_gamma": self.resolved_h_gamma}
 
+
+MAX_TOTAL_STEPS = 10**12
+"""Largest ``total_steps``: a trillion env steps per seed, far past any run (a mistyped
+``1e20`` is refused instead of accepted)."""
 
 ADDED_FIELDS: dict[str, Any] = {"seed_groups": 1, "precision": "fp32", "gait_episodes": 3}
 """Fields added after runs were written (config.json, checkpoints, archives), with the value

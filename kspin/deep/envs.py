@@ -6,11 +6,18 @@ reset at once (same-step autoreset, as SB3 and gymnasium < 1.0) and its final ob
 returned separately. Env ``e`` of run seed ``seed`` is first reset with
 ``derive_seed(seed, STREAM_ENV, e)``; later resets continue the env's own ``np_random``.
 
-``get_state`` / ``set_state`` capture everything a later step depends on: the env's
-``np_random`` bit-generator state, the episode step counter and, for MuJoCo envs, the whole
-``mujoco.MjData`` (pickled: positions, velocities, time, warm-start, derived quantities),
-so that a run resumed from a checkpoint continues bit-identically. Other envs are restored
-from a pickle of their instance ``__dict__`` (works for the classic-control ones).
+``get_state`` / ``set_state`` capture everything a later step depends on, as data (numpy
+arrays and plain values, never a pickle: a checkpoint loads with ``weights_only=True``):
+the env's ``np_random`` bit-generator state, the episode step counter and, for MuJoCo envs,
+every array of ``mujoco.MjData`` (positions, velocities, warm-start, the derived quantities
+an env reads before it steps, such as Ant's body positions) and its time, copied into the
+new env's own ``MjData``; arrays sized by the last step's contacts and constraints are
+rebuilt by the next ``mj_step`` before anything reads them. A run resumed from a checkpoint
+continues bit-identically (``tests/deep/test_envs_state.py``, on the six MuJoCo tasks).
+Other envs (classic control, toy text) are restored from their instance attributes that
+are data (numbers, strings, arrays, plain containers); an attribute of any other kind that
+is not a constant of the env (a space, the spec) makes the env's state unsavable, refused
+when the run starts.
 
 Discrete spaces (toy-text tasks such as FrozenLake, ``kspin/Gridworld-v0``): a
 ``Discrete(n)`` observation is one-hot encoded to a float vector of length ``n``
@@ -21,11 +28,12 @@ action index ``0..n-1`` as a float (bounds ``[0, n-1]``; the env receives
 
 from __future__ import annotations
 
-import pickle
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+
+from kspin.validation import invalid
 
 STREAM_ENV = 1
 STREAM_POLICY = 2
@@ -38,10 +46,84 @@ def derive_seed(seed: int, *keys: int) -> int:
     return int(np.random.SeedSequence([seed, *keys]).generate_state(1, np.uint32)[0])
 
 
+def check_env_id(env_id: Any, name: str = "env_id") -> str:
+    """``env_id`` if it is a Gymnasium id registered in this process, else a ``ValueError``
+    naming ``name``. Nothing is imported: ``gymnasium.make("module:Env-v0")`` would import
+    ``module``, so an id read from a run directory could run code; such ids are refused
+    (import the module that registers the env first, then give its id)."""
+    if not isinstance(env_id, str) or ":" in env_id or env_id not in gym.registry:
+        raise invalid(name, env_id, "a Gymnasium id registered in this process, such as "
+                      "'Hopper-v5' (ids of the form 'module:Env' are refused: making one "
+                      "imports the module; import it yourself first)")
+    return env_id
+
+
 def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> gym.Env:
     """The unwrapped environment ``gymnasium.make(env_id, **env_kwargs)`` (time limit and
-    autoreset are handled by :class:`EnvSet`)."""
+    autoreset are handled by :class:`EnvSet`); ``env_id`` must be registered
+    (:func:`check_env_id`)."""
+    check_env_id(env_id)
     return gym.make(env_id, disable_env_checker=True, **(env_kwargs or {})).unwrapped
+
+
+def _is_data(x: Any) -> bool:
+    """A value a checkpoint stores as data: None, bool, number, str, bytes, a numpy array
+    (not of objects) or scalar, or lists, tuples and dicts (plain keys) of those."""
+    if x is None or isinstance(x, (bool, int, float, str, bytes, np.generic)):
+        return not isinstance(x, np.generic) or x.dtype != object
+    if isinstance(x, np.ndarray):
+        return x.dtype != object
+    if isinstance(x, (list, tuple)):
+        return all(_is_data(v) for v in x)
+    if isinstance(x, dict):
+        return all(isinstance(k, (str, int)) and _is_data(v) for k, v in x.items())
+    return False
+
+
+_CONSTANT_TYPES = (gym.spaces.Space, gym.envs.registration.EnvSpec)
+"""Attributes an env sets once at construction (its spaces and spec): not state."""
+
+
+def mjdata_state(data: Any) -> dict[str, Any]:
+    """Every array of a ``mujoco.MjData`` (copies) and its ``time``."""
+    out: dict[str, Any] = {"time": float(data.time)}
+    arrays = {}
+    for name in dir(data):
+        if name.startswith("_"):
+            continue
+        try:
+            v = getattr(data, name)
+        except Exception:  # noqa: S112 - an attribute MuJoCo does not expose here
+            continue
+        if isinstance(v, np.ndarray):
+            arrays[name] = v.copy()
+    out["arrays"] = arrays
+    return out
+
+
+def set_mjdata_state(data: Any, state: dict[str, Any]) -> None:
+    """Copy :func:`mjdata_state`'s arrays into ``data``: each array of the same name and
+    shape (those sized by the last step's contacts and constraints may differ; ``mj_step``
+    rebuilds them first), then ``time``."""
+    for name, v in state["arrays"].items():
+        dst = getattr(data, name, None)
+        if isinstance(dst, np.ndarray) and dst.shape == np.shape(v):
+            np.copyto(dst, v)
+    data.time = float(state["time"])
+
+
+def env_attrs_state(env: gym.Env) -> dict[str, Any]:
+    """A non-MuJoCo env's state: its instance attributes that are data (module docstring);
+    a ``ValueError`` naming the first attribute that is neither data nor a constant."""
+    out = {}
+    for k, v in env.__dict__.items():
+        if k in ("_np_random", "_np_random_seed") or isinstance(v, _CONSTANT_TYPES):
+            continue
+        if not _is_data(v):
+            raise ValueError(f"attribute {k!r} of {type(env).__name__} is a "
+                             f"{type(v).__name__}, which a checkpoint cannot store as data")
+        out[k] = v
+    return out
 
 
 def obs_encoder(space: gym.Space) -> tuple[int, Any]:
@@ -147,25 +229,25 @@ class EnvSet:
         return next_obs, rewards, term, trunc, final
 
     def get_state(self) -> dict[str, Any]:
-        """Everything needed to continue stepping exactly (see module docstring)."""
+        """Everything needed to continue stepping exactly, as data (module docstring)."""
         states = []
         for env in self.envs:
             st: dict[str, Any] = {"np_random": env.np_random.bit_generator.state}
             data = getattr(env, "data", None)
             if data is not None and type(data).__name__ == "MjData":
-                st["mjdata"] = pickle.dumps(data)
+                st["mujoco"] = mjdata_state(data)
             else:
-                d = {k: v for k, v in env.__dict__.items() if k not in ("_np_random",)}
-                st["dict"] = pickle.dumps(d)
+                st["attrs"] = env_attrs_state(env)
             states.append(st)
         return {"envs": states, "ep_len": self.ep_len.copy()}
 
     def set_state(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`get_state`'s output (a state of these envs: the same task)."""
         for env, st in zip(self.envs, state["envs"], strict=True):
-            if "mjdata" in st:
-                env.data = pickle.loads(st["mjdata"])
+            if "mujoco" in st:
+                set_mjdata_state(env.data, st["mujoco"])
             else:
-                env.__dict__.update(pickle.loads(st["dict"]))
+                env.__dict__.update(st["attrs"])
             env.np_random.bit_generator.state = st["np_random"]
         self.ep_len[...] = state["ep_len"]
 

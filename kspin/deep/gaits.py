@@ -48,6 +48,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from kspin.deep.envs import check_env_id
 from kspin.validation import invalid
 
 FORMAT = 1
@@ -266,7 +267,7 @@ def record_trace(
     from kspin.deep.envs import make_env
 
     if max_steps is None:
-        max_steps = gym.spec(env_id).max_episode_steps
+        max_steps = gym.spec(check_env_id(env_id)).max_episode_steps
         if max_steps is None:
             raise invalid("max_steps", None, f"a positive int ({env_id} has no time limit)")
     if int(max_steps) < 1:

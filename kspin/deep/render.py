@@ -37,6 +37,7 @@ from typing import Any  # noqa: E402
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
+from kspin.deep.envs import check_env_id  # noqa: E402
 from kspin.deep.gaits import GaitLabel, Trace, classify, record_trace, task_of  # noqa: E402
 from kspin.validation import invalid  # noqa: E402
 
@@ -49,7 +50,7 @@ def make_render_env(env_id: str, env_kwargs: dict[str, Any] | None = None, width
                     height: int = 240) -> gym.Env:
     """``gymnasium.make(env_id, render_mode="rgb_array", width, height, **env_kwargs)``,
     unwrapped."""
-    return gym.make(env_id, render_mode="rgb_array", width=width, height=height,
+    return gym.make(check_env_id(env_id), render_mode="rgb_array", width=width, height=height,
                     disable_env_checker=True, **(env_kwargs or {})).unwrapped
 
 

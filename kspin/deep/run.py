@@ -54,7 +54,9 @@ from kspin.deep.system import record_system
 TIME_COLUMNS = ("time/elapsed_s", "charts/SPS")
 """Wall-clock columns of metrics.csv: the only ones that differ between identical runs."""
 
-CHECKPOINT_FORMAT = 2
+CHECKPOINT_FORMAT = 3
+"""3: env states as arrays and plain values (2, before 2026-12-21: pickles; ``python -m
+kspin.deep.checkpoint upgrade`` converts)."""
 
 ActFn = Callable[[np.ndarray], np.ndarray]
 """Deterministic action of ``S`` seeds: raw observations ``[S, B, obs_dim]`` -> actions
@@ -468,13 +470,14 @@ def _record_system(run_dir: Path, global_step: int | None, new: bool) -> None:
 
 
 def _check_env_state(envs: EnvSet, env_id: str) -> None:
-    """The env state must pickle, or the first checkpoint would fail mid-run."""
+    """The env state must be savable as data, or the first checkpoint would fail mid-run."""
     try:
         envs.get_state()
     except Exception as exc:
         raise ValueError(f"env_id: the state of {env_id!r} cannot be saved in a checkpoint "
                          f"({type(exc).__name__}: {exc}); accepted: MuJoCo envs, or envs "
-                         "whose attributes pickle") from None
+                         "whose attributes are data (numbers, strings, arrays, plain "
+                         "containers)") from None
 
 
 def _train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool, new: bool) -> Path:

@@ -78,6 +78,7 @@ import fcntl
 import itertools
 import json
 import os
+import stat
 import subprocess
 import sys
 import time
@@ -177,6 +178,8 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
     if not isinstance(raw.get("out"), str) or not raw["out"]:
         raise invalid("out", raw.get("out"), "a non-empty directory path (required)")
     out = Path(raw["out"])
+    if out.exists() and not out.is_dir():
+        raise invalid("out", raw["out"], "a directory, or a path that does not exist yet")
     archive = raw.get("archive")
     if archive is not None and (not isinstance(archive, str) or not archive):
         raise invalid("archive", archive, "a non-empty directory path")
@@ -241,6 +244,9 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
         parts = ([arm["name"]] if arm.get("name") else []) + [
             f"{k}={_value_name(v)}" for k, v in values.items()]
         name = ",".join(parts) or "base"
+        if Path(name).is_absolute() or ".." in Path(name).parts or name == ".":
+            raise invalid("arms.name" if arm.get("name") else "grid", name, "point names that "
+                          "stay inside out (no '..' part, not an absolute path)")
         point_dir = out / name
         kwargs = {k: _coerce(cfg_cls, k, v) for k, v in merged.items()}
         if "torch_threads" not in kwargs and jobs is not None:
@@ -256,7 +262,9 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
         points.append(Point(name, point_dir, cfg, {**arm_fields, **values}))
     names_seen = [p.name for p in points]
     if len(set(names_seen)) != len(names_seen):
-        raise invalid("grid", grid, "values that give distinct point names")
+        dups = sorted({n for n in names_seen if names_seen.count(n) > 1})
+        raise invalid("arms.name", dups, "distinct point names (arms' names and grid values "
+                      "that give every point a directory of its own)")
     spec = Spec(path, out, tuple(points), num_cpus, raw,
                 Path(archive) if archive is not None else None, archive_policies)
     for p in points:
@@ -308,9 +316,26 @@ def _check_archived(spec: Spec, point: Point) -> None:
 
 
 # ------------------------------------------------------------------------------ point state
+def _lock_file(point_dir: Path) -> Path:
+    """The point's lock file, which must be a regular file if it exists (a FIFO would hang
+    the open, a symlink would lock another file, a directory cannot be locked): anything
+    else is a ``ValueError`` naming it."""
+    lock = point_dir / LOCK
+    try:
+        mode = os.lstat(lock).st_mode
+    except FileNotFoundError:
+        return lock
+    if not stat.S_ISREG(mode):
+        kind = ("a symlink" if stat.S_ISLNK(mode) else "a directory" if stat.S_ISDIR(mode)
+                else "a FIFO" if stat.S_ISFIFO(mode) else "not a regular file")
+        raise invalid(LOCK, str(lock), f"a regular file or none (it is {kind}; remove it once "
+                      "no sweep runs this point)")
+    return lock
+
+
 def _locked_by_other(point_dir: Path) -> bool:
     """True if a live process holds the point's lock."""
-    lock = point_dir / LOCK
+    lock = _lock_file(point_dir)
     if not lock.exists():
         return False
     with open(lock, "a") as fh:
@@ -381,7 +406,7 @@ def run_point(point_dir: str | Path) -> str:
 
     point_dir = Path(point_dir)
     point_dir.mkdir(parents=True, exist_ok=True)
-    with open(point_dir / LOCK, "a") as lock:
+    with open(_lock_file(point_dir), "a") as lock:
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

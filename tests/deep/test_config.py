@@ -164,10 +164,11 @@ def test_out_that_is_a_file_or_holds_a_run_is_refused(tmp_path: Path) -> None:
         train(tiny_config(out=str(stale)))
 
 
-def test_env_whose_state_does_not_pickle_is_refused_before_training(tmp_path: Path) -> None:
+def test_env_whose_state_is_not_data_is_refused_before_training(tmp_path: Path) -> None:
     out = tmp_path / "run"
     with pytest.raises(ValueError, match=r"env_id: the state of 'kspin-test/Unpicklable-v0' "
-                                         r"cannot be saved in a checkpoint \(TypeError"):
+                                         r"cannot be saved in a checkpoint \(ValueError: "
+                                         r"attribute 'lock' of Toy is a lock"):
         train(tiny_config(env_id="kspin-test/Unpicklable-v0", out=str(out)))
     assert not (out / "config.json").exists()  # a plain rerun is not refused
 
@@ -274,7 +275,8 @@ def test_a_crafted_policy_file_is_refused_without_running_it(tmp_path: Path) -> 
     with open(out / "policy.pt", "wb") as f:
         torch.save({"config": json.loads((out / "config.json").read_text()),
                     "model": Exploit()}, f)
-    with pytest.raises(ValueError, match=r"policy: .*policy.pt is not a plain policy file "
+    with pytest.raises(ValueError, match=r"policy: .*policy.pt was refused: it holds "
+                                         r"objects other than tensors, arrays and plain values "
                                          r"\(UnpicklingError.*weights_only=True"):
         load_policy(out, 0)
     assert not marker.exists()
@@ -282,3 +284,18 @@ def test_a_crafted_policy_file_is_refused_without_running_it(tmp_path: Path) -> 
     with pytest.raises(ValueError, match=r"run_dir: .* has no policy.pt \(the run has not "
                                          r"finished\)"):
         load_policy(out, 0)
+
+
+def test_env_kwargs_the_env_cannot_run_with_are_refused_before_the_run_starts(tmp_path) -> None:
+    """A value Hopper accepts at construction but fails on at its first step, and an
+    absurd total_steps: refused by validate(), so no run directory is written."""
+    out = tmp_path / "run"
+    for kwargs in ({"healthy_reward": "abc"}, {"healthy_reward": "nan"}):
+        cfg = tiny_config(env_kwargs=kwargs, out=str(out))
+        with pytest.raises(ValueError, match=r"env_kwargs: got .*accepted: an env that runs: "
+                           r"'Hopper-v5' was built but a reset and one step failed"):
+            cfg.validate()
+    assert not out.exists()
+    with pytest.raises(ValueError, match=r"total_steps: got 100000000000000000000, accepted: "
+                       r"an int <= 1_000_000_000_000"):
+        tiny_config(total_steps=10**20).validate()

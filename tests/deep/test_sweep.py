@@ -408,3 +408,37 @@ def test_archive_policies_is_a_spec_switch(tmp_path: Path) -> None:
     write_spec(tmp_path, 'archive_policies = "yes"\n' + text)
     with pytest.raises(ValueError, match="archive_policies: got 'yes', accepted: true or false"):
         parse_spec(spec)
+
+
+def test_sweep_edges_are_refused_naming_what_is_wrong(tmp_path: Path) -> None:
+    """An arm name that would leave out, two points with one name, an out that is a file,
+    and a lock that is not a regular file: each a clear error, nothing hangs."""
+    from kspin.deep.sweep import _locked_by_other, parse_spec
+
+    text = TINY.format(out=str(tmp_path / "runs"), steps=128)
+    for bad in ("../../x", "/abs"):
+        spec = write_spec(tmp_path, text + f'\n[[arms]]\nname = "{bad}"\n')
+        with pytest.raises(ValueError, match=r"arms.name: got .*accepted: point names that "
+                           r"stay inside out"):
+            parse_spec(spec)
+    spec = write_spec(tmp_path, text + '\n[[arms]]\nname = "a"\n[[arms]]\nname = "a"\n')
+    with pytest.raises(ValueError, match=r"arms.name: got \['a,lam=0.0', 'a,lam=0.125'\], "
+                       r"accepted: distinct point names"):
+        parse_spec(spec)
+    (tmp_path / "file").write_text("")
+    spec = write_spec(tmp_path, TINY.format(out=str(tmp_path / "file"), steps=128))
+    with pytest.raises(ValueError, match=r"out: got .*file', accepted: a directory"):
+        parse_spec(spec)
+    point = tmp_path / "point"
+    point.mkdir()
+    os.mkfifo(point / "sweep.lock")
+    with pytest.raises(ValueError, match=r"sweep.lock: got .*it is a FIFO"):
+        _locked_by_other(point)
+    (point / "sweep.lock").unlink()
+    (point / "sweep.lock").symlink_to(tmp_path / "file")
+    with pytest.raises(ValueError, match=r"sweep.lock: got .*it is a symlink"):
+        _locked_by_other(point)
+    (point / "sweep.lock").unlink()
+    (point / "sweep.lock").mkdir()
+    with pytest.raises(ValueError, match=r"sweep.lock: got .*it is a directory"):
+        _locked_by_other(point)

@@ -1,0 +1,160 @@
+"""Every file kspin reads from a run directory is data: checkpoints and policies load with
+``weights_only=True`` (numpy arrays allowed, nothing that runs code), env ids are checked
+before Gymnasium could import anything, and the simulator state is MuJoCo's own arrays."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import pickle
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from kspin.deep import load_policy, train
+from kspin.deep import run as run_mod
+from kspin.deep.checkpoint import CHECKPOINT, load_data_file, upgrade
+from kspin.deep.envs import EnvSet, check_env_id, make_env, set_mjdata_state
+
+from .deep_helpers import tiny_config
+
+TASKS = ("Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Swimmer-v5", "Ant-v5", "Humanoid-v5")
+
+
+def read_metrics(run_dir: Path) -> list[dict[str, str]]:
+    with open(run_dir / "metrics.csv") as f:
+        return list(csv.DictReader(f))
+
+
+class Planted:
+    """Unpickling this creates ``path``: the proof that a load ran code."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_env_state_as_arrays_continues_bit_for_bit(task: str) -> None:
+    """get_state -> a weights_only torch file -> set_state on fresh envs: the next 200 steps
+    (episodes ending and resetting included) equal the original's, on all six tasks."""
+    rng = np.random.default_rng(0)
+    a = EnvSet(task, (3,), 2, 1000)
+    a.reset_all()
+    for _ in range(30):
+        a.step(rng.uniform(a.low, a.high, size=(1, 2, a.act_dim)))
+    buf = io.BytesIO()
+    torch.save(a.get_state(), buf)
+    path = Path(f"/tmp/kspin-envstate-{task}.pt")
+    path.write_bytes(buf.getvalue())
+    state = load_data_file(path, "checkpoint", "a checkpoint")
+    path.unlink()
+    b = EnvSet(task, (3,), 2, 1000)
+    b.reset_all()
+    b.set_state(state)
+    for _ in range(200):
+        act = rng.uniform(a.low, a.high, size=(1, 2, a.act_dim))
+        oa, ra, ta, ua, fa = a.step(act)
+        ob, rb, tb, ub, fb = b.step(act)
+        assert np.array_equal(oa, ob) and np.array_equal(ra, rb)
+        assert np.array_equal(ta, tb) and np.array_equal(ua, ub) and fa.keys() == fb.keys()
+
+
+def _stop_at(monkeypatch, n: int) -> None:
+    """The next training run raises before its iteration n + 1 (an in-process kill)."""
+    step = run_mod.Run.step
+
+    def stopping(self):
+        if self.update == n:
+            raise KeyboardInterrupt
+        return step(self)
+
+    monkeypatch.setattr(run_mod.Run, "step", stopping)
+
+
+def test_a_planted_pickle_in_a_checkpoint_is_refused_and_runs_nothing(tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    _stop_at(monkeypatch, 2)
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny_config(out=str(out), checkpoint_every=1))
+    monkeypatch.undo()
+    marker = tmp_path / "ran"
+    state = load_data_file(out / CHECKPOINT, "checkpoint", "ours")
+    state["algo"]["planted"] = Planted(marker)
+    torch.save(state, out / CHECKPOINT)
+    with pytest.raises(ValueError, match=rf"checkpoint: {out / CHECKPOINT} was refused: it "
+                       r"holds objects other than tensors, arrays and plain values"):
+        train(resume=out)
+    assert not marker.exists()
+    (out / CHECKPOINT).write_bytes((out / CHECKPOINT).read_bytes()[:1000])  # truncated
+    with pytest.raises(ValueError, match=r"checkpoint: .* was refused: it is not a complete"):
+        train(resume=out)
+
+
+def test_an_env_id_naming_a_module_is_refused_before_it_is_imported(tmp_path, monkeypatch):
+    out = train(tiny_config(out=str(tmp_path / "run"), eval_episodes=1))
+    marker = tmp_path / "imported"
+    (tmp_path / "kspin_planted_mod.py").write_text(f"open({str(marker)!r}, 'w').close()\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    cfg = json.loads((out / "config.json").read_text())
+    cfg["env_id"] = "kspin_planted_mod:Hopper-v5"
+    (out / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(ValueError, match=r"env_id: got 'kspin_planted_mod:Hopper-v5', "
+                       r"accepted: a Gymnasium id registered in this process"):
+        load_policy(out, 0)
+    with pytest.raises(ValueError, match=r"env_id: got 'kspin_planted_mod:Hopper-v5'"):
+        tiny_config(env_id="kspin_planted_mod:Hopper-v5").validate()
+    assert not marker.exists() and "kspin_planted_mod" not in sys.modules
+    with pytest.raises(ValueError, match=r"env_id: got 'Hopper-v99'"):
+        make_env("Hopper-v99")
+    assert check_env_id("Hopper-v5") == "Hopper-v5"
+
+
+def _as_format_2(path: Path) -> None:
+    """Rewrite a checkpoint as kspin wrote it before format 3: pickled MjData."""
+    state = torch.load(path, weights_only=False)  # noqa: S614 - our own file
+    for st in state["envs"]["envs"]:
+        env = make_env("Hopper-v5")
+        env.reset(seed=0)
+        set_mjdata_state(env.data, st.pop("mujoco"))
+        st["mjdata"] = pickle.dumps(env.data)
+    state["format"] = 2
+    torch.save(state, path)
+
+
+def test_an_old_checkpoint_is_refused_with_the_command_that_converts_it(tmp_path, monkeypatch):
+    """A format-2 checkpoint (pickled simulator state) is refused naming the upgrade command;
+    upgraded, it resumes to exactly the uninterrupted run."""
+    full = train(tiny_config(seeds=(0, 2), total_steps=320, out=str(tmp_path / "full"),
+                             checkpoint_every=2))
+    out = tmp_path / "old"
+    _stop_at(monkeypatch, 3)
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny_config(seeds=(0, 2), total_steps=320, out=str(out), checkpoint_every=2))
+    monkeypatch.undo()
+    _as_format_2(out / CHECKPOINT)
+    with pytest.raises(ValueError, match=r"stores the simulator state as a pickle .* "
+                       rf"python -m kspin.deep.checkpoint upgrade {out} --trust-pickles"):
+        train(resume=out)
+    assert upgrade(out) == [out / CHECKPOINT]
+    train(resume=out)
+    strip = [{k: v for k, v in r.items() if k not in run_mod.TIME_COLUMNS}
+             for r in read_metrics(out)]
+    assert strip == [{k: v for k, v in r.items() if k not in run_mod.TIME_COLUMNS}
+                     for r in read_metrics(full)]
+    assert (out / "eval.json").read_text() == (full / "eval.json").read_text()
+
+
+def test_the_upgrade_command_wants_the_trust_flag(tmp_path, capsys) -> None:
+    from kspin.deep.checkpoint import main
+
+    with pytest.raises(SystemExit):
+        main(["upgrade", str(tmp_path)])
+    assert "--trust-pickles: not given" in capsys.readouterr().err
+    assert main(["upgrade", str(tmp_path), "--trust-pickles"]) == 0  # nothing to convert
