@@ -155,13 +155,15 @@ class RunConfig:
         if not cond:
             raise invalid(name, getattr(self, name), accepted)
 
-    def validate(self) -> RunConfig:
+    def validate(self, env: bool = True) -> RunConfig:
         """Check every field; raise ``ValueError`` naming the field and its accepted range.
 
         Types of the boolean flags first, then the numbers (cheap: the shared ones, then the
         algorithm's ``_validate_fields``), then the environment: that ``env_id`` is
-        registered, that ``gymnasium.make(env_id, **env_kwargs)`` builds it, and the
-        algorithm's ``_validate_env`` on its spaces. Returns ``self``.
+        registered, that ``gymnasium.make(env_id, **env_kwargs)`` builds it and runs a step,
+        and the algorithm's ``_validate_env`` on its spaces. ``env=False`` stops before
+        building the env (checking only that ``env_id`` is registered): the checks of a
+        config read back from a run directory. Returns ``self``.
         """
         for f in dataclasses.fields(self):
             if f.type in (bool, "bool"):
@@ -185,8 +187,9 @@ class RunConfig:
                   "checkpoint_every", "an int >= 0 (0 = only at the end)")
         self.need(is_int(self.torch_threads) and self.torch_threads >= 0, "torch_threads",
                   "an int >= 0 (0 = all CPUs this process may use)")
-        self.need(isinstance(self.device, str) and _device_ok(self.device), "device",
-                  "a torch device string that exists here, e.g. 'cpu', 'cuda' or 'cuda:0'")
+        self.need(isinstance(self.device, str) and (not env or _device_ok(self.device)),
+                  "device", "a torch device string that exists here, e.g. 'cpu', 'cuda' or "
+                  "'cuda:0'")  # (env=False: a run read back may have trained elsewhere)
         self.need(is_int(self.seed_groups) and 1 <= self.seed_groups <= max(1, len(self.seeds)),
                   "seed_groups", f"an int in [1, number of seeds = {len(self.seeds)}]")
         if self.seed_groups != 1 and self.algo:
@@ -199,7 +202,7 @@ class RunConfig:
         if self.precision == "bf16":
             self.need(self.BF16, "precision", f"'fp32' for --algo {self.algo} (bf16 is an "
                       "option of the PPO and DDPG updates)")
-            why = bf16_unsupported(self.device)
+            why = bf16_unsupported(self.device) if env else ""
             if why:
                 raise invalid("precision", self.precision, f"'fp32' on this machine ({why})")
         self.need(isinstance(self.env_kwargs, dict)
@@ -210,6 +213,9 @@ class RunConfig:
         self._validate_fields()
         self.need(not is_int(self.total_steps) or self.total_steps <= MAX_TOTAL_STEPS,
                   "total_steps", f"an int <= {MAX_TOTAL_STEPS:_} (environment steps per seed)")
+        if not env:
+            check_env_id(self.env_id)
+            return self
 
         self.need(isinstance(self.env_id, str) and len(self.env_id) > 0, "env_id",
                   "a registered Gymnasium id such as 'Hopper-v5'")
@@ -428,7 +434,8 @@ MAX_TOTAL_STEPS = 10**12
 """Largest ``total_steps``: a trillion env steps per seed, far past any run (a mistyped
 ``1e20`` is refused instead of accepted)."""
 
-ADDED_FIELDS: dict[str, Any] = {"seed_groups": 1, "precision": "fp32", "gait_episodes": 3}
+ADDED_FIELDS: dict[str, Any] = {"seed_groups": 1, "precision": "fp32", "gait_episodes": 3,
+                                "env_kwargs": {}}
 """Fields added after runs were written (config.json, checkpoints, archives), with the value
 a config without them means: a run written before them resumes and pools with newer ones.
 (``gait_episodes``: runs finished before the final evaluation labelled gaits were labelled

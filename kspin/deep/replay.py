@@ -66,6 +66,7 @@ class ReplayBuffer:
             path = directory / f"{name}.npy"
             arr = None
             if path.exists():
+                _refuse_truncated(path)
                 try:
                     arr = np.lib.format.open_memmap(path, mode="r+")
                 except ValueError:
@@ -139,3 +140,27 @@ class ReplayBuffer:
             arr[:, slots] = d["preimage"][name]
         self.ptr = int(d["ptr"])
         self.size = int(d["size"])
+
+
+def _refuse_truncated(path: Path) -> None:
+    """A ``ValueError`` naming ``path`` when the ``.npy`` file is shorter than its own header
+    says (a copy or a disk that stopped part-way): ``numpy.memmap`` would otherwise extend it
+    with zeros without a word, and a resumed run would train on them."""
+    try:
+        with open(path, "rb") as f:
+            version = np.lib.format.read_magic(f)
+            read = {(1, 0): np.lib.format.read_array_header_1_0,
+                    (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+            if read is None:
+                raise ValueError(f"format version {version}")
+            shape, _, dtype = read(f)
+            need = f.tell() + int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    except (ValueError, OSError, EOFError) as exc:
+        raise ValueError(f"replay: {path} is not a .npy file ({type(exc).__name__}: {exc}); "
+                         "accepted: the replay file the run wrote (the run cannot resume "
+                         "without it: start it again)") from None
+    have = path.stat().st_size
+    if have < need:
+        raise ValueError(f"replay: {path} is truncated ({have} bytes, its header needs "
+                         f"{need}); accepted: the replay file the run wrote, whole (the run "
+                         "cannot resume without it: start it again)")

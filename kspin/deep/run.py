@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import io
+import dataclasses
 import json
 import math
 import time
@@ -174,11 +175,20 @@ def read_config(run_dir: Path, what: str = "run_dir") -> RunConfig:
         raise ValueError(f"{what}: {run_dir} has no {CONFIG}; accepted: a kspin.deep run "
                          "directory")
     try:
-        return config_from_dict(json.loads(cfg_path.read_text()))
+        d = json.loads(cfg_path.read_text())
+        cfg = config_from_dict(d).validate(env=False)
     except (json.JSONDecodeError, UnicodeDecodeError, TypeError) as exc:
         raise ValueError(f"{what}: {cfg_path} is not a kspin config "
                          f"({type(exc).__name__}: {exc}); accepted: the config.json "
                          "a run wrote") from None
+    except ValueError as exc:
+        raise ValueError(f"{what}: {cfg_path}: {exc}") from None
+    missing = sorted({f.name for f in dataclasses.fields(cfg)} - set(d) - set(ADDED_FIELDS)
+                     - {"out"})
+    if missing:  # a run writes every field: a missing one would silently take its default
+        raise ValueError(f"{what}: {cfg_path} has no {missing}; accepted: the config.json a "
+                         "run wrote (every field of its config)")
+    return cfg
 
 
 # ---------------------------------------------------------------------------------- metrics

@@ -158,3 +158,39 @@ def test_the_upgrade_command_wants_the_trust_flag(tmp_path, capsys) -> None:
         main(["upgrade", str(tmp_path)])
     assert "--trust-pickles: not given" in capsys.readouterr().err
     assert main(["upgrade", str(tmp_path), "--trust-pickles"]) == 0  # nothing to convert
+
+
+def test_a_truncated_replay_file_is_refused_not_zero_extended(tmp_path, monkeypatch) -> None:
+    """numpy.memmap would extend a short .npy with zeros; resuming refuses it, naming it."""
+    from .test_ddpg import tiny_ddpg
+
+    out = tmp_path / "run"
+    _stop_at(monkeypatch, 3)
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny_ddpg(out=str(out), checkpoint_every=1))
+    monkeypatch.undo()
+    obs = next(out.rglob("obs.npy"))
+    data = obs.read_bytes()
+    obs.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueError, match=rf"replay: {obs} is truncated \({len(data) // 2} "
+                       rf"bytes, its header needs {len(data)}\)"):
+        train(resume=out)
+    assert obs.stat().st_size == len(data) // 2  # left as it was found
+
+
+def test_a_config_json_missing_a_field_is_refused_naming_it(tmp_path) -> None:
+    """A run writes every field; a config.json without one would silently take the default
+    (another run than the one the directory holds)."""
+    from kspin.deep.run import read_config
+
+    out = train(tiny_config(out=str(tmp_path / "run"), eval_episodes=0))
+    cfg = json.loads((out / "config.json").read_text())
+    del cfg["gamma"]
+    (out / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(ValueError, match=r"run_dir: .*config.json has no \['gamma'\]"):
+        read_config(out)
+    cfg["hidden_sizes"] = "big"
+    cfg["gamma"] = 0.99
+    (out / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(ValueError, match=r"hidden_sizes"):
+        load_policy(out, 0)
