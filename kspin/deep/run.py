@@ -20,8 +20,8 @@ wall-clock columns ``charts/SPS`` and ``time/elapsed_s``).
 from __future__ import annotations
 
 import csv
-import io
 import dataclasses
+import io
 import json
 import math
 import time
