@@ -57,6 +57,7 @@ from kspin.deep.checkpoint import (
     load_policy_file,
 )
 from kspin.deep.config import RunConfig
+from kspin.deep.processes import die_with_parent
 
 GROUP_CONFIG = "group_config.json"
 """The group's config, written by the parent before the group's first start."""
@@ -178,21 +179,6 @@ def _write_metrics(cfg: RunConfig, run_dir: Path, written: int = -1,
 # ---------------------------------------------------------------------------------- processes
 PARENT_ENV = "KSPIN_SEED_GROUPS_PARENT"
 """Environment variable holding the parent's pid, for the group to check it is alive."""
-
-
-def _die_with_parent() -> None:
-    """In a group process: be killed when the parent dies (Linux ``PR_SET_PDEATHSIG``), and
-    exit at once if it died before that was set."""
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-
-            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass  # the parent's finally-clause still stops its groups on an error
-    parent = os.environ.get(PARENT_ENV)
-    if parent is not None and os.getppid() != int(parent):
-        raise SystemExit("seed group: the parent process is gone")
 
 
 def _start(gdir: Path, threads: int) -> subprocess.Popen:
@@ -324,7 +310,7 @@ def _evaluate(cfg: RunConfig, run_dir: Path, algo_cls: Any, quiet: bool) -> None
 
 def _group_main(gdir: Path) -> None:
     """Train one group (a new run from its ``group_config.json``, else resumed)."""
-    _die_with_parent()
+    die_with_parent(PARENT_ENV, "seed group")
     from kspin.deep.run import config_from_dict, train
 
     if (gdir / CONFIG).exists():

@@ -90,9 +90,12 @@ from typing import Any
 
 from kspin.deep.checkpoint import CONFIG, EVAL, atomic_write_json
 from kspin.deep.config import RunConfig, available_cpus
+from kspin.deep.processes import die_with_parent
 from kspin.validation import invalid
 
 LOCK = "sweep.lock"
+PARENT_ENV = "KSPIN_SWEEP_PARENT"
+"""Environment variable with the local backend driver's pid, for its workers."""
 FAILED = "sweep_failed.json"
 POINT = "sweep_point.json"
 INDEX = "index.json"
@@ -348,9 +351,12 @@ def _locked_by_other(point_dir: Path) -> bool:
 
 
 def point_status(point_dir: Path) -> tuple[str, str | None]:
-    """(status, last error line or None) of a point, from its directory alone."""
+    """(status, last error line or None) of a point, from its directory alone. A point whose
+    ``eval.json`` cannot be read as an evaluation is ``failed``, naming the file (it would
+    otherwise count as done with no result)."""
     if (point_dir / EVAL).exists():
-        return "done", None
+        damage = _eval_damage(point_dir / EVAL)
+        return ("done", None) if damage is None else ("failed", damage)
     if _locked_by_other(point_dir):
         return "running", None
     if (point_dir / FAILED).exists():
@@ -362,6 +368,18 @@ def point_status(point_dir: Path) -> tuple[str, str | None]:
     if (point_dir / CONFIG).exists():
         return "interrupted", None
     return "pending", None
+
+
+def _eval_damage(path: Path) -> str | None:
+    """What is wrong with an ``eval.json`` (None if it reads as an evaluation)."""
+    from kspin.deep.stats import seed_means
+
+    try:
+        seed_means(json.loads(path.read_text()))
+    except (OSError, UnicodeDecodeError, ValueError, TypeError, KeyError, AttributeError) as exc:
+        return (f"{EVAL}: {path} is damaged ({type(exc).__name__}: {str(exc)[:200]}); "
+                "accepted: the eval.json a finished run writes")
+    return None
 
 
 def _summary(point_dir: Path) -> dict[str, Any] | None:
@@ -488,7 +506,7 @@ def run_local(spec: Spec | Sequence[Spec], jobs: int, retry_failed: bool = False
     running: dict[Path, tuple[subprocess.Popen, Point, Spec]] = {}
     for s in specs:
         write_index(s)
-    env = dict(os.environ)
+    env = {**os.environ, PARENT_ENV: str(os.getpid())}  # workers die with this driver
     while todo or running:
         while todo and len(running) < jobs:
             sp, p = todo.pop(0)
@@ -619,6 +637,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--run-point", metavar="POINT_DIR", help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     if a.run_point:
+        die_with_parent(PARENT_ENV, "sweep worker")  # the driver's death ends its workers
         return 0 if run_point(a.run_point) in ("done", "running") else 1
     try:
         if a.archive and a.archive.endswith(".toml"):

@@ -68,7 +68,11 @@ def read_system(run_dir: str | Path) -> list[dict[str, Any]]:
     path = Path(run_dir) / SYSTEM
     if not path.is_file():
         return []
-    entries = json.loads(path.read_text())
+    try:
+        entries = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"run_dir: {path} is not JSON ({type(exc).__name__}: {exc}); "
+                         "accepted: the system.json a run writes") from None
     if not isinstance(entries, list):
         raise ValueError(f"run_dir: {path} is not a JSON list; accepted: the system.json a "
                          "run writes")

@@ -41,7 +41,7 @@ class Planted:
 
 
 @pytest.mark.parametrize("task", TASKS)
-def test_env_state_as_arrays_continues_bit_for_bit(task: str) -> None:
+def test_env_state_as_arrays_continues_bit_for_bit(task: str, tmp_path: Path) -> None:
     """get_state -> a weights_only torch file -> set_state on fresh envs: the next 200 steps
     (episodes ending and resetting included) equal the original's, on all six tasks."""
     rng = np.random.default_rng(0)
@@ -51,10 +51,9 @@ def test_env_state_as_arrays_continues_bit_for_bit(task: str) -> None:
         a.step(rng.uniform(a.low, a.high, size=(1, 2, a.act_dim)))
     buf = io.BytesIO()
     torch.save(a.get_state(), buf)
-    path = Path(f"/tmp/kspin-envstate-{task}.pt")
+    path = tmp_path / "state.pt"
     path.write_bytes(buf.getvalue())
     state = load_data_file(path, "checkpoint", "a checkpoint")
-    path.unlink()
     b = EnvSet(task, (3,), 2, 1000)
     b.reset_all()
     b.set_state(state)

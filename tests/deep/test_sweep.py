@@ -442,3 +442,45 @@ def test_sweep_edges_are_refused_naming_what_is_wrong(tmp_path: Path) -> None:
     (point / "sweep.lock").mkdir()
     with pytest.raises(ValueError, match=r"sweep.lock: got .*it is a directory"):
         _locked_by_other(point)
+
+
+@pytest.mark.slow
+def test_killing_the_driver_alone_ends_its_workers(tmp_path: Path) -> None:
+    """SIGKILL to the local backend's driver only (not its process group): its workers die
+    with it (PR_SET_PDEATHSIG) instead of training on as orphans holding the points' locks,
+    and the points resume as interrupted."""
+    from held_runs import alive
+
+    spec = write_spec(tmp_path, TINY.format(out=tmp_path / "o", steps=1280))
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "kspin.deep.sweep", "--jobs", "2",
+                             "--quiet", str(spec)], env=stop_at_env(env, 3),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers = wait_children_stopped(proc, 2)
+    proc.send_signal(signal.SIGKILL)  # the driver alone
+    proc.wait()
+    t0 = time.time()
+    while any(alive(w) for w in workers):
+        assert time.time() - t0 < 30, "a worker outlived its driver"
+        time.sleep(0.05)
+    names = ("lam=0.0", "lam=0.125")
+    while "running" in (status := [point_status(tmp_path / "o" / n)[0] for n in names]):
+        assert time.time() - t0 < 30, f"a dead worker's lock is still held: {status}"
+        time.sleep(0.05)
+    assert status == ["interrupted", "interrupted"], status
+
+
+def test_a_damaged_eval_json_fails_the_point_naming_it(tmp_path: Path) -> None:
+    """Garbage in a point's eval.json is not a finished point with no result."""
+    from kspin.deep.system import read_system
+
+    point = tmp_path / "p"
+    point.mkdir()
+    (point / "eval.json").write_text("{not json")
+    status, err = point_status(point)
+    assert status == "failed" and err.startswith(f"eval.json: {point / 'eval.json'} is damaged")
+    (point / "eval.json").write_text('{"seeds": {"0": {"mean": "high"}}}')
+    assert point_status(point)[0] == "failed"
+    (point / "system.json").write_text("\x00garbage")
+    with pytest.raises(ValueError, match=r"run_dir: .*system.json is not JSON"):
+        read_system(point)
