@@ -2,7 +2,7 @@
 """Set up the project's virtual environment and run a task; needs only python3.
 
     python3 dev.py demo    # python examples/blackmailer.py
-    python3 dev.py test    # ruff + the default (fast) pytest suite
+    python3 dev.py test    # ruff + the default (fast) pytest suite, on every core (xdist)
     python3 dev.py slow    # the slow tests (benchmarks-sized, not run in CI)
     python3 dev.py shell   # print the path of the environment's python
 
@@ -58,7 +58,8 @@ def main(argv: list[str]) -> int:
         rc = run("-m", "ruff", "check", ".")
         if rc != 0:
             return rc
-        return run("-m", "pytest", "-q", *rest)
+        # every core (pytest-xdist), and the 10 slowest tests named at the end
+        return run("-m", "pytest", "-q", "-n", "auto", "--durations=10", *rest)
     return run("-m", "pytest", "-q", "-m", "slow", *rest)
 
 

@@ -145,7 +145,9 @@ class ReplayBuffer:
 def _refuse_truncated(path: Path) -> None:
     """A ``ValueError`` naming ``path`` when the ``.npy`` file is shorter than its own header
     says (a copy or a disk that stopped part-way): ``numpy.memmap`` would otherwise extend it
-    with zeros without a word, and a resumed run would train on them."""
+    with zeros without a word, and a resumed run would train on them. A file that is not a
+    ``.npy`` at all is left to the caller (made anew, and refused by
+    :meth:`ReplayBuffer.load_state_dict` when the checkpoint holds transitions)."""
     try:
         with open(path, "rb") as f:
             version = np.lib.format.read_magic(f)
@@ -155,10 +157,8 @@ def _refuse_truncated(path: Path) -> None:
                 raise ValueError(f"format version {version}")
             shape, _, dtype = read(f)
             need = f.tell() + int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
-    except (ValueError, OSError, EOFError) as exc:
-        raise ValueError(f"replay: {path} is not a .npy file ({type(exc).__name__}: {exc}); "
-                         "accepted: the replay file the run wrote (the run cannot resume "
-                         "without it: start it again)") from None
+    except (ValueError, OSError, EOFError):
+        return  # not a .npy at all: counted as missing (refused if the checkpoint needs it)
     have = path.stat().st_size
     if have < need:
         raise ValueError(f"replay: {path} is truncated ({have} bytes, its header needs "
