@@ -111,7 +111,8 @@ class PPOH(PPO):
     """Stable-Baselines3's PPO with the H-term of eq. (17) on D2 windows (module docstring).
 
     Args:
-        policy, env: as ``stable_baselines3.PPO`` (a ``Box`` observation and action space).
+        policy, env: as ``stable_baselines3.PPO`` (a flat ``Box`` observation space, a ``Box``
+            action space).
         lam: H-term temperature lambda (Table 6: 2^-3); 0 is SB3's PPO exactly.
         k: window length K (Table 6: 16); at most the env's time limit.
         h_gamma: the H-term's discount; ``None`` uses ``gamma`` (the paper), the authors'
@@ -155,10 +156,12 @@ class PPOH(PPO):
                 self.d2_episodes = RolloutEpisodes(self.n_envs)  # another env: no episode runs on
             return
         if not isinstance(self.observation_space, spaces.Box) or \
+                len(self.observation_space.shape) != 1 or \
                 not isinstance(self.action_space, spaces.Box):
             raise invalid("env", got=f"observation space {self.observation_space} and action "
-                          f"space {self.action_space}", accepted="Box observations and Box "
-                          "actions (the H-term's log-densities of continuous actions)")
+                          f"space {self.action_space}", accepted="flat (1-D) Box observations "
+                          "and Box actions (the H-term's log-densities of continuous actions; "
+                          "D2 keeps observations as vectors)")
         self.hterm.gamma, self.hterm.batch_size = self.gamma, self.batch_size
         self.hterm._validate_hterm()
         if self.env is not None:

@@ -194,7 +194,7 @@ def test_bad_arguments_are_refused_naming_them(kwargs, message) -> None:
 
 
 def test_discrete_actions_are_refused() -> None:
-    with pytest.raises(ValueError, match=r"env: got observation space .* accepted: Box"):
+    with pytest.raises(ValueError, match=r"env: got observation space .* accepted: flat \(1-D\) Box"):
         PPOH("MlpPolicy", make_vec_env("CartPole-v1", n_envs=1), **SMALL)
 
 
