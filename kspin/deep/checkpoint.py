@@ -7,9 +7,12 @@ either the previous or the new complete file, never a torn one.
 
 from __future__ import annotations
 
+import errno
+import io
 import json
 import os
 import pickle
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -30,13 +33,30 @@ GROUPS_DIR = "groups"
 """Where a run trained in seed groups keeps one run directory per group (kspin.deep.seed_groups)."""
 
 
+class DiskFullError(OSError):
+    """No space left on the device while writing a file (``errno.ENOSPC``); the file's
+    previous version, if any, is intact."""
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically."""
+    """Write ``data`` to ``path`` atomically. A full disk is a :class:`DiskFullError` naming
+    the path and the bytes needed and free; the temporary file is removed and the previous
+    ``path`` (a checkpoint, say) left as it was."""
+    path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        if exc.errno == errno.ENOSPC:
+            free = shutil.disk_usage(path.parent).free
+            raise DiskFullError(errno.ENOSPC, f"no space left on the device of {path} while "
+                                f"writing it ({len(data)} bytes, {free} free); its previous "
+                                "version is intact: free space, then resume") from None
+        raise
     os.replace(tmp, path)
 
 
@@ -49,13 +69,11 @@ def atomic_write_json(path: Path, obj: Any) -> None:
 
 
 def atomic_torch_save(path: Path, obj: Any) -> None:
-    """``torch.save`` through a temporary file and ``os.replace``."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        torch.save(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    """``torch.save`` into memory, then :func:`atomic_write_bytes` (so that a full disk is
+    reported as such, not as torch's "unexpected pos" from a half-written zip)."""
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 _DATA_DTYPES = sorted({type(np.dtype(c)) for c in "?bhilqBHILQefdgFDGSUV"}, key=str)

@@ -22,6 +22,8 @@ arrays durable up to the checkpoint.
 
 from __future__ import annotations
 
+import errno
+import os
 from pathlib import Path
 from typing import Any
 
@@ -75,6 +77,7 @@ class ReplayBuffer:
                     arr = None
             if arr is None:
                 arr = np.lib.format.open_memmap(path, mode="w+", dtype=np.float32, shape=shape)
+                _reserve(path)
                 self.created.append(str(path))
             self.arrays[name] = arr
         self.ptr = 0
@@ -164,3 +167,23 @@ def _refuse_truncated(path: Path) -> None:
         raise ValueError(f"replay: {path} is truncated ({have} bytes, its header needs "
                          f"{need}); accepted: the replay file the run wrote, whole (the run "
                          "cannot resume without it: start it again)")
+
+
+def _reserve(path: Path) -> None:
+    """Allocate the blocks of a new (sparse) memory-mapped file now: another writer filling
+    the disk later would otherwise kill the run with SIGBUS when a page is first written.
+    A full disk is a ``ValueError`` naming the file; a file system without ``fallocate``
+    keeps the sparse file."""
+    if not hasattr(os, "posix_fallocate"):
+        return
+    size = path.stat().st_size
+    with open(path, "r+b") as f:
+        try:
+            os.posix_fallocate(f.fileno(), 0, size)
+        except OSError as exc:
+            if exc.errno == errno.ENOSPC:
+                raise ValueError(f"replay: no space left on the device of {path} for its "
+                                 f"{size} bytes; accepted: a disk with room for the replay "
+                                 "buffers (reduce --buffer-size or --seeds)") from None
+            if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+                raise

@@ -193,3 +193,47 @@ def test_a_config_json_missing_a_field_is_refused_naming_it(tmp_path) -> None:
     (out / "config.json").write_text(json.dumps(cfg))
     with pytest.raises(ValueError, match=r"hidden_sizes"):
         load_policy(out, 0)
+
+
+def test_a_full_disk_while_checkpointing_keeps_the_previous_checkpoint(tmp_path, monkeypatch):
+    """ENOSPC while a checkpoint is written is reported as such, naming the file; the
+    previous checkpoint and nothing else is left (no half-written temporary file)."""
+    import errno
+    import os
+
+    from kspin.deep import checkpoint as ck
+
+    path = tmp_path / "checkpoint.pt"
+    ck.atomic_torch_save(path, {"update": 1})
+    before = path.read_bytes()
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(ck.os, "fsync", full)
+    with pytest.raises(ck.DiskFullError, match=rf"no space left on the device of {path} while "
+                       r"writing it \(\d+ bytes, \d+ free\); its previous version is intact"):
+        ck.atomic_torch_save(path, {"update": 2})
+    assert path.read_bytes() == before and sorted(os.listdir(tmp_path)) == ["checkpoint.pt"]
+
+
+def test_replay_files_are_reserved_when_created(tmp_path, monkeypatch) -> None:
+    """New replay files get their blocks at once (no SIGBUS when another writer fills the
+    disk later); no room is an error naming the file."""
+    import errno
+    import os
+
+    from kspin.deep import replay
+    from kspin.deep.replay import ReplayBuffer
+
+    buf = ReplayBuffer(2, 1000, 5, 2, tmp_path / "r")
+    st = (tmp_path / "r" / "obs.npy").stat()
+    assert st.st_blocks * 512 >= st.st_size  # allocated, not sparse
+    assert buf.arrays["obs"].shape == (2, 1000, 5)
+
+    def full(fd, offset, size):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(replay.os, "posix_fallocate", full)
+    with pytest.raises(ValueError, match=r"replay: no space left on the device of .*obs.npy"):
+        ReplayBuffer(2, 1000, 5, 2, tmp_path / "r2")
