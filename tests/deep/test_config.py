@@ -299,3 +299,9 @@ def test_env_kwargs_the_env_cannot_run_with_are_refused_before_the_run_starts(tm
     with pytest.raises(ValueError, match=r"total_steps: got 100000000000000000000, accepted: "
                        r"an int <= 1_000_000_000_000"):
         tiny_config(total_steps=10**20).validate()
+
+
+def test_k_longer_than_a_rollout_is_refused() -> None:
+    with pytest.raises(ValueError, match=r"k: got 100, accepted: an int in \[1, n_steps = 64\]"):
+        tiny_config(k=100, n_steps=64, total_steps=128).validate()
+    tiny_config(k=64, n_steps=64, total_steps=128, minibatch_size=32).validate()
