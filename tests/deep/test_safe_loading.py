@@ -221,7 +221,6 @@ def test_replay_files_are_reserved_when_created(tmp_path, monkeypatch) -> None:
     """New replay files get their blocks at once (no SIGBUS when another writer fills the
     disk later); no room is an error naming the file."""
     import errno
-    import os
 
     from kspin.deep import replay
     from kspin.deep.replay import ReplayBuffer
