@@ -38,7 +38,9 @@ from typing import Any
 import numpy as np
 
 from kspin.deep.checkpoint import atomic_write_bytes, atomic_write_json
+from kspin.deep.config import RunConfig
 from kspin.deep.envs import STREAM_EVAL, action_bounds, derive_seed, make_env, obs_encoder
+from kspin.deep.evaluate import Policy
 from kspin.deep.run import load_policy, read_config
 from kspin.deep.stats import DEFAULT_RESAMPLES, compare_agreement, policy_disagreement, probe_states
 from kspin.validation import invalid
@@ -52,12 +54,17 @@ def probe_episode_observations(run_dir: str | Path, seed: int,
     """``[T, obs_dim]`` raw observations of test episode ``episode`` of ``seed`` (the states
     its final deterministic policy acted in: the episode eval.json's return ``episode`` is
     from)."""
-    cfg = read_config(Path(run_dir))
-    policy = load_policy(run_dir, seed)
+    return _episode_observations(read_config(Path(run_dir)), load_policy(run_dir, seed), seed,
+                                 episode)
+
+
+def _episode_observations(cfg: RunConfig, policy: Policy, seed: int,
+                          episode: int) -> np.ndarray:
+    """:func:`probe_episode_observations` with the run's config and the seed's policy."""
     env = make_env(cfg.env_id, cfg.env_kwargs)
     obs_dim, encode = obs_encoder(env.observation_space)
     if encode is not None:
-        raise invalid("run_dir", str(run_dir), "a run on a Box observation space")
+        raise invalid("env_id", cfg.env_id, "a task with Box observations (the probe states are vectors)")
     t_max = cfg.resolved_max_episode_steps()
     obs, _ = env.reset(seed=derive_seed(seed, STREAM_EVAL, episode))
     seen = []
@@ -74,8 +81,13 @@ def probe_episode_observations(run_dir: str | Path, seed: int,
 def seed_actions(run_dir: str | Path, states: np.ndarray) -> np.ndarray:
     """``[n_seeds, P, act_dim]``: every seed's deterministic action on ``states [P,
     obs_dim]`` (clipped to the bounds), in the run's seed order."""
-    cfg = read_config(Path(run_dir))
-    return np.stack([load_policy(run_dir, s)(states) for s in cfg.seeds])
+    return np.stack([policy(states) for policy in
+                     _seed_policies(run_dir, read_config(Path(run_dir)))])
+
+
+def _seed_policies(run_dir: str | Path, cfg: RunConfig) -> list[Policy]:
+    """Every seed's final policy, in the run's seed order (each loaded once)."""
+    return [load_policy(run_dir, s) for s in cfg.seeds]
 
 
 def measure(runs: Mapping[str, str | Path], baseline: str, per_episode: int = 50,
@@ -101,14 +113,15 @@ def measure(runs: Mapping[str, str | Path], baseline: str, per_episode: int = 50
     env = make_env(cfgs[names[0]].env_id, cfgs[names[0]].env_kwargs)
     low, high, _ = action_bounds(env.action_space)
     env.close()
+    policies = {n: _seed_policies(runs[n], cfgs[n]) for n in names}
     episodes, origin_arm, origin_seed = [], [], []
     for i, n in enumerate(names):
-        for s in cfgs[n].seeds:
-            episodes.append(probe_episode_observations(runs[n], s))
+        for s, policy in zip(cfgs[n].seeds, policies[n], strict=True):
+            episodes.append(_episode_observations(cfgs[n], policy, s, PROBE_EPISODE))
             origin_arm.append(i)
             origin_seed.append(s)
     states, from_episode = probe_states(episodes, per_episode, rng=rng)
-    actions = {n: seed_actions(runs[n], states) for n in names}
+    actions = {n: np.stack([policy(states) for policy in policies[n]]) for n in names}
     report: dict[str, Any] = {
         "env_id": cfgs[names[0]].env_id, "baseline": baseline,
         "probe": {"episode": PROBE_EPISODE, "per_episode": per_episode,

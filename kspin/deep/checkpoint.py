@@ -29,6 +29,9 @@ POLICY = "policy.pt"
 CONFIG = "config.json"
 METRICS = "metrics.csv"
 EVAL = "eval.json"
+CHECKPOINT_FORMAT = 3
+"""3: env states as arrays and plain values (2, before 2026-12-21: pickles; :func:`upgrade`
+converts)."""
 GROUPS_DIR = "groups"
 """Where a run trained in seed groups keeps one run directory per group (kspin.deep.seed_groups)."""
 
@@ -149,13 +152,9 @@ def load_policy_file(path: Path) -> dict[str, Any]:
                           "containers only (loaded with weights_only=True)")
 
 
-class _AttrsHolder:
-    """Carries a format-2 env ``__dict__`` to :func:`kspin.deep.envs.env_attrs_state`."""
-
-
 def upgrade(run_dir: Path) -> list[Path]:
     """Convert the format-2 checkpoints of ``run_dir`` (and of its seed groups) to format 3:
-    each env's pickled state becomes arrays (:func:`kspin.deep.envs.mjdata_state`,
+    each env's pickled state becomes arrays and data (:func:`kspin.deep.envs.mjdata_state`,
     :func:`kspin.deep.envs.env_attrs_state`). **Unpickles the files**: only for checkpoints
     you wrote. Written atomically; returns the files converted."""
     from kspin.deep.envs import env_attrs_state, mjdata_state
@@ -171,12 +170,10 @@ def upgrade(run_dir: Path) -> list[Path]:
                 st["mujoco"] = mjdata_state(pickle.loads(st.pop("mjdata")))
                 changed = True
             elif "dict" in st:
-                holder = _AttrsHolder()
-                holder.__dict__.update(pickle.loads(st.pop("dict")))
-                st["attrs"] = env_attrs_state(holder)  # type: ignore[arg-type]
+                st["attrs"] = env_attrs_state(pickle.loads(st.pop("dict")), "the env")
                 changed = True
         if changed:
-            state["format"] = 3
+            state["format"] = CHECKPOINT_FORMAT
             atomic_torch_save(path, state)
             done.append(path)
     return done

@@ -42,8 +42,17 @@ def is_num(x: Any) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
+class FieldChecks:
+    """What every config's field checks share: :meth:`need`."""
+
+    def need(self, cond: bool, name: str, accepted: str) -> None:
+        """Raise :func:`kspin.validation.invalid` for field ``name`` unless ``cond``."""
+        if not cond:
+            raise invalid(name, getattr(self, name), accepted)
+
+
 @dataclass
-class RunConfig:
+class RunConfig(FieldChecks):
     """Settings of a run that do not depend on the algorithm.
 
     ``total_steps`` counts environment steps *per seed*. All seeds train in one process as
@@ -150,11 +159,6 @@ class RunConfig:
         return os.path.join("runs", name)
 
     # ------------------------------------------------------------------------------ checks
-    def need(self, cond: bool, name: str, accepted: str) -> None:
-        """Raise :func:`kspin.validation.invalid` for field ``name`` unless ``cond``."""
-        if not cond:
-            raise invalid(name, getattr(self, name), accepted)
-
     def validate(self, env: bool = True) -> RunConfig:
         """Check every field; raise ``ValueError`` naming the field and its accepted range.
 
@@ -356,7 +360,7 @@ class RunConfig:
 
 
 @dataclass
-class HTermConfig:
+class HTermConfig(FieldChecks):
     """The H-term (Sec. 4.1-4.2, eq. (17); Alg. 1 line 15, Alg. 2 line 14) and buffer D2.
 
     Mixed into the config of every algorithm that carries the H-term; ``lam = 0`` is the
@@ -402,7 +406,7 @@ class HTermConfig:
         return self.gamma if self.h_gamma is None else self.h_gamma  # type: ignore[attr-defined]
 
     def _validate_hterm(self) -> None:
-        need = self.need  # type: ignore[attr-defined]
+        need = self.need
         need(is_num(self.lam) and self.lam >= 0, "lam", "a float >= 0 (0 = the plain algorithm)")
         need(is_int(self.k) and self.k >= 1, "k", "an int >= 1")
         need(is_int(self.d2_capacity) and self.d2_capacity >= 1, "d2_capacity", "an int >= 1")

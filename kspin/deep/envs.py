@@ -13,7 +13,7 @@ every array of ``mujoco.MjData`` (positions, velocities, warm-start, the derived
 an env reads before it steps, such as Ant's body positions) and its time, copied into the
 new env's own ``MjData``; arrays sized by the last step's contacts and constraints are
 rebuilt by the next ``mj_step`` before anything reads them. A run resumed from a checkpoint
-continues bit-identically (``tests/deep/test_envs_state.py``, on the six MuJoCo tasks).
+continues bit-identically (``tests/deep/test_safe_loading.py``, on the six MuJoCo tasks).
 Other envs (classic control, toy text) are restored from their instance attributes that
 are data (numbers, strings, arrays, plain containers); an attribute of any other kind that
 is not a constant of the env (a space, the spec) makes the env's state unsavable, refused
@@ -112,15 +112,16 @@ def set_mjdata_state(data: Any, state: dict[str, Any]) -> None:
     data.time = float(state["time"])
 
 
-def env_attrs_state(env: gym.Env) -> dict[str, Any]:
-    """A non-MuJoCo env's state: its instance attributes that are data (module docstring);
-    a ``ValueError`` naming the first attribute that is neither data nor a constant."""
+def env_attrs_state(attrs: dict[str, Any], owner: str) -> dict[str, Any]:
+    """A non-MuJoCo env's state from its instance attributes ``attrs`` (its ``__dict__``):
+    those that are data (module docstring); a ``ValueError`` naming the first attribute
+    that is neither data nor a constant (``owner``: the env's class name, for the message)."""
     out = {}
-    for k, v in env.__dict__.items():
+    for k, v in attrs.items():
         if k in ("_np_random", "_np_random_seed") or isinstance(v, _CONSTANT_TYPES):
             continue
         if not _is_data(v):
-            raise ValueError(f"attribute {k!r} of {type(env).__name__} is a "
+            raise ValueError(f"attribute {k!r} of {owner} is a "
                              f"{type(v).__name__}, which a checkpoint cannot store as data")
         out[k] = v
     return out
@@ -237,7 +238,7 @@ class EnvSet:
             if data is not None and type(data).__name__ == "MjData":
                 st["mujoco"] = mjdata_state(data)
             else:
-                st["attrs"] = env_attrs_state(env)
+                st["attrs"] = env_attrs_state(env.__dict__, type(env).__name__)
             states.append(st)
         return {"envs": states, "ep_len": self.ep_len.copy()}
 

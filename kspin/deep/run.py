@@ -36,6 +36,7 @@ import torch
 
 from kspin.deep.checkpoint import (
     CHECKPOINT,
+    CHECKPOINT_FORMAT,
     CONFIG,
     EVAL,
     GROUPS_DIR,
@@ -55,9 +56,6 @@ from kspin.deep.system import record_system
 TIME_COLUMNS = ("time/elapsed_s", "charts/SPS")
 """Wall-clock columns of metrics.csv: the only ones that differ between identical runs."""
 
-CHECKPOINT_FORMAT = 3
-"""3: env states as arrays and plain values (2, before 2026-12-21: pickles; ``python -m
-kspin.deep.checkpoint upgrade`` converts)."""
 
 ActFn = Callable[[np.ndarray], np.ndarray]
 """Deterministic action of ``S`` seeds: raw observations ``[S, B, obs_dim]`` -> actions

@@ -293,6 +293,11 @@ def _options(confidence: float, n_resamples: int, rng: Rng) -> np.random.Generat
     if isinstance(n_resamples, bool) or not isinstance(n_resamples, int | np.integer) \
             or n_resamples < 1:
         raise invalid("n_resamples", n_resamples, "an int >= 1")
+    return _generator(rng)
+
+
+def _generator(rng: Rng) -> np.random.Generator:
+    """``rng`` itself if it is a Generator, else a new one seeded with the int ``rng``."""
     if isinstance(rng, np.random.Generator):
         return rng
     if isinstance(rng, int | np.integer) and not isinstance(rng, bool) and rng >= 0:
@@ -497,7 +502,7 @@ def probe_states(episode_obs: Sequence[Any], per_episode: int, *, rng: Rng) -> t
     if isinstance(per_episode, bool) or not isinstance(per_episode, int | np.integer) \
             or per_episode < 1:
         raise invalid("per_episode", per_episode, "an int >= 1")
-    gen = _options(0.95, 1, rng)
+    gen = _generator(rng)
     if len(episode_obs) == 0:
         raise invalid("episode_obs", got="no episodes", accepted="one [T, obs_dim] array per "
                       "test episode, at least one")
@@ -572,8 +577,12 @@ def policy_disagreement(actions: Any, low: Any, high: Any) -> float:
     a, _ = _actions(actions, low, high, "actions")
     if a.shape[0] < 2:
         raise ValueError(f"actions: got {a.shape[0]} seed, accepted: at least 2 seeds")
-    d = pairwise_action_distance(a, low, high)
-    return float(d[np.triu_indices(a.shape[0], 1)].mean())
+    return _mean_over_pairs(pairwise_action_distance(a, low, high))
+
+
+def _mean_over_pairs(dist: np.ndarray) -> float:
+    """Mean of a symmetric distance matrix over its pairs ``i < j``."""
+    return float(dist[np.triu_indices(len(dist), 1)].mean())
 
 
 @dataclass(frozen=True)
@@ -645,8 +654,7 @@ def compare_agreement(
     a = a[sorted(range(len(a)), key=lambda i: a[i].tobytes())]
     b = b[sorted(range(len(b)), key=lambda i: b[i].tobytes())]
     da, db = pairwise_action_distance(a, low, high), pairwise_action_distance(b, low, high)
-    dis_a = float(da[np.triu_indices(len(da), 1)].mean())
-    dis_b = float(db[np.triu_indices(len(db), 1)].mean())
+    dis_a, dis_b = _mean_over_pairs(da), _mean_over_pairs(db)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = float(np.float64(dis_b) / dis_a)
 

@@ -82,10 +82,6 @@ class HTermSettings(HTermConfig):
     def h_minibatch_samples(self) -> int:
         return self.batch_size
 
-    def need(self, cond: bool, name: str, accepted: str) -> None:
-        if not cond:
-            raise invalid(name, getattr(self, name), accepted)
-
 
 class _StepRecorder:
     """A view of a ``VecEnv`` that records each step's rewards (before SB3 or
@@ -162,8 +158,7 @@ class PPOH(PPO):
                           f"space {self.action_space}", accepted="flat (1-D) Box observations "
                           "and Box actions (the H-term's log-densities of continuous actions; "
                           "D2 keeps observations as vectors)")
-        self.hterm.gamma, self.hterm.batch_size = self.gamma, self.batch_size
-        self.hterm._validate_hterm()
+        self.hterm.gamma, self.hterm.batch_size = self.gamma, self.batch_size  # (checked in __init__)
         if self.env is not None:
             self._check_env_fits(self.env)
         obs_dim = int(np.prod(self.observation_space.shape))
