@@ -37,8 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from kspin.deep.checkpoint import atomic_write_bytes, atomic_write_json
+from kspin.deep.checkpoint import EVAL, atomic_write_bytes, atomic_write_json
 from kspin.deep.config import RunConfig
+from kspin.deep.divergence import describe
 from kspin.deep.envs import STREAM_EVAL, action_bounds, derive_seed, make_env, obs_encoder
 from kspin.deep.evaluate import Policy
 from kspin.deep.run import load_policy, read_config
@@ -86,7 +87,19 @@ def seed_actions(run_dir: str | Path, states: np.ndarray) -> np.ndarray:
 
 
 def _seed_policies(run_dir: str | Path, cfg: RunConfig) -> list[Policy]:
-    """Every seed's final policy, in the run's seed order (each loaded once)."""
+    """Every seed's final policy, in the run's seed order (each loaded once); a run with a
+    seed whose training diverged is refused (it has no final policy to compare)."""
+    ev_path = Path(run_dir) / EVAL
+    if ev_path.is_file():
+        try:
+            per_seed = json.loads(ev_path.read_text()).get("seeds", {})
+        except (OSError, ValueError, AttributeError):
+            raise invalid("runs", str(ev_path), "a finished run's eval.json") from None
+        hit = [r["diverged"] for r in per_seed.values()
+               if isinstance(r, dict) and isinstance(r.get("diverged"), dict)]
+        if hit:
+            raise invalid("runs", str(run_dir), "runs whose seeds all finished ("
+                          + "; ".join(describe(r) for r in hit) + ")")
     return [load_policy(run_dir, s) for s in cfg.seeds]
 
 

@@ -10,11 +10,14 @@ from __future__ import annotations
 import argparse
 import ast
 import dataclasses
+import json
 import sys
 import types
 import typing
+from pathlib import Path
 from typing import Any
 
+from kspin.deep.checkpoint import EVAL
 from kspin.deep.config import RunConfig, field_docs
 from kspin.deep.run import ALGORITHMS, ALIASES, algorithm_for
 
@@ -150,7 +153,8 @@ def _algo_of(argv: list[str]) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the exit status (2 with a one-line message on bad input)."""
+    """Entry point; returns the exit status (2 with a one-line message on bad input; 3 when
+    the run finished but seeds of it diverged, docs/deep.md)."""
     from kspin.deep.run import train
 
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -181,4 +185,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"run directory: {run_dir}")
+    diverged = _diverged_seeds(run_dir)
+    if diverged:  # finished, and the warnings said why; the status says it to scripts
+        print(f"error: seeds {diverged} diverged (their training stopped; eval.json records "
+              "them): exit status 3", file=sys.stderr)
+        return 3
     return 0
+
+
+def _diverged_seeds(run_dir: Path) -> list[int]:
+    """The seeds a finished run's eval.json records as diverged."""
+    ev = Path(run_dir) / EVAL
+    return list(json.loads(ev.read_text()).get("diverged_seeds", [])) if ev.exists() else []

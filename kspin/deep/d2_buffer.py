@@ -292,6 +292,13 @@ class D2Buffer:
                 out[s] = -(r @ disc).mean()
         return out
 
+    def max_window_bytes(self) -> int:
+        """An upper bound on the bytes :meth:`state_dict`'s packed windows reach once D2 is
+        full (its windows' observations and actions unpacked; 0 for a rewards-only D2)."""
+        if self.obs is None or self.act is None:
+            return 0
+        return int(self.obs.nbytes + self.act.nbytes + self.obs.shape[0] * self.obs.shape[1] * 8)
+
     def state_dict(self) -> dict[str, Any]:
         """Rewards, ring pointers, sizes, episode counts and, unless rewards-only, the
         windows' observations and actions packed (:func:`pack_windows` over all seeds'

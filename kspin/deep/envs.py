@@ -183,6 +183,13 @@ class EnvSet:
         self.obs_dim, self._encode = obs_encoder(self.envs[0].observation_space)
         self.seeds = seeds
         self.ep_len = np.zeros((self.n_seeds, num_envs), dtype=np.int64)
+        self.stopped = np.zeros(self.n_seeds, dtype=bool)
+        """Seeds whose envs are no longer stepped (:meth:`stop`)."""
+
+    def stop(self, s: int) -> None:
+        """Stop stepping seed index ``s``'s envs (its training diverged): from now on
+        :meth:`step` returns zero observations and rewards and no episode end for them."""
+        self.stopped[s] = True
 
     def reset_all(self) -> np.ndarray:
         """First reset of every env with its derived seed; raw obs ``[S, E, obs_dim]``."""
@@ -212,9 +219,11 @@ class EnvSet:
         term = np.zeros((n_s, n_e), dtype=bool)
         trunc = np.zeros((n_s, n_e), dtype=bool)
         final: dict[tuple[int, int], np.ndarray] = {}
-        self.ep_len += 1
+        self.ep_len[~self.stopped] += 1
         for i, env in enumerate(self.envs):
             s, e = divmod(i, n_e)
+            if self.stopped[s]:
+                continue
             act = a[s, e] if self.discrete is None else self.discrete[1] + int(a[s, e, 0])
             obs, r, te, tr, _ = env.step(act)
             tr = bool(tr) or self.ep_len[s, e] >= self.max_episode_steps
@@ -240,7 +249,7 @@ class EnvSet:
             else:
                 st["attrs"] = env_attrs_state(env.__dict__, type(env).__name__)
             states.append(st)
-        return {"envs": states, "ep_len": self.ep_len.copy()}
+        return {"envs": states, "ep_len": self.ep_len.copy(), "stopped": self.stopped.copy()}
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore :meth:`get_state`'s output (a state of these envs: the same task)."""
@@ -251,6 +260,7 @@ class EnvSet:
                 env.__dict__.update(st["attrs"])
             env.np_random.bit_generator.state = st["np_random"]
         self.ep_len[...] = state["ep_len"]
+        self.stopped[...] = state.get("stopped", False)  # absent before divergence stops
 
     def close(self) -> None:
         for env in self.envs:

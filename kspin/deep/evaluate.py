@@ -10,7 +10,7 @@ each episode's return does not depend on which others run beside it.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -34,6 +34,7 @@ def evaluate(
     n_episodes: int,
     parallel: int = 10,
     description: str = "deterministic",
+    diverged: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """Run ``n_episodes`` deterministic test episodes per seed.
 
@@ -44,6 +45,11 @@ def evaluate(
         n_episodes: test episodes per seed.
         parallel: episodes of a seed run side by side.
         description: what the policy is (written into the result's ``policy``).
+        diverged: str(seed) -> divergence record (``kspin/deep/divergence.py``) of seeds
+            whose training diverged: they get no test episodes; their entry is
+            ``{"diverged": record, "returns": [], ..., "mean": None, "std": None}``, the
+            means and stds across seeds are over the other seeds (``None`` if none is left),
+            and ``diverged_seeds`` lists them (a key present only when a seed diverged).
 
     Returns:
         ``{"seeds": {str(seed): {"returns": [...], "lengths": [...], "reset_seeds": [...],
@@ -54,6 +60,12 @@ def evaluate(
         ``parallel`` episodes of a seed run side by side; :func:`load_policy` runs one).
     """
     n_s = len(cfg.seeds)
+    diverged = dict(diverged or {})
+    unknown = sorted(set(diverged) - {str(s) for s in cfg.seeds})
+    if unknown:
+        raise ValueError(f"diverged: got seeds {unknown}, accepted: seeds of the run "
+                         f"{list(cfg.seeds)}")
+    n_eps = np.array([0 if str(s) in diverged else n_episodes for s in cfg.seeds])
     t_max = cfg.resolved_max_episode_steps()
     par = max(1, min(parallel, n_episodes))
     envs = [[make_env(cfg.env_id, cfg.env_kwargs) for _ in range(par)] for _ in range(n_s)]
@@ -70,7 +82,7 @@ def evaluate(
 
     def start(s: int, e: int) -> None:
         j = int(next_ep[s])
-        if j >= n_episodes:
+        if j >= n_eps[s]:
             ep_of[s, e] = -1
             return
         next_ep[s] += 1
@@ -103,21 +115,25 @@ def evaluate(
             env.close()
     per_seed = {}
     for s, seed in enumerate(cfg.seeds):
+        m = int(n_eps[s])
         per_seed[str(seed)] = {
-            "returns": [float(x) for x in returns[s]],
-            "lengths": [int(x) for x in lengths[s]],
-            "reset_seeds": [derive_seed(seed, STREAM_EVAL, j) for j in range(n_episodes)],
-            "mean": float(returns[s].mean()) if n_episodes else None,  # JSON null
-            "std": float(returns[s].std()) if n_episodes else None,
+            **({"diverged": dict(diverged[str(seed)])} if str(seed) in diverged else {}),
+            "returns": [float(x) for x in returns[s, :m]],
+            "lengths": [int(x) for x in lengths[s, :m]],
+            "reset_seeds": [derive_seed(seed, STREAM_EVAL, j) for j in range(m)],
+            "mean": float(returns[s, :m].mean()) if m else None,  # JSON null
+            "std": float(returns[s, :m].std()) if m else None,
         }
-    means = np.array([v["mean"] for v in per_seed.values()], dtype=np.float64)
+    means = np.array([v["mean"] for v in per_seed.values() if v["mean"] is not None],
+                     dtype=np.float64)
     return {
         "env_id": cfg.env_id,
         "episodes_per_seed": n_episodes,
         "policy": f"{description}, clipped to the action bounds",
         "seeds": per_seed,
-        "mean_of_seed_means": float(means.mean()) if n_episodes else None,
-        "std_of_seed_means": float(means.std()) if n_episodes else None,
+        "mean_of_seed_means": float(means.mean()) if means.size else None,
+        "std_of_seed_means": float(means.std()) if means.size else None,
+        **({"diverged_seeds": sorted(int(s) for s in diverged)} if diverged else {}),
     }
 
 

@@ -816,7 +816,8 @@ def label_run(run_dir: str | Path, episodes: int = 10,
 
     Episode ``j`` of seed ``s`` starts from ``derive_seed(s, 4, j)`` (the run's test
     episodes). Each seed's :func:`label_seed` result goes to
-    ``eval["seeds"][str(s)]["gait"]``; the file is replaced atomically.
+    ``eval["seeds"][str(s)]["gait"]``; the file is replaced atomically. A seed whose
+    training diverged (eval.json's ``diverged``) gets no label.
 
     Returns:
         The updated eval dict.
@@ -849,6 +850,11 @@ def label_run(run_dir: str | Path, episodes: int = 10,
     ev = json.loads((run_dir / EVAL).read_text())
     max_steps = cfg.resolved_max_episode_steps()
     for s in chosen:
+        if "diverged" in ev.get("seeds", {}).get(str(s), {}):
+            if seeds is not None:  # asked for by name: say why there is no label
+                raise invalid("seeds", s, "seeds that finished (this one diverged: "
+                              "eval.json records it)")
+            continue  # no gait for a seed whose training diverged
         policy = load_policy(run_dir, s)
         resets = [derive_seed(s, STREAM_EVAL, j) for j in range(int(episodes))]
         gait = label_seed(cfg.env_id, policy, resets, cfg.env_kwargs, max_steps)

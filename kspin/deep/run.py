@@ -24,6 +24,7 @@ import dataclasses
 import io
 import json
 import math
+import shutil
 import time
 import warnings
 from abc import ABC, abstractmethod
@@ -49,6 +50,17 @@ from kspin.deep.checkpoint import (
     load_policy_file,
 )
 from kspin.deep.config import ADDED_FIELDS, RunConfig, bf16_unsupported
+from kspin.deep.d2_buffer import D2Buffer
+from kspin.deep.divergence import (
+    DivergedWarning,
+    describe,
+    diverged_record,
+    finite_per_seed,
+    first_nonfinite,
+    metric_finite,
+    put_seed_slice,
+    seed_slice,
+)
 from kspin.deep.envs import EnvSet, action_bounds, make_env, obs_encoder
 from kspin.deep.evaluate import Policy, evaluate
 from kspin.deep.system import record_system
@@ -83,6 +95,11 @@ class Algorithm(ABC):
     """Columns with a value per seed: each gets a mean-over-seeds column and ``/seed_<s>``."""
     policy_description: ClassVar[str] = "deterministic"
     """What :meth:`act` is, for eval.json (e.g. ``deterministic (Gaussian mean)``)."""
+    loss_metrics: ClassVar[tuple[str, ...]] = ()
+    """Per-seed metrics that are losses: a non-finite one means the seed diverged
+    (``kspin/deep/divergence.py``)."""
+    gradient_metrics: ClassVar[tuple[str, ...]] = ()
+    """Per-seed metrics that are gradient statistics (e.g. a pre-clipping norm), likewise."""
 
     def __init__(self, cfg: RunConfig, run_dir: Path) -> None:
         self.cfg = cfg
@@ -92,6 +109,21 @@ class Algorithm(ABC):
         """Intra-op threads of the gradient updates (the algorithm sets them)."""
         self.t_max = cfg.resolved_max_episode_steps()
         self.envs = EnvSet(cfg.env_id, cfg.seeds, cfg.num_envs, self.t_max, cfg.env_kwargs)
+        self.metric_counts: dict[str, np.ndarray] = {}
+        """Set by :meth:`iterate` where a per-seed metric averages a number of updates that
+        may be 0 (its NaN then means "no update", not a divergence): metric -> counts ``[S]``."""
+
+    @property
+    def stopped(self) -> np.ndarray:
+        """bool ``[S]``: seeds whose training stopped (diverged); their envs are not stepped,
+        and an algorithm may skip their other work."""
+        return self.envs.stopped
+
+    def seed_tensors(self) -> list[torch.Tensor]:
+        """The tensors with the seed on axis 0 whose finiteness is checked after each
+        iteration: by default every parameter of every network the algorithm holds."""
+        return [p for m in vars(self).values() if isinstance(m, torch.nn.Module)
+                for p in m.parameters()]
 
     @abstractmethod
     def iterate(self, iteration: int) -> tuple[dict[str, float], dict[str, np.ndarray]]:
@@ -239,6 +271,12 @@ class Run:
         self.rows: list[dict[str, str]] = []
         self.finished = False
         self.columns = metric_columns(self.algo_cls, cfg.seeds)
+        self.diverged: dict[str, dict[str, Any]] = {}
+        """str(seed) -> :func:`~kspin.deep.divergence.diverged_record` of each diverged seed."""
+        self.last_good: dict[str, Any] = {}
+        """str(seed) -> the diverged seed's policy state (:func:`seed_slice`) at the end of
+        its last iteration that ended finite."""
+        self._good: dict[str, Any] | None = None  # policy state after the last iteration
 
     def state_dict(self) -> dict[str, Any]:
         return {
@@ -249,6 +287,8 @@ class Run:
             "elapsed": self.elapsed,
             "finished": self.finished,
             "rows": list(self.rows),
+            "diverged": {s: {"record": dict(r), "policy": self.last_good[s]}
+                         for s, r in self.diverged.items()},
             "torch_rng": torch.get_rng_state(),
             "envs": self.algo.envs.get_state(),
             "algo": self.algo.state_dict(),
@@ -263,6 +303,9 @@ class Run:
         self.elapsed = float(st["elapsed"])
         self.finished = bool(st["finished"])
         self.rows = list(st["rows"])
+        div = st.get("diverged", {})  # absent from checkpoints written before it existed
+        self.diverged = {s: dict(d["record"]) for s, d in div.items()}
+        self.last_good = {s: d["policy"] for s, d in div.items()}
         torch.set_rng_state(st["torch_rng"])
         self.algo.envs.set_state(st["envs"])
         self.algo.load_state_dict(st["algo"])
@@ -275,9 +318,25 @@ class Run:
         """One iteration of the algorithm; returns (and keeps) its metrics row."""
         cfg = self.cfg
         t0 = time.perf_counter()
+        if self._good is None:
+            self._good = self.algo.policy_state()
         self.update += 1
+        stopped = self.algo.stopped.copy()  # seeds that diverged before this iteration
+        if stopped.all():  # every seed diverged: the rest of the run is rows of NaN
+            self.global_step += cfg.iteration_steps
+            row = {c: float("nan") for c in self.columns}
+            row.update(update=self.update, global_step=self.global_step,
+                       env_steps_total=self.global_step * len(cfg.seeds))
+            out = {c: _fmt(row[c]) for c in self.columns}
+            self.rows.append(out)
+            return out
         scalars, per_seed = self.algo.iterate(self.update)
         self.global_step += cfg.iteration_steps
+        self._check_divergence(per_seed)
+        for name, vals in per_seed.items():  # a stopped seed has no metrics
+            per_seed[name] = np.where(stopped, np.nan, np.asarray(vals, dtype=np.float64))
+        if not self.algo.stopped.all():
+            self._good = self.algo.policy_state()
         dt = time.perf_counter() - t0
         self.elapsed += dt
         row: dict[str, Any] = {
@@ -295,6 +354,45 @@ class Run:
         out = {c: _fmt(row[c]) for c in self.columns}
         self.rows.append(out)
         return out
+
+    def _check_divergence(self, per_seed: dict[str, np.ndarray]) -> None:
+        """Stop every seed whose loss, gradient or parameters are no longer finite after
+        this iteration (``kspin/deep/divergence.py``), keeping its last good policy."""
+        algo, n_s = self.algo, len(self.cfg.seeds)
+        checks: dict[str, list[tuple[str, np.ndarray, np.ndarray]]] = {}
+        for quantity, names in (("loss", self.algo_cls.loss_metrics),
+                                ("gradient", self.algo_cls.gradient_metrics)):
+            checks[quantity] = []
+            for name in names:
+                v = np.asarray(per_seed[name], dtype=np.float64)
+                checks[quantity].append((name, metric_finite(v, algo.metric_counts.get(name)),
+                                         v))
+        ok = finite_per_seed(algo.seed_tensors(), n_s)
+        checks["parameter"] = [("parameters", ok, np.full(n_s, np.nan))]
+        for i in np.flatnonzero(~algo.stopped):
+            hit = first_nonfinite(checks, int(i))
+            if hit is None:
+                continue
+            seed = str(self.cfg.seeds[i])
+            quantity, what, value = hit
+            rec = diverged_record(int(seed), self.update, self.global_step, quantity, what,
+                                  None if quantity == "parameter" else value)
+            self.diverged[seed] = rec
+            assert self._good is not None
+            self.last_good[seed] = seed_slice(self._good, int(i))
+            algo.envs.stop(int(i))
+            left = int((~algo.stopped).sum())
+            warnings.warn(f"{describe(rec)}; its training stopped, its policy file keeps the "
+                          f"parameters of iteration {self.update - 1}, {left} of {n_s} seeds "
+                          "go on", DivergedWarning, stacklevel=2)
+
+    def policy_file(self) -> dict[str, Any]:
+        """What ``policy.pt`` holds: the config, the algorithm's policy state with each
+        diverged seed's last good slice, and the divergence records."""
+        state = self.algo.policy_state()
+        for seed, part in self.last_good.items():
+            put_seed_slice(state, part, self.cfg.seeds.index(int(seed)))
+        return {"config": self.cfg.to_dict(), **state, "diverged": dict(self.diverged)}
 
     def close(self) -> None:
         self.algo.close()
@@ -381,12 +479,14 @@ def train(
     run = Run(cfg, run_dir)
     if state is not None:
         run.load_state_dict(state)
-    if resume is None:
-        try:
+    try:
+        if resume is None:
             _check_env_state(run.algo.envs, cfg.env_id)
-        except ValueError:
-            run.close()
-            raise
+        check_disk(run, run_dir)
+    except ValueError:
+        run.close()
+        raise
+    if resume is None:
         atomic_write_text(run_dir / CONFIG, cfg.to_json() + "\n")
     _record_system(run_dir, run.global_step, new=resume is None)
     cols = run.columns
@@ -418,7 +518,9 @@ def train(
                             writer.add_scalar(c, v, run.global_step)
                     writer.flush()
                 last = run.update == n_iter
-                if last or (cfg.checkpoint_every and run.update % cfg.checkpoint_every == 0):
+                if run.algo.stopped.all():  # every seed diverged: the last checkpoint stays
+                    pass                    # the last good one
+                elif last or (cfg.checkpoint_every and run.update % cfg.checkpoint_every == 0):
                     run.finished = last
                     run.save_checkpoint()
                 bar.update(it_steps)
@@ -430,29 +532,35 @@ def train(
             writer.close()
 
     if not (run_dir / POLICY).exists() or not (run_dir / EVAL).exists():
-        atomic_torch_save(run_dir / POLICY, {"config": cfg.to_dict(),
-                                             **run.algo.policy_state()})
+        atomic_torch_save(run_dir / POLICY, run.policy_file())
         write_evaluation(run.algo.act, cfg, run_dir, run.algo.policy_description, quiet,
-                         run.algo.final_evaluation)
+                         run.algo.final_evaluation, run.diverged)
     run.close()
     return run_dir
 
 
 def write_evaluation(act: ActFn, cfg: RunConfig, run_dir: Path, description: str,
-                     quiet: bool, extra: Callable[[], dict[str, Any]] | None = None) -> None:
+                     quiet: bool, extra: Callable[[], dict[str, Any]] | None = None,
+                     diverged: dict[str, dict[str, Any]] | None = None) -> None:
     """The final evaluation of a trained run: ``cfg.eval_episodes`` test episodes per seed of
     ``act``, the sections ``extra()`` adds, written to ``eval.json``; then the gait labels
-    (policy types, Table 2) for tasks that have gait rules, read from ``run_dir``'s policy."""
+    (policy types, Table 2) for tasks that have gait rules, read from ``run_dir``'s policy.
+    A seed in ``diverged`` (str(seed) -> its divergence record) gets no test episodes: its
+    entry holds the record instead of a return (:func:`kspin.deep.evaluate.evaluate`)."""
     torch.set_num_threads(1)  # lockstep test episodes: small forwards, as in a rollout
-    result = evaluate(act, cfg, cfg.eval_episodes, description=description)
+    result = evaluate(act, cfg, cfg.eval_episodes, description=description, diverged=diverged)
     if extra is not None:
         result.update(extra())
     atomic_write_json(run_dir / EVAL, result)
     from kspin.deep.gaits import has_rules, label_run
 
-    if cfg.gait_episodes > 0 and has_rules(cfg.env_id):
+    if cfg.gait_episodes > 0 and has_rules(cfg.env_id) and len(diverged or ()) < len(cfg.seeds):
         result = label_run(run_dir, episodes=cfg.gait_episodes)
-    if not quiet and cfg.eval_episodes > 0:
+    if diverged:
+        warnings.warn(f"{len(diverged)} of {len(cfg.seeds)} seeds diverged (seeds "
+                      f"{sorted(map(int, diverged))}): eval.json records them instead of a "
+                      f"return -> {run_dir / EVAL}", DivergedWarning, stacklevel=2)
+    if not quiet and cfg.eval_episodes > 0 and result["mean_of_seed_means"] is not None:
         print(f"eval ({cfg.eval_episodes} episodes per seed): mean of seed means "
               f"{result['mean_of_seed_means']:.1f}, std {result['std_of_seed_means']:.1f}"
               f" -> {run_dir / EVAL}")
@@ -475,6 +583,47 @@ def _record_system(run_dir: Path, global_step: int | None, new: bool) -> None:
                       f"its last segment ({'; '.join(changed)}): the run stays valid, but it "
                       "will not equal an uninterrupted run bit for bit (system.json records "
                       "each segment)", RuntimeWarning, stacklevel=3)
+
+
+ROW_VALUE_BYTES = 24
+"""Room for one value of a metrics row (``repr`` of a float64 and a separator)."""
+
+
+def check_disk(run: Run, run_dir: Path) -> None:
+    """Refuse to start (or resume) a run whose checkpoints would not fit on the disk of
+    ``run_dir``: the checkpoint as it will be at the end (its size now, serialised once,
+    plus the metrics rows still to come, two tensors per parameter for an optimiser that
+    has not stepped yet and D2's windows once it is full) twice (the previous one stays until the next has been
+    written), the policy file and the rest of metrics.csv, less the checkpoint already
+    there. Arrays an algorithm keeps on disk are checked by the algorithm when it
+    allocates them (DDPG's replay)."""
+    buf = io.BytesIO()
+    torch.save(run.state_dict(), buf)
+    left = max(run.cfg.num_iterations - run.update, 0)
+    row = sum(len(c) + ROW_VALUE_BYTES for c in run.columns)
+    ckpt = buf.tell() + left * row + sum(  # an optimiser holds no state before its first
+        2 * p.numel() * p.element_size()      # step; then two per parameter (Adam) at most
+        for o in vars(run.algo).values() if isinstance(o, torch.optim.Optimizer) and not o.state
+        for g in o.param_groups for p in g["params"]) + sum(
+        d.max_window_bytes() for d in vars(run.algo).values() if isinstance(d, D2Buffer))
+    policy = sum(t.numel() * t.element_size() for t in _tensors(run.algo.policy_state()))
+    old = (run_dir / CHECKPOINT).stat().st_size if (run_dir / CHECKPOINT).exists() else 0
+    need = 2 * ckpt + policy + left * row - old
+    free = shutil.disk_usage(run_dir).free
+    if need > free:
+        raise ValueError(f"out: {run_dir} is on a disk with {free} bytes free; the run's "
+                         f"checkpoints (about {ckpt} bytes, two at a time while one is "
+                         f"replaced), policy file and metrics need about {need}; accepted: a "
+                         "run directory on a disk with room (free space, or fewer --seeds)")
+
+
+def _tensors(state: Any) -> list[torch.Tensor]:
+    """The tensors (and arrays, as tensors) of a nested dict."""
+    if isinstance(state, dict):
+        return [t for v in state.values() for t in _tensors(v)]
+    if isinstance(state, np.ndarray):
+        return [torch.from_numpy(state)]
+    return [state] if isinstance(state, torch.Tensor) else []
 
 
 def _check_env_state(envs: EnvSet, env_id: str) -> None:

@@ -301,11 +301,14 @@ def _evaluate(cfg: RunConfig, run_dir: Path, algo_cls: Any, quiet: bool) -> None
     from kspin.deep.run import load_policy, write_evaluation
 
     acts = [load_policy(run_dir, s).act for s in cfg.seeds]
+    diverged: dict[str, Any] = {}  # each group's policy state lists its diverged seeds
+    for st in load_policy_file(run_dir / POLICY)["groups"]:
+        diverged.update(st.get("diverged", {}))
 
     def act(raw_obs: np.ndarray) -> np.ndarray:  # [S, B, d] -> [S, B, a], one seed at a time
         return np.concatenate([a(raw_obs[i : i + 1]) for i, a in enumerate(acts)])
 
-    write_evaluation(act, cfg, run_dir, algo_cls.policy_description, quiet)
+    write_evaluation(act, cfg, run_dir, algo_cls.policy_description, quiet, diverged=diverged)
 
 
 def _group_main(gdir: Path) -> None:

@@ -74,6 +74,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from kspin.deep.divergence import describe
 from kspin.validation import invalid
 
 __all__ = [
@@ -227,12 +228,16 @@ class Comparison:
 # input
 
 
-def seed_means(eval_result: Mapping[str, Any]) -> tuple[list[int], np.ndarray]:
+def seed_means(eval_result: Mapping[str, Any], skip_diverged: bool = False
+               ) -> tuple[list[int], np.ndarray]:
     """The seeds of an ``eval.json`` dict and each seed's mean test return.
 
     Args:
         eval_result: the dict :func:`kspin.deep.evaluate.evaluate` returns (and a run
             writes to ``eval.json``): ``{"seeds": {"<seed>": {"returns": [...], ...}}, ...}``.
+        skip_diverged: leave out the seeds whose training diverged (their entry has a
+            ``diverged`` record and no returns); by default such a seed is an error, so
+            that no comparison silently drops it.
 
     Returns:
         ``(seeds, means)``: the seeds as ints in the dict's order, and a float64 array of
@@ -241,7 +246,8 @@ def seed_means(eval_result: Mapping[str, Any]) -> tuple[list[int], np.ndarray]:
 
     Raises:
         ValueError: ``"eval_result: got ..., accepted: ..."`` when it is not such a dict, has
-            no seeds, a seed key is not an int, or a seed has no (finite) episode returns.
+            no seeds, a seed key is not an int, or a seed has no (finite) episode returns;
+            naming the divergence when a seed diverged (unless ``skip_diverged``).
     """
     accepted = 'an eval.json dict {"seeds": {"<int seed>": {"returns": [float, ...]}}}'
     if not isinstance(eval_result, Mapping):
@@ -257,6 +263,15 @@ def seed_means(eval_result: Mapping[str, Any]) -> tuple[list[int], np.ndarray]:
             seed = int(key)
         except (TypeError, ValueError):
             raise ValueError(f"eval_result: got seed key {key!r}, accepted: {accepted}") from None
+        if isinstance(rec, Mapping) and isinstance(rec.get("diverged"), Mapping):
+            if skip_diverged:
+                continue
+            try:
+                what = describe(rec["diverged"])
+            except KeyError:
+                what = f"seed {key} diverged"
+            raise ValueError(f"eval_result: {what}, so it has no test return; accepted: "
+                             "seeds that finished (skip_diverged=True leaves it out)")
         returns = rec.get("returns") if isinstance(rec, Mapping) else None
         if returns is None:
             raise ValueError(f"eval_result: got seed {key!r} without 'returns', "

@@ -353,10 +353,12 @@ def _locked_by_other(point_dir: Path) -> bool:
 def point_status(point_dir: Path) -> tuple[str, str | None]:
     """(status, last error line or None) of a point, from its directory alone. A point whose
     ``eval.json`` cannot be read as an evaluation is ``failed``, naming the file (it would
-    otherwise count as done with no result)."""
+    otherwise count as done with no result); a finished point with seeds that diverged is
+    ``done`` with a note naming them (its other seeds' results stand; it is not rerun)."""
     if (point_dir / EVAL).exists():
         damage = _eval_damage(point_dir / EVAL)
-        return ("done", None) if damage is None else ("failed", damage)
+        return ("done", _diverged_note(point_dir / EVAL)) if damage is None else ("failed",
+                                                                                damage)
     if _locked_by_other(point_dir):
         return "running", None
     if (point_dir / FAILED).exists():
@@ -375,11 +377,25 @@ def _eval_damage(path: Path) -> str | None:
     from kspin.deep.stats import seed_means
 
     try:
-        seed_means(json.loads(path.read_text()))
+        seed_means(json.loads(path.read_text()), skip_diverged=True)
     except (OSError, UnicodeDecodeError, ValueError, TypeError, KeyError, AttributeError) as exc:
         return (f"{EVAL}: {path} is damaged ({type(exc).__name__}: {str(exc)[:200]}); "
                 "accepted: the eval.json a finished run writes")
     return None
+
+
+def _diverged_note(path: Path) -> str | None:
+    """``"diverged: ..."`` naming each seed of a readable ``eval.json`` that diverged."""
+    from kspin.deep.divergence import describe
+
+    per_seed = json.loads(path.read_text())["seeds"]
+    recs = [r["diverged"] for r in per_seed.values()
+            if isinstance(r, dict) and isinstance(r.get("diverged"), dict)]
+    if not recs:
+        return None
+    return f"diverged: {len(recs)} of {len(per_seed)} seeds; " + "; ".join(
+        describe(r) if {"seed", "iteration", "global_step", "quantity", "what"} <= set(r)
+        else "a seed diverged" for r in recs)
 
 
 def _summary(point_dir: Path) -> dict[str, Any] | None:
@@ -389,11 +405,16 @@ def _summary(point_dir: Path) -> dict[str, Any] | None:
 
     try:
         ev = json.loads((point_dir / EVAL).read_text())
-        seeds, means = seed_means(ev)
+        seeds, means = seed_means(ev, skip_diverged=True)
     except (OSError, ValueError, json.JSONDecodeError):
         return None
+    diverged = sorted(int(s) for s, r in ev["seeds"].items() if "diverged" in r)
+    if not seeds:  # every seed diverged
+        return {"n_seeds": 0, "per_seed_means": {}, "mean": None, "std": None, "iqm": None,
+                "diverged_seeds": diverged}
     return {"n_seeds": len(seeds), "per_seed_means": dict(zip(map(str, seeds), means.tolist(),
                                                                strict=True)),
+            **({"diverged_seeds": diverged} if diverged else {}),
             "mean": float(means.mean()),
             "std": float(means.std(ddof=1)) if len(means) > 1 else None,
             "iqm": iqm(means)}

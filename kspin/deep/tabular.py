@@ -381,11 +381,14 @@ class TabularAlgorithm(Algorithm):
         Monte Carlo's random streams (the iteration, 0 for the final one)."""
         cfg = self.cfg
         pis = self.policy_tables()
-        exact = np.array([finite_horizon_return(self.mdp.P, self.mdp.R, self.mdp.d0, pi,
-                                                cfg.eval_horizon) for pi in pis])
-        mc = np.array([monte_carlo_score(cfg.env_id, cfg.env_kwargs, pi, cfg.eval_agents,
-                                         cfg.eval_horizon, seed, index, self.mc_envs()).mean()
-                       for pi, seed in zip(pis, cfg.seeds, strict=True)])
+        exact = np.full(len(cfg.seeds), np.nan)  # NaN for a seed whose training stopped
+        mc = np.full(len(cfg.seeds), np.nan)
+        for i in np.flatnonzero(~self.stopped):
+            exact[i] = finite_horizon_return(self.mdp.P, self.mdp.R, self.mdp.d0, pis[i],
+                                             cfg.eval_horizon)
+            mc[i] = monte_carlo_score(cfg.env_id, cfg.env_kwargs, pis[i], cfg.eval_agents,
+                                      cfg.eval_horizon, cfg.seeds[i], index,
+                                      self.mc_envs()).mean()
         return exact, mc
 
     def eval_metrics(self, iteration: int, transitions_learned: int) -> dict[str, np.ndarray]:
@@ -420,7 +423,10 @@ class TabularAlgorithm(Algorithm):
         pis = self.policy_tables()
         per_seed = {}
         exact_all, mc_all = [], []
-        for pi, seed in zip(pis, cfg.seeds, strict=True):
+        for pi, seed, stopped in zip(pis, cfg.seeds, self.stopped, strict=True):
+            if stopped:  # diverged: eval.json's seed entry says so, no score here
+                per_seed[str(seed)] = {"diverged": True}
+                continue
             ex = finite_horizon_return(self.mdp.P, self.mdp.R, self.mdp.d0, pi,
                                        cfg.eval_horizon)
             rets = monte_carlo_score(cfg.env_id, cfg.env_kwargs, pi, cfg.eval_agents,
@@ -430,7 +436,9 @@ class TabularAlgorithm(Algorithm):
             exact_all.append(ex)
             mc_all.append(float(rets.mean()))
 
-        def across(v: list[float]) -> dict[str, Any]:
+        def across(v: list[float]) -> dict[str, Any] | None:
+            if not v:  # every seed diverged
+                return None
             s = summarize(np.array(v), rng=0)
             return {"mean": s.mean, "std": s.std, "ci95": [s.mean_ci.low, s.mean_ci.high],
                     "ci_method": s.mean_ci.method}
@@ -446,7 +454,8 @@ class TabularAlgorithm(Algorithm):
             "seeds": per_seed,
             "exact": across(exact_all),
             "mc": across(mc_all),
-            "stability": stability(hist) if hist.shape[0] >= 1 else None,
+            "stability": (stability(hist[:, ~self.stopped])  # the seeds that finished
+                          if hist.shape[0] >= 1 and not self.stopped.all() else None),
             "history": self.eval_state(),
         }
 

@@ -5,6 +5,7 @@ before Gymnasium could import anything, and the simulator state is MuJoCo's own 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import pickle
@@ -215,6 +216,31 @@ def test_a_full_disk_while_checkpointing_keeps_the_previous_checkpoint(tmp_path,
                        r"writing it \(\d+ bytes, \d+ free\); its previous version is intact"):
         ck.atomic_torch_save(path, {"update": 2})
     assert path.read_bytes() == before and sorted(os.listdir(tmp_path)) == ["checkpoint.pt"]
+
+
+def test_the_disk_check_counts_the_checkpoints(tmp_path, monkeypatch) -> None:
+    """A run refuses to start where two of its final checkpoints, the policy and the metrics
+    would not fit, before config.json is written (the rerun with room works); the estimate
+    is at least the size of the checkpoint the run then writes."""
+    import collections
+    import shutil
+
+    usage = collections.namedtuple("usage", "total used free")
+    cfg = tiny_config(seeds=(0, 1), total_steps=128, checkpoint_every=1)
+    free = {"n": 10_000}
+    room = shutil.disk_usage(tmp_path).free
+    monkeypatch.setattr(run_mod.shutil, "disk_usage", lambda p: usage(0, 0, free["n"]))
+    out = tmp_path / "r"
+    with pytest.raises(ValueError, match=rf"out: {out} is on a disk with 10000 bytes free; "
+                       r"the run's checkpoints \(about (\d+) bytes, two at a time while one "
+                       r"is replaced\), policy file and metrics need about \d+; accepted: a "
+                       r"run directory on a disk with room") as err:
+        train(dataclasses.replace(cfg, out=str(out)))
+    assert not (out / "config.json").exists()
+    estimate = int(str(err.value).split("about ")[1].split(" ")[0])
+    free["n"] = room
+    train(dataclasses.replace(cfg, out=str(out)))
+    assert (out / CHECKPOINT).stat().st_size <= estimate
 
 
 def test_replay_files_are_reserved_when_created(tmp_path, monkeypatch) -> None:

@@ -247,6 +247,7 @@ class DDPG(Algorithm):
         "losses/hterm",
         "losses/td_abs",
     )
+    loss_metrics = ("losses/qf_loss", "losses/actor_loss", "losses/hterm")
 
     def __init__(self, cfg: DDPGConfig, run_dir: Path) -> None:
         super().__init__(cfg, run_dir)
@@ -383,7 +384,11 @@ class DDPG(Algorithm):
         self.critic_opt.step()
         td_abs = td.detach().abs()
         if self.per is not None:
-            self.per.update(idx, td_abs.cpu().numpy().astype(np.float64))
+            td_np = td_abs.cpu().numpy().astype(np.float64)
+            # a non-finite TD error is a seed diverging (its loss stops it after this
+            # iteration, kspin/deep/divergence.py): its priorities fall to the minimum so that
+            # its sampling stays defined until then; the other seeds' are untouched
+            self.per.update(idx, np.where(np.isfinite(td_np), td_np, 0.0))
         self.n_updates += 1
         stats["qf_loss"] += qf_loss.detach()
         stats["qf_values"] += q.detach().mean(1)
@@ -469,6 +474,8 @@ class DDPG(Algorithm):
                         self._update(stats)
         n_c = stats.pop("n_critic").cpu().numpy()
         n_a = stats.pop("n_actor").cpu().numpy()
+        self.metric_counts = {"losses/qf_loss": n_c, "losses/actor_loss": n_a,
+                              "losses/hterm": n_a if cfg.lam > 0 else np.ones(n_s)}
 
         def mean_of(key: str, n: np.ndarray) -> np.ndarray:
             v = stats[key].cpu().numpy().astype(np.float64)

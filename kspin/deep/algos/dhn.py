@@ -179,6 +179,7 @@ class DHN(TabularAlgorithm):
         "eval/exact",
         "eval/mc",
     )
+    loss_metrics = ("losses/dhn_loss",)
 
     def __init__(self, cfg: DHNConfig, run_dir: Path) -> None:
         super().__init__(cfg, run_dir)
@@ -275,6 +276,7 @@ class DHN(TabularAlgorithm):
         for _ in range(cfg.gradient_steps):  # Alg. 3 lines 10-13
             losses += self.gradient_step()
         empty = self.d2.size == 0
+        self.metric_counts = {"losses/dhn_loss": (~empty).astype(np.int64)}
         per_seed: dict[str, np.ndarray] = {
             "charts/episodic_return": np.array(
                 [np.mean(x) if x else np.nan for x in ep_ret], dtype=np.float64),

@@ -163,6 +163,7 @@ class DQN(TabularAlgorithm):
         "eval/exact",
         "eval/mc",
     )
+    loss_metrics = ("losses/td_loss",)
 
     def __init__(self, cfg: DQNConfig, run_dir: Path) -> None:
         super().__init__(cfg, run_dir)
@@ -291,6 +292,7 @@ class DQN(TabularAlgorithm):
                 soft_update(self.q_target, self.q, cfg.tau)
         self.run_ret = run_ret
         n = stats["n"]
+        self.metric_counts = {"losses/td_loss": n}
         per_seed: dict[str, np.ndarray] = {
             "charts/episodic_return": np.array(
                 [np.mean(x) if x else np.nan for x in ep_ret], dtype=np.float64),

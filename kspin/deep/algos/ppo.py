@@ -173,6 +173,9 @@ class PPO(Algorithm):
         *(f"losses/{k}" for k in STAT_NAMES),
         "losses/explained_variance",
     )
+    loss_metrics = ("losses/policy_loss", "losses/value_loss", "losses/entropy",
+                    "losses/hterm")
+    gradient_metrics = ("losses/grad_norm",)
 
     def __init__(self, cfg: PPOConfig, run_dir: Path) -> None:
         super().__init__(cfg, run_dir)
