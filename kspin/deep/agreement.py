@@ -176,12 +176,19 @@ def recompute(npz: str | Path, baseline: str, n_resamples: int = DEFAULT_RESAMPL
               rng: int = 0) -> dict[str, Any]:
     """The comparisons of an ``agreement.npz`` again, from its actions alone (no policies):
     ``{arm: AgreementComparison.to_dict()}`` against ``baseline``."""
-    with np.load(npz, allow_pickle=False) as f:
-        names = [str(n) for n in f["arm_names"]]
-        if baseline not in names:
-            raise invalid("baseline", baseline, f"one of the arms {names}")
-        acts = {n: f[f"actions/{n}"].astype(np.float64) for n in names}
-        low, high = f["low"], f["high"]
+    try:
+        with np.load(npz, allow_pickle=False) as f:
+            names = [str(n) for n in f["arm_names"]]
+            if baseline not in names:
+                raise invalid("baseline", baseline, f"one of the arms {names}")
+            acts = {n: f[f"actions/{n}"].astype(np.float64) for n in names}
+            low, high = f["low"], f["high"]
+    except ValueError as exc:
+        if "allow_pickle" not in str(exc):
+            raise
+        raise ValueError(f"npz: {npz} holds Python objects (a pickle), which are never "
+                         "loaded; accepted: the agreement.npz kspin.deep.agreement wrote "
+                         "(numbers only)") from None
     gen = np.random.default_rng(rng)
     return {n: compare_agreement(acts[baseline], acts[n], low, high, n_resamples=n_resamples,
                                  rng=gen).to_dict() for n in names if n != baseline}

@@ -178,6 +178,38 @@ def test_a_truncated_replay_file_is_refused_not_zero_extended(tmp_path, monkeypa
     assert obs.stat().st_size == len(data) // 2  # left as it was found
 
 
+def test_a_planted_pickle_in_a_replay_file_is_refused_and_runs_nothing(tmp_path,
+                                                                        monkeypatch) -> None:
+    """A replay .npy whose array holds Python objects (stored as a pickle) is refused on
+    resume, naming the file; unpickling it would have created the marker."""
+    from .test_ddpg import tiny_ddpg
+
+    out = tmp_path / "run"
+    _stop_at(monkeypatch, 3)
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny_ddpg(out=str(out), checkpoint_every=1))
+    monkeypatch.undo()
+    obs = next(out.rglob("obs.npy"))
+    marker = tmp_path / "ran"
+    np.save(obs, np.array([Planted(marker)], dtype=object), allow_pickle=True)
+    with pytest.raises(ValueError, match=rf"replay: got a checkpoint of 300 stored transitions "
+                       rf"per seed, but {obs} was missing or not a float32 array"):
+        train(resume=out)
+    assert not marker.exists()
+
+
+def test_a_planted_pickle_in_agreement_npz_is_refused_and_runs_nothing(tmp_path) -> None:
+    from kspin.deep.agreement import recompute
+
+    marker = tmp_path / "ran"
+    npz = tmp_path / "agreement.npz"
+    np.savez(npz, arm_names=np.array([Planted(marker)], dtype=object))
+    with pytest.raises(ValueError, match=rf"npz: {npz} holds Python objects \(a pickle\), "
+                       "which are never loaded; accepted: the agreement.npz"):
+        recompute(npz, "ppo")
+    assert not marker.exists()
+
+
 def test_a_config_json_missing_a_field_is_refused_naming_it(tmp_path) -> None:
     """A run writes every field; a config.json without one would silently take the default
     (another run than the one the directory holds)."""
