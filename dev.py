@@ -2,7 +2,7 @@
 """Set up the project's virtual environment and run a task; needs only python3.
 
     python3 dev.py demo    # python examples/blackmailer.py
-    python3 dev.py test    # ruff + the default (fast) pytest suite, on every core (xdist)
+    python3 dev.py test    # ruff, import-linter, the default (fast) pytest suite on every core
     python3 dev.py slow    # the slow tests (benchmarks-sized, not run in CI)
     python3 dev.py shell   # print the path of the environment's python
 
@@ -56,6 +56,10 @@ def main(argv: list[str]) -> int:
         return run("examples/blackmailer.py", *rest)
     if task == "test":
         rc = run("-m", "ruff", "check", ".")
+        if rc != 0:
+            return rc
+        # the layers of kspin.deep import one way (import-linter contracts in pyproject.toml)
+        rc = subprocess.call([str(PY.with_name("lint-imports")), "--no-cache"], cwd=ROOT)
         if rc != 0:
             return rc
         # every core (pytest-xdist), and the 10 slowest tests named at the end

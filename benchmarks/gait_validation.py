@@ -42,8 +42,8 @@ SPLITS = ("tune", "held-out")
 def make_strips(runs: list[Path], out: Path, episode: int, frames: int, burst: int,
                 columns: int, width: int, height: int, seed: int, prefix: str = "g") -> list[str]:
     from kspin.deep.envs import STREAM_EVAL, derive_seed
+    from kspin.deep.registry import read_config
     from kspin.deep.render import render_run
-    from kspin.deep.run import read_config
 
     items = []
     for run in runs:

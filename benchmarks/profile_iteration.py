@@ -40,7 +40,8 @@ import mujoco
 from torch.profiler import ProfilerActivity, profile
 
 from kspin.deep.envs import EnvSet
-from kspin.deep.run import Run, algorithm_for
+from kspin.deep.registry import algorithm_for
+from kspin.deep.run import Run
 
 MATMUL = ("bmm", "baddbmm", "mm", "addmm", "matmul", "linear")
 OPTIM = ("_fused_adam", "_foreach", "lerp")

@@ -61,10 +61,10 @@ from table2 import CONFIDENCE, NOT_CLASSIFIED, RNG, build_table  # noqa: E402
 
 from kspin.deep.results import (  # noqa: E402
     RunRecord,
+    algo_of,
     arm_label,
     curves,
     group_arms,
-    resolve_algo,
 )
 from kspin.deep.stats import DEFAULT_RESAMPLES, compare  # noqa: E402
 from kspin.exact.claims import claim_row  # noqa: E402
@@ -85,7 +85,7 @@ DDPG_TASKS = ("HalfCheetah", "Hopper")  # the DDPG family's stage of the campaig
 
 def _matches(config: Mapping[str, Any], want: Mapping[str, Any]) -> bool:
     for key, val in want.items():
-        got = resolve_algo(config) if key == "algo" else config.get(key)
+        got = algo_of(config) if key == "algo" else config.get(key)
         if key == "prioritized_replay":
             if bool(got) != val:
                 return False
@@ -102,14 +102,14 @@ def _lam(config: Mapping[str, Any]) -> float:
 
 
 def _is_plain(config: Mapping[str, Any], algo: str) -> bool:
-    return (resolve_algo(config) == algo and _lam(config) == 0.0
+    return (algo_of(config) == algo and _lam(config) == 0.0
             and not config.get("prioritized_replay"))
 
 
 def _is_per(config: Mapping[str, Any]) -> bool:
     """DDPG+PER: a DDPG run with prioritized replay and no H-term (``--algo ddpg-per`` is
     recorded as ``algo: ddpg`` with ``prioritized_replay: true``)."""
-    return (resolve_algo(config) in ("ddpg", "ddpg-per") and _lam(config) == 0.0
+    return (algo_of(config) in ("ddpg", "ddpg-per") and _lam(config) == 0.0
             and bool(config.get("prioritized_replay")))
 
 
@@ -170,7 +170,7 @@ def std_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     ratio, ci = pph["std_ratio_vs_ppo"], pph["std_ratio_ci"]
     p_ratio = t2["std"] / paper_entry(task, None)["std"] if t2 else None
     others = [r for r in rows if r["env"] == env and not r["is_baseline"]
-              and resolve_algo(r["config"]) == "ppo" and r is not pph]
+              and algo_of(r["config"]) == "ppo" and r is not pph]
     summ = (f"{env}, {pph['n_seeds']} vs {ppo['n_seeds']} seeds: PPO {_f(ppo['mean'])} ± "
             f"{_f(ppo['std'])}; PPO+H {_f(pph['mean'])} ± {_f(pph['std'])}; std ratio "
             f"{_f(ratio, 2)} (95% CI {_fmt_ci(ci)})"
@@ -347,7 +347,7 @@ def hvalue_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
     """``fig6_hvalue`` and ``sec53_stationary_low_h`` from the runs' metrics and gaits."""
     per_arm: dict[tuple[str, str], dict[str, Any]] = {}
     for (env, label), recs in group_arms([r for r in records if r.finished]).items():
-        if resolve_algo(recs[0].config) not in ("ppo", "ddpg", "ddpg-per"):
+        if algo_of(recs[0].config) not in ("ppo", "ddpg", "ddpg-per"):
             continue
         first, last, gaits = [], [], []
         for rec in recs:

@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # fig4_returns, run as
 
 from fig4_returns import COLUMN, ArmCurve, collect, run_cli  # noqa: E402
 
-from kspin.deep.results import RunRecord, arm_sort_key, is_baseline, resolve_algo  # noqa: E402
+from kspin.deep.results import RunRecord, algo_of, arm_sort_key, is_baseline  # noqa: E402
 from kspin.validation import invalid  # noqa: E402
 
 BASELINE_STYLE = {"linestyle": "--", "color": "black"}
@@ -31,7 +31,7 @@ DASHES = ("--", ":", "-.")
 def _prepare(records: list[RunRecord], args: argparse.Namespace
              ) -> tuple[list[ArmCurve], dict[str, Any]]:
     arms = collect(records, args.column, args.smooth,
-                   select=lambda c: resolve_algo(c) == "ppo")
+                   select=lambda c: algo_of(c) == "ppo")
     if not any(not is_baseline(a.config) for a in arms):
         raise invalid("paths", [str(p) for p in args.paths],
                       "at least one PPO+H run (algo ppo, lam > 0) with metrics rows",

@@ -51,19 +51,20 @@ from paper_numbers import (  # noqa: E402
 )
 
 import kspin.deep.algos  # noqa: E402, F401 (registers the algorithms and their aliases)
+from kspin.deep.algorithm import ALIASES  # noqa: E402
 from kspin.deep.config import ADDED_FIELDS  # noqa: E402
+from kspin.deep.registry import algorithm_for  # noqa: E402
 from kspin.deep.results import (  # noqa: E402
     BOOKKEEPING_KEYS,
     HTERM_KEYS,
     RunRecord,
+    algo_of,
     arm_label,
     comparison_key,
     find_runs,
     group_arms,
     is_baseline,
-    resolve_algo,
 )
-from kspin.deep.run import ALIASES, algorithm_for  # noqa: E402
 from kspin.deep.stats import (  # noqa: E402
     DEFAULT_RESAMPLES,
     STD_DDOF,
@@ -137,12 +138,12 @@ def _baseline_of(config: dict[str, Any], candidates: list[tuple[str, dict[str, A
                  ) -> str | None:
     """The baseline arm of a config among ``(label, config)`` candidates of its task: same
     algorithm family, lam 0, no PER; of several, the one whose setup differs least."""
-    algo = resolve_algo(config)
+    algo = algo_of(config)
     family = "ddpg" if algo == "ddpg-per" else algo
     mine = {k: v for k, v in comparison_key(config) if k not in _BASELINE_FREE}
     best: tuple[int, str] | None = None
     for label, cfg in candidates:
-        if resolve_algo(cfg) != family or not is_baseline(cfg):
+        if algo_of(cfg) != family or not is_baseline(cfg):
             continue
         theirs = {k: v for k, v in comparison_key(cfg) if k not in _BASELINE_FREE}
         n_diff = sum(mine.get(k) != theirs.get(k) for k in set(mine) | set(theirs))
@@ -161,7 +162,7 @@ def preset_of(config: dict[str, Any]) -> dict[str, Any]:
     differing keys; the first in ``PRESETS`` order on a tie) differs. A run written before a
     field existed has that field's old meaning (``kspin.deep.config.ADDED_FIELDS``).
     """
-    algo = resolve_algo(config)
+    algo = algo_of(config)
     cls = algorithm_for(ALIASES.get(algo, (algo, {}))[0]).config_class
     have = {**ADDED_FIELDS, **config}
     skip = _PRESET_FREE | (set() if have.get("prioritized_replay") or algo == "ddpg-per"
@@ -182,7 +183,7 @@ def preset_of(config: dict[str, Any]) -> dict[str, Any]:
 
 def _paper_for(env: str, config: dict[str, Any]) -> dict[str, Any] | None:
     task = paper_task(env)
-    if task is None or resolve_algo(config) != "ppo":
+    if task is None or algo_of(config) != "ppo":
         return None
     lam = float(config.get("lam", 0.0))
     if lam == 0.0:

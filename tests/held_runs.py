@@ -78,8 +78,8 @@ def children(pid: int) -> list[int]:
 
 
 def seed_group_pid(gdir: Path) -> int | None:
-    """The pid of the running ``python -m kspin.deep.seed_groups GDIR`` process, or None."""
-    want = ["-m", "kspin.deep.seed_groups", str(gdir)]
+    """The pid of the running ``python -m kspin.deep.group_worker GDIR`` process, or None."""
+    want = ["-m", "kspin.deep.group_worker", str(gdir)]
     return next((pid for pid in pids() if (argv(pid) or [])[-len(want):] == want), None)
 
 

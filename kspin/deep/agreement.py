@@ -42,7 +42,8 @@ from kspin.deep.config import RunConfig
 from kspin.deep.divergence import describe
 from kspin.deep.envs import STREAM_EVAL, action_bounds, derive_seed, make_env, obs_encoder
 from kspin.deep.evaluate import Policy
-from kspin.deep.run import load_policy, read_config
+from kspin.deep.policy import load_policy
+from kspin.deep.registry import read_config
 from kspin.deep.stats import DEFAULT_RESAMPLES, compare_agreement, policy_disagreement, probe_states
 from kspin.validation import invalid
 

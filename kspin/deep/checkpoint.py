@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from kspin.deep.envs import env_attrs_state, mjdata_state
+
 try:  # numpy >= 2
     from numpy._core import multiarray as np_multiarray
 except ImportError:  # numpy 1.x
@@ -157,8 +159,6 @@ def upgrade(run_dir: Path) -> list[Path]:
     each env's pickled state becomes arrays and data (:func:`kspin.deep.envs.mjdata_state`,
     :func:`kspin.deep.envs.env_attrs_state`). **Unpickles the files**: only for checkpoints
     you wrote. Written atomically; returns the files converted."""
-    from kspin.deep.envs import env_attrs_state, mjdata_state
-
     done = []
     for path in [Path(run_dir) / CHECKPOINT, *sorted(Path(run_dir).glob(f"{GROUPS_DIR}/*/{CHECKPOINT}"))]:
         if not path.is_file():

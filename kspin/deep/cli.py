@@ -19,7 +19,8 @@ from typing import Any
 
 from kspin.deep.checkpoint import EVAL
 from kspin.deep.config import RunConfig, field_docs
-from kspin.deep.run import ALGORITHMS, ALIASES, algorithm_for
+from kspin.deep.registry import algo_names, algorithm_for, resolve_algo
+from kspin.deep.run import train
 
 # flag name -> config field, where they differ
 _RENAMED = {"env": "env_id"}
@@ -70,19 +71,6 @@ def parse_key_value(text: str) -> tuple[str, Any]:
     return key, value
 
 
-def _names() -> list[str]:
-    algorithm_for("ppo")  # registers the algorithms
-    return sorted([*ALGORITHMS, *ALIASES])
-
-
-def resolve_algo(name: str) -> tuple[type[RunConfig], dict[str, Any]]:
-    """``--algo`` name (or alias) -> (config class, the alias's field overrides)."""
-    if name in ALIASES:
-        base, overrides = ALIASES[name]
-        return algorithm_for(base).config_class, dict(overrides)
-    return algorithm_for(name).config_class, {}
-
-
 def build_parser(algo: str = "ppo") -> argparse.ArgumentParser:
     """The parser of ``--algo algo``: the shared flags and that algorithm's own."""
     cfg_cls, overrides = resolve_algo(algo)
@@ -95,7 +83,7 @@ def build_parser(algo: str = "ppo") -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     # SUPPRESS: an unset flag leaves no attribute, so --resume can tell it was not given
-    p.add_argument("--algo", choices=_names(), default=argparse.SUPPRESS,
+    p.add_argument("--algo", choices=algo_names(), default=argparse.SUPPRESS,
                    help="the algorithm (default: ppo); `--algo NAME --help` lists its flags")
     p.add_argument("--preset", choices=sorted(cfg_cls.PRESETS), default=argparse.SUPPRESS,
                    help=f"base set of hyperparameters of {algo} (default: paper)")
@@ -155,15 +143,13 @@ def _algo_of(argv: list[str]) -> str | None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (2 with a one-line message on bad input; 3 when
     the run finished but seeds of it diverged, docs/deep.md)."""
-    from kspin.deep.run import train
-
     argv = list(sys.argv[1:] if argv is None else argv)
     algo = _algo_of(argv)
-    if algo is not None and algo not in _names():
-        print(f"error: algo: got {algo!r}, accepted: one of {_names()}", file=sys.stderr)
+    if algo is not None and algo not in algo_names():
+        print(f"error: algo: got {algo!r}, accepted: one of {algo_names()}", file=sys.stderr)
         return 2
     if algo is None and any(a in ("-h", "--help") for a in argv):
-        for name in _names():  # every algorithm's flags, with its own defaults
+        for name in algo_names():  # every algorithm's flags, with its own defaults
             print(f"{'=' * 30} --algo {name} {'=' * 30}")
             print(build_parser(name).format_help())
         return 0

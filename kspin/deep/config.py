@@ -63,6 +63,9 @@ class RunConfig(FieldChecks):
     algo: ClassVar[str] = ""
     """Name of the algorithm (``--algo``); set by each config class."""
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {"paper": {}}
+    SEED_GROUPS: ClassVar[bool] = True
+    """Whether the algorithm's seeds may train in groups of processes (``seed_groups > 1``):
+    false where its final evaluation needs every seed in one process."""
     """Preset name -> field overrides; ``paper`` (the class defaults) first."""
     BF16: ClassVar[bool] = False
     """Whether the algorithm's updates take ``precision = "bf16"``."""
@@ -196,12 +199,9 @@ class RunConfig(FieldChecks):
                   "'cuda:0'")  # (env=False: a run read back may have trained elsewhere)
         self.need(is_int(self.seed_groups) and 1 <= self.seed_groups <= max(1, len(self.seeds)),
                   "seed_groups", f"an int in [1, number of seeds = {len(self.seeds)}]")
-        if self.seed_groups != 1 and self.algo:
-            from kspin.deep.run import Algorithm, algorithm_for
-
-            self.need(algorithm_for(self.algo).final_evaluation is Algorithm.final_evaluation,
-                      "seed_groups", f"1 for --algo {self.algo} (its final evaluation needs "
-                      "every seed in one process)")
+        if self.seed_groups != 1:
+            self.need(self.SEED_GROUPS, "seed_groups", f"1 for --algo {self.algo} (its final "
+                      "evaluation needs every seed in one process)")
         self.need(self.precision in PRECISIONS, "precision", f"one of {list(PRECISIONS)}")
         if self.precision == "bf16":
             self.need(self.BF16, "precision", f"'fp32' for --algo {self.algo} (bf16 is an "

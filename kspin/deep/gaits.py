@@ -37,6 +37,7 @@ from every threshold). For ``other`` it is negative: minus the distance to the n
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from collections import Counter
@@ -47,8 +48,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 
-from kspin.deep.envs import check_env_id
+from kspin.deep.checkpoint import EVAL, POLICY, atomic_write_json
+from kspin.deep.envs import STREAM_EVAL, check_env_id, derive_seed, make_env
+from kspin.deep.policy import load_policy
+from kspin.deep.registry import read_config
 from kspin.validation import invalid
 
 FORMAT = 1
@@ -264,8 +269,6 @@ def record_trace(
     Returns:
         The :class:`Trace`.
     """
-    from kspin.deep.envs import make_env
-
     if max_steps is None:
         max_steps = gym.spec(check_env_id(env_id)).max_episode_steps
         if max_steps is None:
@@ -822,14 +825,6 @@ def label_run(run_dir: str | Path, episodes: int = 10,
     Returns:
         The updated eval dict.
     """
-    import json
-
-    import torch
-
-    from kspin.deep.checkpoint import EVAL, POLICY, atomic_write_json
-    from kspin.deep.envs import STREAM_EVAL, derive_seed
-    from kspin.deep.run import load_policy, read_config
-
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise invalid("run_dir", str(run_dir), "an existing kspin.deep run directory")
@@ -898,8 +893,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _env_of(run_dir: str) -> str:
-    from kspin.deep.run import read_config
-
     return read_config(Path(run_dir)).env_id
 
 

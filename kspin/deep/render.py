@@ -36,9 +36,12 @@ from typing import Any  # noqa: E402
 
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
+import torch  # noqa: E402
 
-from kspin.deep.envs import check_env_id  # noqa: E402
+from kspin.deep.envs import STREAM_EVAL, check_env_id, derive_seed  # noqa: E402
 from kspin.deep.gaits import GaitLabel, Trace, classify, record_trace, task_of  # noqa: E402
+from kspin.deep.policy import load_policy  # noqa: E402
+from kspin.deep.registry import read_config  # noqa: E402
 from kspin.validation import invalid  # noqa: E402
 
 
@@ -321,11 +324,6 @@ def render_run(run_dir: str | Path, seed: int, gif: str | Path | None,
     """:func:`render_rollout` of test episode ``episode`` of seed ``seed`` of a finished run
     (its saved policy, :func:`kspin.deep.load_policy`; reset ``derive_seed(seed, 4,
     episode)``; the run's env kwargs and time limit)."""
-    import torch
-
-    from kspin.deep.envs import STREAM_EVAL, derive_seed
-    from kspin.deep.run import load_policy, read_config
-
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise invalid("run_dir", str(run_dir), "an existing kspin.deep run directory")

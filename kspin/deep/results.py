@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from kspin.deep.checkpoint import POLICY, atomic_write_bytes, atomic_write_text, load_policy_file
 from kspin.deep.config import ADDED_FIELDS
 from kspin.deep.stats import STD_DDOF
 from kspin.validation import invalid
@@ -58,7 +59,7 @@ __all__ = [
     "is_baseline",
     "load_run",
     "pooled_curves",
-    "resolve_algo",
+    "algo_of",
 ]
 
 _RUN_ACCEPTED = "a kspin.deep run directory (config.json)"
@@ -225,8 +226,6 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
     Returns:
         ``dest`` as a ``Path``.
     """
-    from kspin.deep.checkpoint import atomic_write_text
-
     src = Path(run_dir)
     if not (src / "config.json").is_file():
         raise invalid("run_dir", str(src), _RUN_ACCEPTED)
@@ -245,8 +244,6 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
         elif (out / name).is_file():  # a stale copy from an earlier archive
             (out / name).unlink()
     if policies:
-        from kspin.deep.checkpoint import POLICY, atomic_write_bytes, load_policy_file
-
         if not (src / POLICY).is_file():
             raise invalid("run_dir", str(src), f"a finished run with its {POLICY} (policies=True)")
         load_policy_file(src / POLICY)  # tensors only, or refused naming the file
@@ -350,7 +347,7 @@ def find_runs(paths: Iterable[str | os.PathLike[str]]) -> list[RunRecord]:
 # naming the algorithm variant
 
 
-def resolve_algo(config: Mapping[str, Any]) -> str:
+def algo_of(config: Mapping[str, Any]) -> str:
     """``config["algo"]`` (``ppo``, ``ddpg``, ...), lower case.
 
     Run directories written before ``algo`` was recorded (e.g. ``tests/deep/data/golden_*``)
@@ -406,9 +403,9 @@ def arm_label(config: Mapping[str, Any]) -> str:
 
     Raises:
         ValueError: naming ``config`` when it has no ``algo`` (and cannot be recognised, see
-            :func:`resolve_algo`) or a non-numeric ``lam``.
+            :func:`algo_of`) or a non-numeric ``lam``.
     """
-    algo = resolve_algo(config)
+    algo = algo_of(config)
     name = algo.upper()
     if algo == "ddpg-per":  # the CLI alias; config.json records ddpg + prioritized_replay
         name = "DDPG"
@@ -509,7 +506,7 @@ def curve_band(values: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def arm_sort_key(config: Mapping[str, Any]) -> tuple[Any, ...]:
     """Order of arms within a task: PPO family, then DDPG family, then others by name; within
     a family the baseline first, then PER, then the H-term arms by K and lam."""
-    algo = resolve_algo(config)
+    algo = algo_of(config)
     family = {"ppo": 0, "ddpg": 1, "ddpg-per": 1}.get(algo, 2)
     lam = _lam(config)
     k = config.get("k", 0) if lam > 0 else 0

@@ -1,10 +1,9 @@
-"""The run machinery every kspin.deep algorithm shares: the loop ``iterate -> log -> checkpoint``,
-the run directory, resume, the final evaluation and ``load_policy``.
+"""The run driver every kspin.deep algorithm shares: the loop ``iterate -> log -> checkpoint``,
+the run directory, resume, divergence, the final evaluation (:func:`train`).
 
-An algorithm is a subclass of :class:`Algorithm` in ``kspin/deep/algos/`` that supplies only
-its own part: its config class, one iteration (collect data, update), the state it alone
-holds, its deterministic action and its policy file. :func:`train` never branches on the
-algorithm's name.
+An algorithm (``kspin/deep/algorithm.py``, ``kspin/deep/algos/``) supplies only its own part;
+:func:`train` never branches on the algorithm's name. The trained policies are read back by
+``kspin/deep/policy.py``.
 
 Randomness per run seed ``seed`` (nothing is shared between seeds): env ``e`` is first reset
 with ``derive_seed(seed, 1, e)`` and then continues its own ``np_random``; the algorithm's
@@ -20,21 +19,19 @@ wall-clock columns ``charts/SPS`` and ``time/elapsed_s``).
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
-import json
 import math
 import shutil
 import time
 import warnings
-from abc import ABC, abstractmethod
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 import torch
 
+from kspin.deep.algorithm import ActFn, metric_columns
 from kspin.deep.checkpoint import (
     CHECKPOINT,
     CHECKPOINT_FORMAT,
@@ -61,194 +58,14 @@ from kspin.deep.divergence import (
     put_seed_slice,
     seed_slice,
 )
-from kspin.deep.envs import EnvSet, action_bounds, make_env, obs_encoder
-from kspin.deep.evaluate import Policy, evaluate
+from kspin.deep.envs import EnvSet
+from kspin.deep.evaluate import evaluate
+from kspin.deep.gaits import has_rules, label_run
+from kspin.deep.metrics import format_value, nanmean, write_metrics
+from kspin.deep.policy import load_policy
+from kspin.deep.registry import algorithm_for, read_config
+from kspin.deep.seed_groups import train_grouped
 from kspin.deep.system import record_system
-
-TIME_COLUMNS = ("time/elapsed_s", "charts/SPS")
-"""Wall-clock columns of metrics.csv: the only ones that differ between identical runs."""
-
-
-ActFn = Callable[[np.ndarray], np.ndarray]
-"""Deterministic action of ``S`` seeds: raw observations ``[S, B, obs_dim]`` -> actions
-``[S, B, act_dim]`` (float64, before clipping to the action bounds)."""
-
-
-class Algorithm(ABC):
-    """One algorithm's own part of a run of ``S`` seeds.
-
-    The base builds the environments (``self.envs``, ``S x num_envs``, checkpointed by the
-    run machinery) and sets ``self.device`` and ``self.update_threads`` from the config. A subclass sets :attr:`config_class`, the metric names, and implements
-    :meth:`iterate`, :meth:`state_dict` / :meth:`load_state_dict` (what it alone holds:
-    networks, optimisers, generators, buffers, running episodes), :meth:`act`,
-    :meth:`policy_state` and :meth:`policy_act`.
-
-    Args:
-        cfg: a validated, resolved config of :attr:`config_class`.
-        run_dir: the run directory (an algorithm may keep large arrays there).
-    """
-
-    config_class: ClassVar[type[RunConfig]]
-    scalar_metrics: ClassVar[tuple[str, ...]] = ()
-    """Columns of metrics.csv with one value per iteration (after the shared ones)."""
-    per_seed_metrics: ClassVar[tuple[str, ...]] = ()
-    """Columns with a value per seed: each gets a mean-over-seeds column and ``/seed_<s>``."""
-    policy_description: ClassVar[str] = "deterministic"
-    """What :meth:`act` is, for eval.json (e.g. ``deterministic (Gaussian mean)``)."""
-    loss_metrics: ClassVar[tuple[str, ...]] = ()
-    """Per-seed metrics that are losses: a non-finite one means the seed diverged
-    (``kspin/deep/divergence.py``)."""
-    gradient_metrics: ClassVar[tuple[str, ...]] = ()
-    """Per-seed metrics that are gradient statistics (e.g. a pre-clipping norm), likewise."""
-
-    def __init__(self, cfg: RunConfig, run_dir: Path) -> None:
-        self.cfg = cfg
-        self.run_dir = run_dir
-        self.device = torch.device(cfg.device)
-        self.update_threads = cfg.resolved_torch_threads
-        """Intra-op threads of the gradient updates (the algorithm sets them)."""
-        self.t_max = cfg.resolved_max_episode_steps()
-        self.envs = EnvSet(cfg.env_id, cfg.seeds, cfg.num_envs, self.t_max, cfg.env_kwargs)
-        self.metric_counts: dict[str, np.ndarray] = {}
-        """Set by :meth:`iterate` where a per-seed metric averages a number of updates that
-        may be 0 (its NaN then means "no update", not a divergence): metric -> counts ``[S]``."""
-
-    @property
-    def stopped(self) -> np.ndarray:
-        """bool ``[S]``: seeds whose training stopped (diverged); their envs are not stepped,
-        and an algorithm may skip their other work."""
-        return self.envs.stopped
-
-    def seed_tensors(self) -> list[torch.Tensor]:
-        """The tensors with the seed on axis 0 whose finiteness is checked after each
-        iteration: by default every parameter of every network the algorithm holds."""
-        return [p for m in vars(self).values() if isinstance(m, torch.nn.Module)
-                for p in m.parameters()]
-
-    @abstractmethod
-    def iterate(self, iteration: int) -> tuple[dict[str, float], dict[str, np.ndarray]]:
-        """Run iteration ``iteration`` (1-based): ``cfg.iteration_steps`` env steps per seed
-        and the updates that go with them. Returns the scalar metrics and the per-seed
-        metrics (arrays ``[S]``) named in :attr:`scalar_metrics` / :attr:`per_seed_metrics`."""
-
-    @abstractmethod
-    def state_dict(self) -> dict[str, Any]:
-        """Everything of the algorithm's that the rest of the run depends on (not the envs)."""
-
-    @abstractmethod
-    def load_state_dict(self, state: dict[str, Any]) -> None: ...
-
-    def before_checkpoint(self, final: bool) -> None:  # noqa: B027 (optional hook)
-        """Called before each checkpoint is written (e.g. to flush arrays kept on disk)."""
-
-    def final_evaluation(self) -> dict[str, Any]:
-        """Sections the algorithm adds to eval.json after the shared test episodes (e.g. the
-        exact scores of a tabular policy); the default adds none."""
-        return {}
-
-    @abstractmethod
-    def act(self, raw_obs: np.ndarray) -> np.ndarray:
-        """The deterministic policy of every seed (an :data:`ActFn`)."""
-
-    @abstractmethod
-    def policy_state(self) -> dict[str, Any]:
-        """What ``policy.pt`` holds besides the config: tensors, numbers and plain containers
-        only, so that it loads with ``torch.load(weights_only=True)``."""
-
-    @classmethod
-    @abstractmethod
-    def policy_act(cls, cfg: RunConfig, state: dict[str, Any], seed_index: int,
-                   obs_dim: int, act_dim: int) -> ActFn:
-        """The deterministic policy of one seed (``S = 1``) from a ``policy.pt`` state."""
-
-    def close(self) -> None:
-        """Close the environments."""
-        self.envs.close()
-
-
-# ---------------------------------------------------------------------------------- registry
-ALGORITHMS: dict[str, type[Algorithm]] = {}
-"""``--algo`` name -> algorithm class (filled by ``kspin.deep.algos``)."""
-ALIASES: dict[str, tuple[str, dict[str, Any]]] = {}
-"""``--algo`` alias -> (algorithm name, field overrides), e.g. ``ddpg-per``."""
-
-
-def register(cls: type[Algorithm], aliases: dict[str, dict[str, Any]] | None = None
-             ) -> type[Algorithm]:
-    """Make ``cls`` available as ``--algo <cls.config_class.algo>`` (and its aliases)."""
-    ALGORITHMS[cls.config_class.algo] = cls
-    for alias, overrides in (aliases or {}).items():
-        ALIASES[alias] = (cls.config_class.algo, overrides)
-    return cls
-
-
-def algorithm_for(algo: str) -> type[Algorithm]:
-    """The algorithm class named ``algo``."""
-    import kspin.deep.algos  # noqa: F401 (registers the algorithms)
-
-    if algo not in ALGORITHMS:
-        raise ValueError(f"algo: got {algo!r}, accepted: one of {sorted(ALGORITHMS)}")
-    return ALGORITHMS[algo]
-
-
-def config_from_dict(d: dict[str, Any]) -> RunConfig:
-    """A config from a ``config.json`` dict (its ``algo`` picks the class; PPO if absent)."""
-    if not isinstance(d, dict):
-        raise ValueError(f"config: got {type(d).__name__}, accepted: a JSON object")
-    return algorithm_for(d.get("algo", "ppo")).config_class.from_dict(d)
-
-
-def read_config(run_dir: Path, what: str = "run_dir") -> RunConfig:
-    """The config of the run in ``run_dir``, or a ``ValueError`` naming ``what``."""
-    cfg_path = Path(run_dir) / CONFIG
-    if not cfg_path.exists():
-        raise ValueError(f"{what}: {run_dir} has no {CONFIG}; accepted: a kspin.deep run "
-                         "directory")
-    try:
-        d = json.loads(cfg_path.read_text())
-        cfg = config_from_dict(d).validate(env=False)
-    except (json.JSONDecodeError, UnicodeDecodeError, TypeError) as exc:
-        raise ValueError(f"{what}: {cfg_path} is not a kspin config "
-                         f"({type(exc).__name__}: {exc}); accepted: the config.json "
-                         "a run wrote") from None
-    except ValueError as exc:
-        raise ValueError(f"{what}: {cfg_path}: {exc}") from None
-    missing = sorted({f.name for f in dataclasses.fields(cfg)} - set(d) - set(ADDED_FIELDS)
-                     - {"out"})
-    if missing:  # a run writes every field: a missing one would silently take its default
-        raise ValueError(f"{what}: {cfg_path} has no {missing}; accepted: the config.json a "
-                         "run wrote (every field of its config)")
-    return cfg
-
-
-# ---------------------------------------------------------------------------------- metrics
-def metric_columns(algo: type[Algorithm], seeds: tuple[int, ...]) -> list[str]:
-    """The columns of metrics.csv, in order."""
-    cols = ["update", "global_step", "env_steps_total", *TIME_COLUMNS, *algo.scalar_metrics]
-    for name in algo.per_seed_metrics:
-        cols.append(name)
-        cols.extend(f"{name}/seed_{s}" for s in seeds)
-    return cols
-
-
-def _fmt(x: Any) -> str:
-    if isinstance(x, (float, np.floating)):
-        return repr(float(x))
-    return str(x)
-
-
-def _nanmean(x: np.ndarray) -> float:
-    x = np.asarray(x, dtype=np.float64)
-    ok = ~np.isnan(x)
-    return float(x[ok].mean()) if ok.any() else float("nan")
-
-
-def _write_metrics(path: Path, rows: list[dict[str, str]], cols: list[str]) -> None:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    atomic_write_text(path, buf.getvalue())
 
 
 class Run:
@@ -327,7 +144,7 @@ class Run:
             row = {c: float("nan") for c in self.columns}
             row.update(update=self.update, global_step=self.global_step,
                        env_steps_total=self.global_step * len(cfg.seeds))
-            out = {c: _fmt(row[c]) for c in self.columns}
+            out = {c: format_value(row[c]) for c in self.columns}
             self.rows.append(out)
             return out
         scalars, per_seed = self.algo.iterate(self.update)
@@ -348,10 +165,10 @@ class Run:
             **scalars,
         }
         for name, vals in per_seed.items():
-            row[name] = _nanmean(vals)
+            row[name] = nanmean(vals)
             for s, v in zip(cfg.seeds, vals, strict=True):
                 row[f"{name}/seed_{s}"] = float(v)
-        out = {c: _fmt(row[c]) for c in self.columns}
+        out = {c: format_value(row[c]) for c in self.columns}
         self.rows.append(out)
         return out
 
@@ -491,7 +308,7 @@ def train(
     _record_system(run_dir, run.global_step, new=resume is None)
     cols = run.columns
     metrics_path = run_dir / METRICS
-    _write_metrics(metrics_path, run.rows, cols)  # drops rows after the checkpoint
+    write_metrics(metrics_path, run.rows, cols)  # drops rows after the checkpoint
 
     writer = None
     if cfg.tensorboard:
@@ -552,8 +369,6 @@ def write_evaluation(act: ActFn, cfg: RunConfig, run_dir: Path, description: str
     if extra is not None:
         result.update(extra())
     atomic_write_json(run_dir / EVAL, result)
-    from kspin.deep.gaits import has_rules, label_run
-
     if cfg.gait_episodes > 0 and has_rules(cfg.env_id) and len(diverged or ()) < len(cfg.seeds):
         result = label_run(run_dir, episodes=cfg.gait_episodes)
     if diverged:
@@ -639,9 +454,7 @@ def _check_env_state(envs: EnvSet, env_id: str) -> None:
 
 def _train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool, new: bool) -> Path:
     """``seed_groups > 1``: the groups train in processes of their own
-    (``kspin/deep/seed_groups.py``)."""
-    from kspin.deep.seed_groups import train_grouped
-
+    (``kspin/deep/seed_groups.py``); then the final evaluation of the merged policy."""
     if new:  # what a group would find wrong only after this run's config.json exists
         envs = EnvSet(cfg.env_id, cfg.seeds[:1], cfg.num_envs, cfg.resolved_max_episode_steps(),
                       cfg.env_kwargs)
@@ -652,36 +465,22 @@ def _train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool, new: bool) -> Pat
             envs.close()
         atomic_write_text(run_dir / CONFIG, cfg.to_json() + "\n")
     _record_system(run_dir, None, new=new)  # each group records its own in its directory
-    return train_grouped(cfg, run_dir, quiet)
+    train_grouped(cfg, run_dir, quiet)
+    if not (run_dir / EVAL).exists():
+        _evaluate_grouped(cfg, run_dir, quiet)
+    return run_dir
 
 
-def load_policy(run_dir: str | Path, seed: int) -> Policy:
-    """The trained deterministic policy of run seed ``seed`` in ``run_dir``, any algorithm.
+def _evaluate_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> None:
+    """The final evaluation of a grouped run, every seed's policy read from its merged
+    ``policy.pt``; each group's policy state lists its diverged seeds."""
+    acts = [load_policy(run_dir, s).act for s in cfg.seeds]
+    diverged: dict[str, Any] = {}
+    for st in load_policy_file(run_dir / POLICY)["groups"]:
+        diverged.update(st.get("diverged", {}))
 
-    Reads ``policy.pt`` (written at the end of a run) with ``torch.load(weights_only=True)``:
-    a policy file holds tensors, numbers and plain containers only, so loading one from
-    someone else cannot run code. An unfinished run has no policy file; its checkpoint
-    (trusted-only, it pickles env state) is read only by ``--resume``.
-    """
-    run_dir = Path(run_dir)
-    cfg = read_config(run_dir)
-    if seed not in cfg.seeds:
-        raise ValueError(f"seed: got {seed}, accepted: one of the run's seeds {list(cfg.seeds)}")
-    path = run_dir / POLICY
-    if not path.exists():
-        raise ValueError(f"run_dir: {run_dir} has no {POLICY} (the run has not finished); "
-                         "accepted: a finished run directory (resume an unfinished one with "
-                         f"--resume {run_dir})")
-    state = load_policy_file(path)
-    env = make_env(cfg.env_id, cfg.env_kwargs)
-    obs_dim, encode = obs_encoder(env.observation_space)
-    low, high, act_dim = action_bounds(env.action_space)
-    env.close()
-    if cfg.seed_groups > 1:
-        from kspin.deep.seed_groups import policy_act
+    def act(raw_obs: np.ndarray) -> np.ndarray:  # [S, B, d] -> [S, B, a], one seed at a time
+        return np.concatenate([a(raw_obs[i : i + 1]) for i, a in enumerate(acts)])
 
-        act = policy_act(cfg, state, seed, obs_dim, act_dim)
-    else:
-        act = algorithm_for(cfg.algo).policy_act(cfg, state, cfg.seeds.index(seed), obs_dim,
-                                                 act_dim)
-    return Policy(act, low, high, encode)
+    write_evaluation(act, cfg, run_dir, algorithm_for(cfg.algo).policy_description, quiet,
+                     diverged=diverged)

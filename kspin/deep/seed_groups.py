@@ -17,9 +17,11 @@ writes the run's own files from theirs:
   the groups' (the aggregate rate) and any other scalar column the groups' common value
   (their seed-weighted mean where they differ);
 * ``policy.pt``: ``{"config": ..., "groups": [policy state of group 0, ...]}``, tensors and
-  plain containers only, read by :func:`kspin.deep.run.load_policy` like any policy file;
-* ``eval.json``: the final evaluation, run here over all seeds once every group has
-  trained (the groups themselves evaluate nothing), then the gait labels.
+  plain containers only, read by :func:`kspin.deep.policy.load_policy` like any policy file;
+* ``eval.json``: the final evaluation over all seeds once every group has trained (the
+  groups themselves evaluate nothing), then the gait labels, written by the run driver.
+
+Each group process is ``python -m kspin.deep.group_worker GROUP_DIR``.
 
 Randomness and results: each seed keeps its own streams (``kspin/deep/run.py``), so seed
 ``s`` trains as it does in one process, up to float32 round-off of batched matmuls of
@@ -46,9 +48,9 @@ from typing import Any
 
 import numpy as np
 
+from kspin.deep.algorithm import TIME_COLUMNS, metric_columns
 from kspin.deep.checkpoint import (
     CONFIG,
-    EVAL,
     GROUPS_DIR,
     METRICS,
     POLICY,
@@ -57,7 +59,8 @@ from kspin.deep.checkpoint import (
     load_policy_file,
 )
 from kspin.deep.config import RunConfig
-from kspin.deep.processes import die_with_parent
+from kspin.deep.metrics import format_value, nanmean, write_metrics
+from kspin.deep.registry import algorithm_for, read_config
 
 GROUP_CONFIG = "group_config.json"
 """The group's config, written by the parent before the group's first start."""
@@ -113,8 +116,6 @@ def merge_metrics(cfg: RunConfig, groups: list[list[dict[str, str]]],
                   start: int = 0) -> list[dict[str, str]]:
     """The run's metrics rows from its groups': rows ``start`` to ``min`` of the groups' row
     counts (a merged row depends only on the groups' rows of the same index)."""
-    from kspin.deep.run import TIME_COLUMNS, _fmt, _nanmean, algorithm_for, metric_columns
-
     algo = algorithm_for(cfg.algo)
     cols = metric_columns(algo, cfg.seeds)
     splits = split_seeds(cfg.seeds, cfg.seed_groups)
@@ -141,8 +142,9 @@ def merge_metrics(cfg: RunConfig, groups: list[list[dict[str, str]]],
                     key = f"{name}/seed_{seed}"
                     row[key] = r[key]
                     vals.append(float(r[key]))
-            row[name] = _nanmean(np.array(vals))
-        out.append({c: row[c] if isinstance(row[c], str) else _fmt(row[c]) for c in cols})
+            row[name] = nanmean(np.array(vals))
+        out.append({c: row[c] if isinstance(row[c], str) else format_value(row[c])
+                    for c in cols})
     return out
 
 
@@ -164,15 +166,13 @@ def _write_metrics(cfg: RunConfig, run_dir: Path, written: int = -1,
     already; returns the number of merged rows. ``merged``, when given, holds the rows merged
     so far in this process (groups only append rows while it runs): only new rows are merged,
     and it is extended in place."""
-    from kspin.deep.run import _write_metrics as write
-    from kspin.deep.run import algorithm_for, metric_columns
-
     groups = [_read_rows(group_dir(run_dir, g) / METRICS) for g in range(cfg.seed_groups)]
     if merged is None:
         merged = []
     merged.extend(merge_metrics(cfg, groups, start=len(merged)))
     if len(merged) != written:
-        write(run_dir / METRICS, merged, metric_columns(algorithm_for(cfg.algo), cfg.seeds))
+        write_metrics(run_dir / METRICS, merged,
+                      metric_columns(algorithm_for(cfg.algo), cfg.seeds))
     return len(merged)
 
 
@@ -184,7 +184,7 @@ PARENT_ENV = "KSPIN_SEED_GROUPS_PARENT"
 def _start(gdir: Path, threads: int) -> subprocess.Popen:
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), PARENT_ENV: str(os.getpid())}
     with open(gdir / GROUP_LOG, "ab") as log:
-        return subprocess.Popen([sys.executable, "-m", "kspin.deep.seed_groups", str(gdir)],
+        return subprocess.Popen([sys.executable, "-m", "kspin.deep.group_worker", str(gdir)],
                                 env=env, stdout=subprocess.DEVNULL, stderr=log)
 
 
@@ -197,12 +197,10 @@ def _tail(path: Path, n: int = 12) -> str:
 
 def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
     """Train (or resume) the groups of a validated, resolved config with ``seed_groups > 1``
-    whose ``config.json`` is written; then merge, evaluate and label (module docstring)."""
+    whose ``config.json`` is written; then merge their metrics and policies (module docstring;
+the run driver evaluates and labels the merged policy, ``kspin/deep/run.py``)."""
     from tqdm import tqdm
 
-    from kspin.deep.run import algorithm_for
-
-    algo_cls = algorithm_for(cfg.algo)
     n_g = cfg.seed_groups
     gcfgs = [group_config(cfg, run_dir, g) for g in range(n_g)]
     for g, gc in enumerate(gcfgs):
@@ -257,15 +255,11 @@ def train_grouped(cfg: RunConfig, run_dir: Path, quiet: bool) -> Path:
         for st in states:
             st.pop("config", None)
         atomic_torch_save(run_dir / POLICY, {"config": cfg.to_dict(), "groups": states})
-    if not (run_dir / EVAL).exists():
-        _evaluate(cfg, run_dir, algo_cls, quiet)
     return run_dir
 
 
 def _check_group(gc: RunConfig, gdir: Path) -> None:
     """Refuse a group directory that holds another run than group config ``gc``'s."""
-    from kspin.deep.run import read_config
-
     for name, read in ((CONFIG, lambda: read_config(gdir, "resume").to_dict()),
                        (GROUP_CONFIG, lambda: json.loads((gdir / GROUP_CONFIG).read_text()))):
         if not (gdir / name).exists():
@@ -283,8 +277,6 @@ def _check_group(gc: RunConfig, gdir: Path) -> None:
 def policy_act(cfg: RunConfig, state: dict[str, Any], seed: int, obs_dim: int,
                act_dim: int) -> Any:
     """The deterministic policy of run seed ``seed`` from a grouped run's ``policy.pt``."""
-    from kspin.deep.run import algorithm_for
-
     g, i = locate(cfg, seed)
     groups = state.get("groups")
     if not isinstance(groups, list) or len(groups) != cfg.seed_groups:
@@ -295,32 +287,3 @@ def policy_act(cfg: RunConfig, state: dict[str, Any], seed: int, obs_dim: int,
     gcfg = dataclasses.replace(cfg, seeds=split_seeds(cfg.seeds, cfg.seed_groups)[g],
                                seed_groups=1)
     return algorithm_for(cfg.algo).policy_act(gcfg, groups[g], i, obs_dim, act_dim)
-
-
-def _evaluate(cfg: RunConfig, run_dir: Path, algo_cls: Any, quiet: bool) -> None:
-    from kspin.deep.run import load_policy, write_evaluation
-
-    acts = [load_policy(run_dir, s).act for s in cfg.seeds]
-    diverged: dict[str, Any] = {}  # each group's policy state lists its diverged seeds
-    for st in load_policy_file(run_dir / POLICY)["groups"]:
-        diverged.update(st.get("diverged", {}))
-
-    def act(raw_obs: np.ndarray) -> np.ndarray:  # [S, B, d] -> [S, B, a], one seed at a time
-        return np.concatenate([a(raw_obs[i : i + 1]) for i, a in enumerate(acts)])
-
-    write_evaluation(act, cfg, run_dir, algo_cls.policy_description, quiet, diverged=diverged)
-
-
-def _group_main(gdir: Path) -> None:
-    """Train one group (a new run from its ``group_config.json``, else resumed)."""
-    die_with_parent(PARENT_ENV, "seed group")
-    from kspin.deep.run import config_from_dict, train
-
-    if (gdir / CONFIG).exists():
-        train(resume=gdir, quiet=True)
-    else:
-        train(config_from_dict(json.loads((gdir / GROUP_CONFIG).read_text())), quiet=True)
-
-
-if __name__ == "__main__":
-    _group_main(Path(sys.argv[1]))

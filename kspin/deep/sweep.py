@@ -90,7 +90,12 @@ from typing import Any
 
 from kspin.deep.checkpoint import CONFIG, EVAL, atomic_write_json
 from kspin.deep.config import RunConfig, available_cpus
+from kspin.deep.divergence import describe
 from kspin.deep.processes import die_with_parent
+from kspin.deep.registry import config_from_dict, resolve_algo
+from kspin.deep.results import archive_run, comparison_key
+from kspin.deep.run import train
+from kspin.deep.stats import iqm, seed_means
 from kspin.validation import invalid
 
 LOCK = "sweep.lock"
@@ -171,8 +176,6 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
     ``jobs`` (the local backend's ``--jobs``) sets ``torch_threads = max(1, cpus // jobs)``
     for points whose config does not set it.
     """
-    from kspin.deep.cli import resolve_algo
-
     path = Path(path)
     raw = _load_toml(path)
     unknown = sorted(set(raw) - _TOP_KEYS)
@@ -289,8 +292,6 @@ def setup_differences(got: dict[str, Any], point: Point) -> list[tuple[str, Any,
     value in ``got``, the point's value) with ``"<absent>"`` for a missing key: ``"seeds"``
     first if the seeds differ, then every key of :func:`kspin.deep.results.comparison_key`
     (every key but bookkeeping) that differs."""
-    from kspin.deep.results import comparison_key
-
     want = point.config.resolved(str(point.dir)).to_dict()
     a, b = dict(comparison_key(got)), dict(comparison_key(want))
     diff = [(k, a.get(k, "<absent>"), b.get(k, "<absent>"))
@@ -374,8 +375,6 @@ def point_status(point_dir: Path) -> tuple[str, str | None]:
 
 def _eval_damage(path: Path) -> str | None:
     """What is wrong with an ``eval.json`` (None if it reads as an evaluation)."""
-    from kspin.deep.stats import seed_means
-
     try:
         seed_means(json.loads(path.read_text()), skip_diverged=True)
     except (OSError, UnicodeDecodeError, ValueError, TypeError, KeyError, AttributeError) as exc:
@@ -386,8 +385,6 @@ def _eval_damage(path: Path) -> str | None:
 
 def _diverged_note(path: Path) -> str | None:
     """``"diverged: ..."`` naming each seed of a readable ``eval.json`` that diverged."""
-    from kspin.deep.divergence import describe
-
     per_seed = json.loads(path.read_text())["seeds"]
     recs = [r["diverged"] for r in per_seed.values()
             if isinstance(r, dict) and isinstance(r.get("diverged"), dict)]
@@ -400,8 +397,6 @@ def _diverged_note(path: Path) -> str | None:
 
 def _summary(point_dir: Path) -> dict[str, Any] | None:
     """Per-seed mean test returns of a finished point, with mean, std (ddof 1) and IQM."""
-
-    from kspin.deep.stats import iqm, seed_means
 
     try:
         ev = json.loads((point_dir / EVAL).read_text())
@@ -441,8 +436,6 @@ def write_index(spec: Spec) -> dict[str, Any]:
 def run_point(point_dir: str | Path) -> str:
     """Run (or resume) the point in ``point_dir`` under its lock; returns its final status
     (``done``, ``failed``, or ``running`` if another process holds the lock)."""
-    from kspin.deep.run import config_from_dict, train
-
     point_dir = Path(point_dir)
     point_dir.mkdir(parents=True, exist_ok=True)
     with open(_lock_file(point_dir), "a") as lock:
@@ -614,8 +607,6 @@ def archive_points(spec: Spec, dest: Path | None = None) -> list[str]:
     (:func:`kspin.deep.results.archive_run`; ``dest`` defaults to the spec's ``archive``);
     one line per point: archived, kept (archived before, its run directory gone) or its
     status."""
-    from kspin.deep.results import archive_run
-
     if dest is None:
         if spec.archive is None:
             raise invalid("archive", None, f"a destination: --archive DEST, or an 'archive' "

@@ -17,6 +17,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from kspin.deep.checkpoint import atomic_write_text
+
 SYSTEM = "system.json"
 FINGERPRINT_KEYS = ("machine", "cpu_flags_sha256", "torch", "numpy", "mujoco")
 """The fields that decide floating-point results (``tests/deep/data/fingerprint.json``)."""
@@ -89,8 +91,6 @@ def record_system(run_dir: str | Path, global_step: int | None, new: bool = Fals
         The :data:`FINGERPRINT_KEYS` whose value differs from the previous entry's, as
         ``"key: old -> new"`` (empty for a new run or an unchanged stack).
     """
-    from kspin.deep.checkpoint import atomic_write_text
-
     entries = [] if new else read_system(run_dir)
     info = {"global_step": None if global_step is None else int(global_step), **system_info()}
     changed = []

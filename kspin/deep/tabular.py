@@ -40,11 +40,11 @@ import numpy as np
 import torch
 
 import kspin.exact  # noqa: F401 (registers kspin/Gridworld-v0)
-from kspin.deep.checkpoint import POLICY, load_policy_file
+from kspin.deep.algorithm import ActFn, Algorithm
 from kspin.deep.config import RunConfig, is_int
 from kspin.deep.envs import derive_seed, make_env
 from kspin.deep.networks import StackedMLP
-from kspin.deep.run import ActFn, Algorithm, algorithm_for, read_config
+from kspin.deep.stats import summarize
 from kspin.validation import invalid
 
 STREAM_MC = 5
@@ -210,8 +210,6 @@ def stability(scores: np.ndarray, rng: int = 0) -> dict[str, Any]:
     best ``max_{j <= i} e_j`` by more than 1e-12. Across seeds: the mean of each with a
     bootstrap 95% CI (:func:`kspin.deep.stats.summarize`, BCa).
     """
-    from kspin.deep.stats import summarize
-
     e = np.asarray(scores, dtype=np.float64)
     if e.ndim != 2 or e.shape[0] < 1:
         raise invalid("scores", got=f"shape {e.shape}", accepted="[n_evals >= 1, n_seeds]")
@@ -268,6 +266,8 @@ def net_table(net: StackedMLP, n_states: int) -> np.ndarray:
 @dataclass
 class TabularEvalConfig:
     """Evaluation of a tabular task during training (mixed into DQN's and DHN's configs)."""
+
+    SEED_GROUPS: ClassVar[bool] = False  # the final tabular evaluation needs every seed
 
     eval_interval: int = 5000
     """Evaluate (exact + Monte Carlo: metrics ``eval/exact``, ``eval/mc``) every N env steps
@@ -417,8 +417,6 @@ class TabularAlgorithm(Algorithm):
 
     def final_tabular_eval(self) -> dict[str, Any]:
         """The ``tabular`` section of eval.json (see the class docstring)."""
-        from kspin.deep.stats import summarize
-
         cfg = self.cfg
         pis = self.policy_tables()
         per_seed = {}
@@ -470,25 +468,3 @@ class TabularAlgorithm(Algorithm):
                 env.close()
         finally:
             super().close()
-
-
-
-def tabular_policy(run_dir: str | Path, seed: int) -> np.ndarray:
-    """The trained network's policy on every state, ``pi [S, A]`` (float64, rows sum to 1),
-    of run seed ``seed`` of the finished DQN or DHN run in ``run_dir`` (DHN: the softmax;
-    DQN: greedy, ties split evenly). Reads ``policy.pt`` with ``weights_only=True``."""
-    run_dir = Path(run_dir)
-    cfg = read_config(run_dir)
-    if seed not in cfg.seeds:
-        raise invalid("seed", seed, f"one of the run's seeds {list(cfg.seeds)}")
-    algo = algorithm_for(cfg.algo)
-    if not issubclass(algo, TabularAlgorithm):
-        raise invalid("run_dir", str(run_dir), "a run of a tabular algorithm (dqn or dhn)")
-    path = run_dir / POLICY
-    if not path.exists():
-        raise invalid("run_dir", str(run_dir), f"a finished run directory (with {POLICY})")
-    state = load_policy_file(path)
-    env = make_env(cfg.env_id, cfg.env_kwargs)
-    n_obs = int(env.observation_space.n)
-    env.close()
-    return algo.policy_table(cfg, state, cfg.seeds.index(seed), n_obs)

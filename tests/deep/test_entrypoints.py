@@ -1,27 +1,51 @@
-"""``kspin.deep.train`` stays the training function after the CLI module is imported."""
+"""The command lines: console scripts (``kspin-train``, ...) and ``python -m`` both work, and
+``kspin.deep.train`` is the training function."""
 
 from __future__ import annotations
 
-import importlib
+import subprocess
+import sys
+from importlib.metadata import entry_points
 
 import pytest
 
+SCRIPTS = {"kspin-train": "kspin.deep.train", "kspin-sweep": "kspin.deep.sweep",
+           "kspin-render": "kspin.deep.render", "kspin-gaits": "kspin.deep.gaits",
+           "kspin-agreement": "kspin.deep.agreement", "kspin-checkpoint": "kspin.deep.checkpoint"}
 
-def test_train_is_callable_after_importing_the_cli_module(monkeypatch):
+
+def test_train_is_the_function() -> None:
     import kspin.deep
-    import kspin.deep.run
+    from kspin.deep.run import train
 
-    mod = importlib.import_module("kspin.deep.train")
-    assert kspin.deep.train is mod or kspin.deep.train is kspin.deep.run.train
-    calls = []
-    monkeypatch.setattr("kspin.deep.train._train", lambda *a, **k: calls.append((a, k)) or "ran")
-    assert mod("cfg", resume=None) == "ran"
-    assert calls == [(("cfg",), {"resume": None})]
-
-
-def test_train_rejects_bad_config_through_the_module():
-    mod = importlib.import_module("kspin.deep.train")
-    from kspin.deep import PPOConfig
-
+    assert kspin.deep.train is train
     with pytest.raises(ValueError, match="lam"):
-        mod(PPOConfig(env_id="Hopper-v5", lam=-1.0))
+        kspin.deep.train(kspin.deep.PPOConfig(env_id="Hopper-v5", lam=-1.0))
+    with pytest.raises(AttributeError, match="has no attribute 'nothing'"):
+        kspin.deep.nothing  # noqa: B018
+
+
+def test_every_console_script_is_installed_and_loads() -> None:
+    eps = {ep.name: ep for ep in entry_points(group="console_scripts")
+           if ep.name.startswith("kspin-")}
+    if not eps:
+        pytest.skip("kspin is not installed with its console scripts (pip install -e .)")
+    assert sorted(eps) == sorted(SCRIPTS)
+    for ep in eps.values():
+        assert callable(ep.load())
+
+
+# the modules other kspin modules import (where runpy would find them imported twice) run in
+# the default suite; the others, a few seconds each, in the slow tier
+_IMPORTED_BY_OTHERS = ("kspin.deep.train", "kspin.deep.gaits", "kspin.deep.checkpoint")
+
+
+@pytest.mark.parametrize("module", [
+    m if m in _IMPORTED_BY_OTHERS else pytest.param(m, marks=pytest.mark.slow)
+    for m in sorted(set(SCRIPTS.values()))])
+def test_python_m_runs_each_command_without_warnings(module: str) -> None:
+    """``--help`` exits 0 with no warning (no module found in sys.modules twice)."""
+    res = subprocess.run([sys.executable, "-W", "error::RuntimeWarning", "-m", module,
+                          "--help"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "usage" in res.stdout.lower() and "Warning" not in res.stderr

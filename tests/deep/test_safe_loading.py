@@ -18,6 +18,7 @@ import torch
 
 from kspin.deep import load_policy, train
 from kspin.deep import run as run_mod
+from kspin.deep.algorithm import TIME_COLUMNS
 from kspin.deep.checkpoint import CHECKPOINT, load_data_file, upgrade
 from kspin.deep.envs import EnvSet, check_env_id, make_env, set_mjdata_state
 
@@ -144,9 +145,9 @@ def test_an_old_checkpoint_is_refused_with_the_command_that_converts_it(tmp_path
         train(resume=out)
     assert upgrade(out) == [out / CHECKPOINT]
     train(resume=out)
-    strip = [{k: v for k, v in r.items() if k not in run_mod.TIME_COLUMNS}
+    strip = [{k: v for k, v in r.items() if k not in TIME_COLUMNS}
              for r in read_metrics(out)]
-    assert strip == [{k: v for k, v in r.items() if k not in run_mod.TIME_COLUMNS}
+    assert strip == [{k: v for k, v in r.items() if k not in TIME_COLUMNS}
                      for r in read_metrics(full)]
     assert (out / "eval.json").read_text() == (full / "eval.json").read_text()
 
@@ -213,7 +214,7 @@ def test_a_planted_pickle_in_agreement_npz_is_refused_and_runs_nothing(tmp_path)
 def test_a_config_json_missing_a_field_is_refused_naming_it(tmp_path) -> None:
     """A run writes every field; a config.json without one would silently take the default
     (another run than the one the directory holds)."""
-    from kspin.deep.run import read_config
+    from kspin.deep.registry import read_config
 
     out = train(tiny_config(out=str(tmp_path / "run"), eval_episodes=0))
     cfg = json.loads((out / "config.json").read_text())

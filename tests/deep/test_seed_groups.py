@@ -19,8 +19,8 @@ import torch
 from held_runs import alive, children, stop_at_env, wait_groups_stopped
 
 from kspin.deep import DDPGConfig, load_policy, train
+from kspin.deep.algorithm import TIME_COLUMNS
 from kspin.deep.checkpoint import load_policy_file
-from kspin.deep.run import TIME_COLUMNS
 from kspin.deep.seed_groups import GROUP_LOG, group_config, merge_metrics, split_seeds
 
 from .deep_helpers import tiny_config
@@ -57,7 +57,7 @@ def test_grouped_run_equals_one_process_up_to_round_off(algo: str, tmp_path: Pat
     one = train(make(out=str(tmp_path / "one")))
     grp = train(make(out=str(tmp_path / "grp"), seed_groups=2))
     assert (grp / "groups" / "0").is_dir() and (grp / "groups" / "1").is_dir()
-    for g in ("0", "1"):  # a group runs as python -m kspin.deep.seed_groups: no double import
+    for g in ("0", "1"):  # a group runs as python -m kspin.deep.group_worker: no double import
         assert "found in sys.modules" not in (grp / "groups" / g / GROUP_LOG).read_text()
     ra, rb = _rows(one), _rows(grp)
     assert len(ra) == len(rb) > 0 and list(ra[0]) == list(rb[0])

@@ -21,9 +21,10 @@ from held_runs import stop_at_env, wait_stopped
 import kspin.deep.algos.ppo as ppo_algo_mod
 import kspin.deep.ppo_update as ppo_mod
 from kspin.deep import PPOConfig, load_policy, train
+from kspin.deep.algorithm import TIME_COLUMNS
 from kspin.deep.config import bf16_unsupported
 from kspin.deep.d2_buffer import D2Buffer
-from kspin.deep.run import TIME_COLUMNS, Run
+from kspin.deep.run import Run
 
 from .deep_helpers import tiny_config
 

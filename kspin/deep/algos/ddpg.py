@@ -47,6 +47,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from kspin.deep.algorithm import ActFn, Algorithm, register
 from kspin.deep.config import HTermConfig, RunConfig, is_int, is_num
 from kspin.deep.d2_buffer import D2Buffer, EpisodeTracker
 from kspin.deep.envs import STREAM_INIT, STREAM_POLICY, derive_seed
@@ -60,7 +61,6 @@ from kspin.deep.networks import (
 )
 from kspin.deep.prioritized import PrioritizedSampler, beta_schedule
 from kspin.deep.replay import ReplayBuffer, replay_nbytes
-from kspin.deep.run import ActFn, Algorithm, register
 
 REPLAY_DIR = "replay"
 """Subdirectory of the run directory holding the replay arrays."""

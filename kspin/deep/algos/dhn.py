@@ -45,12 +45,12 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from kspin.deep.algorithm import register
 from kspin.deep.config import RunConfig, is_int, is_num
 from kspin.deep.d2_buffer import D2Buffer, EpisodeTracker
 from kspin.deep.envs import STREAM_INIT, STREAM_POLICY, derive_seed
 from kspin.deep.hterm import hterm_objective
 from kspin.deep.networks import StackedMLP
-from kspin.deep.run import register
 from kspin.deep.tabular import (
     TabularAlgorithm,
     TabularEvalConfig,

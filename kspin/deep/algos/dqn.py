@@ -33,11 +33,11 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from kspin.deep.algorithm import register
 from kspin.deep.config import RunConfig, is_int, is_num
 from kspin.deep.envs import STREAM_INIT, STREAM_POLICY, derive_seed
 from kspin.deep.networks import soft_update
 from kspin.deep.replay import ReplayBuffer
-from kspin.deep.run import register
 from kspin.deep.tabular import (
     TabularAlgorithm,
     TabularEvalConfig,

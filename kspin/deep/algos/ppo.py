@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
+from kspin.deep.algorithm import ActFn, Algorithm, register
 from kspin.deep.config import HTermConfig, RunConfig, is_int, is_num
 from kspin.deep.d2_buffer import D2Buffer, EpisodeTracker, HBatch
 from kspin.deep.envs import STREAM_INIT, STREAM_POLICY, derive_seed
@@ -28,7 +29,6 @@ from kspin.deep.gae import compute_gae
 from kspin.deep.networks import StackedActorCritic, update_precision
 from kspin.deep.normalize import ObsNormalizer, RewardNormalizer
 from kspin.deep.ppo_update import STAT_NAMES, RolloutBatch, ppo_update
-from kspin.deep.run import ActFn, Algorithm, register
 
 VALUE_PASS_ROWS = 65536
 """Most observations (all seeds together) in one pass of the rollout's batched critic."""
