@@ -1,6 +1,6 @@
 """The paper's own deep-RL numbers as data: Table 2, Table 8 and the Sec. 5.3 std reductions.
 
-Transcribed from /work/shared/paper/stationary-drl-kspin-hamiltonian.md (a text conversion of
+Transcribed from the paper's text conversion ``stationary-drl-kspin-hamiltonian.md`` (of
 the PDF; its tables are flattened to tab-separated lines with HTML bold tags and LaTeX
 cells). Used by ``paper_figs/table2.py`` to set the paper's numbers beside ours. Plain data
 and two lookups, no kspin imports.

@@ -71,13 +71,18 @@ def parse_key_value(text: str) -> tuple[str, Any]:
     return key, value
 
 
+def _first_line(doc: str | None) -> str:
+    lines = (doc or "").strip().splitlines()
+    return lines[0] if lines else ""
+
+
 def build_parser(algo: str = "ppo") -> argparse.ArgumentParser:
     """The parser of ``--algo algo``: the shared flags and that algorithm's own."""
     cfg_cls, overrides = resolve_algo(algo)
     algo_cls = algorithm_for(cfg_cls.algo)
     p = argparse.ArgumentParser(
         prog="python -m kspin.deep.train",
-        description=f"--algo {algo}: {(algo_cls.__doc__ or '').strip().splitlines()[0]} "
+        description=f"--algo {algo}: {_first_line(algo_cls.__doc__ or cfg_cls.__doc__)} "
         "All seeds train as one batched computation. Unset flags take the preset's value "
         "(default preset: paper).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,

@@ -214,6 +214,8 @@ class RunConfig(FieldChecks):
                   and _json_plain(self.env_kwargs), "env_kwargs",
                   "a dict of keyword names to JSON values (numbers, strings, booleans, None, "
                   "lists, dicts)")
+        if isinstance(self, HTermConfig):  # every H-term config, without it asking (first:
+            self._validate_hterm()        # an algorithm's checks may use lam and k)
         self._validate_fields()
         self.need(not is_int(self.total_steps) or self.total_steps <= MAX_TOTAL_STEPS,
                   "total_steps", f"an int <= {MAX_TOTAL_STEPS:_} (environment steps per seed)")
@@ -247,6 +249,8 @@ class RunConfig(FieldChecks):
         finally:
             env.close()
         self._validate_env(obs_space, act_space)
+        if isinstance(self, HTermConfig):
+            self._validate_k_fits()
         return self
 
     def _try_a_step(self, env: gym.Env) -> None:
@@ -336,8 +340,11 @@ class RunConfig(FieldChecks):
 
     def _resolved_fields(self) -> dict[str, Any]:
         """Field -> the value the run uses, for every field whose value means "derived"."""
-        return {"max_episode_steps": self.resolved_max_episode_steps(),
-                "torch_threads": self.resolved_torch_threads}
+        out = {"max_episode_steps": self.resolved_max_episode_steps(),
+               "torch_threads": self.resolved_torch_threads}
+        if isinstance(self, HTermConfig):
+            out.update(self._hterm_resolved_fields())
+        return out
 
     def resolved(self, out: str) -> RunConfig:
         """A copy with every value that means "derived" (``None``, ``torch_threads=0``)
@@ -365,6 +372,9 @@ class HTermConfig(FieldChecks):
 
     Mixed into the config of every algorithm that carries the H-term; ``lam = 0`` is the
     plain algorithm exactly (D2 is filled for the H value metric, never sampled).
+    :meth:`RunConfig.validate` checks these fields (and ``k`` against the time limit) and
+    :meth:`RunConfig.resolved` fills in B' and the H discount for every such config: an
+    algorithm adds only its own checks.
     """
 
     lam: float = 0.125

@@ -38,6 +38,8 @@ import numpy as np
 import torch
 from numpy.lib.stride_tricks import sliding_window_view
 
+from kspin.deep.hterm import h_value
+
 
 def _obs_act_arrays(lead: tuple[int, ...], obs_dim: int, act_dim: int, rewards_only: bool
                     ) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -279,7 +281,6 @@ class D2Buffer:
                  reward_clip: float = math.inf) -> np.ndarray:
         """Fig. 6's H value per seed: ``- mean_windows sum_k gamma^k r_k`` (NaN if empty),
         with the H-term's rewards (the same scaling as :meth:`h_batch`)."""
-        disc = gamma ** np.arange(self.k)
         out = np.full(len(self.size), np.nan)
         lo, hi = self.reward_minmax()
         for s, n in enumerate(self.size):
@@ -289,7 +290,7 @@ class D2Buffer:
                     r = (r - lo[s]) / max(hi[s] - lo[s], 1e-8)
                 if reward_scale is not None:
                     r = np.clip(r / reward_scale[s], -reward_clip, reward_clip)
-                out[s] = -(r @ disc).mean()
+                out[s] = h_value(r, gamma)
         return out
 
     def max_window_bytes(self) -> int:

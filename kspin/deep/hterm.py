@@ -20,6 +20,7 @@ same gradient (``docs/deep.md``, "Readings of the paper").
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 
@@ -72,17 +73,35 @@ def hterm_objective_naive(logp: torch.Tensor, rewards: torch.Tensor, gamma: floa
     return total.mean(dim=-1)
 
 
-def h_value(rewards: torch.Tensor, gamma: float) -> torch.Tensor:
+def masked_hterm(logp: torch.Tensor, rewards: torch.Tensor, gamma: float,
+                 mask: torch.Tensor) -> torch.Tensor:
+    """The H-term of each seed on its sampled D2 windows: :func:`hterm_objective` times the
+    seed's mask (0 where its D2 is still empty). The one call PPO+H, DDPG+H and DHN make.
+
+    Args:
+        logp: the windows' log-densities under the current policy, ``[S, W * K]`` (flat, as
+            one actor pass over the windows gives them) or ``[S, W, K]``.
+        rewards: ``[S, W, K]`` the windows' rewards.
+        gamma: discount of the H-term, in (0, 1].
+        mask: ``[S]`` 1.0 where the seed's D2 has windows, else 0.0.
+
+    Returns:
+        ``[S]``; an actor loss subtracts ``lam`` times it (Alg. 1 line 15, Alg. 2 line 14).
+    """
+    return hterm_objective(logp.view(rewards.shape), rewards, gamma) * mask
+
+
+def h_value(rewards: np.ndarray, gamma: float) -> np.ndarray:
     """The H value estimate of Fig. 6: ``- mean_windows sum_k gamma^k r_k``.
 
     Eq. (7) with the sampled windows: ``H_K = - E[sum_{k<K} gamma^k R(mu_k)]``.
 
     Args:
-        rewards: ``[..., W, K]``.
+        rewards: ``[..., W, K]`` (float64 numpy: a metric, not a loss).
 
     Returns:
         ``[...]``.
     """
-    k = rewards.shape[-1]
-    disc = gamma ** torch.arange(k, dtype=rewards.dtype, device=rewards.device)
-    return -(rewards * disc).sum(-1).mean(-1)
+    rewards = np.asarray(rewards, dtype=np.float64)
+    disc = gamma ** np.arange(rewards.shape[-1])
+    return -(rewards @ disc).mean(axis=-1)

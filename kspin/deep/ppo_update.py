@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from kspin.deep.d2_buffer import HBatch
-from kspin.deep.hterm import hterm_objective
+from kspin.deep.hterm import masked_hterm
 from kspin.deep.networks import StackedActorCritic, clip_grad_norm_per_seed
 
 
@@ -135,7 +135,7 @@ def ppo_loss(
     if lam > 0:
         assert h_actions is not None and h_rewards is not None and h_mask is not None
         h_logp = model.log_prob(mean_all[:, minibatch_size:], logstd, h_actions)
-        h = hterm_objective(h_logp.view(h_rewards.shape), h_rewards, h_gamma) * h_mask
+        h = masked_hterm(h_logp, h_rewards, h_gamma, h_mask)
         loss_s = loss_s - lam * h
     else:
         h = torch.zeros_like(pg_loss)

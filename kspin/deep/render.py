@@ -17,8 +17,8 @@ then each wanted state is restored (``set_state(qpos, qvel)``) in a second env m
 (distance, elevation), pointed at the torso (body 1) in every frame: some tasks' default
 camera is a free camera that stays where the episode started. Rendering is offscreen OpenGL on the CPU: ``MUJOCO_GL=egl`` (set here
 unless the caller set it; needs an EGL library, e.g. Debian's ``libegl1`` + ``libegl-mesa0``)
-or ``MUJOCO_GL=osmesa`` (``libosmesa6``). About 0.1-0.2 s per 320 x 240 frame on a
-loaded CPU core with Mesa's software renderer. GIFs are written with imageio if installed
+or ``MUJOCO_GL=osmesa`` (``libosmesa6``), with Mesa's software renderer on a CPU core
+(docs/gaits.md gives its speed). GIFs are written with imageio if installed
 (Gymnasium's MuJoCo extra installs it), else Pillow.
 """
 

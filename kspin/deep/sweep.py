@@ -92,7 +92,7 @@ from kspin.deep.checkpoint import CONFIG, EVAL, atomic_write_json
 from kspin.deep.config import RunConfig, available_cpus
 from kspin.deep.divergence import describe
 from kspin.deep.processes import die_with_parent
-from kspin.deep.registry import config_from_dict, resolve_algo
+from kspin.deep.registry import algo_names, config_from_dict, resolve_algo
 from kspin.deep.results import archive_run, comparison_key
 from kspin.deep.run import train
 from kspin.deep.stats import iqm, seed_means
@@ -237,7 +237,7 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
         try:
             cfg_cls, overrides = resolve_algo(algo)
         except ValueError:
-            raise invalid("algo", algo, "one of the --algo names (ppo, ddpg, ddpg-per)") from None
+            raise invalid("algo", algo, f"one of the --algo names {algo_names()}") from None
         names = _fields(cfg_cls)
         for key in merged:
             if key not in names:

@@ -18,6 +18,7 @@ import torch
 from held_runs import stop_at_env, wait_stopped
 
 import kspin.deep.algos.ddpg as ddpg_mod
+import kspin.deep.off_policy as off_policy_mod
 from kspin.deep import DDPGConfig, load_policy, train
 from kspin.deep.d2_buffer import D2Buffer
 from kspin.deep.networks import StackedQCritic, gaussian_log_prob, soft_update
@@ -110,7 +111,7 @@ def test_lam_zero_is_plain_ddpg(tmp_path: Path, monkeypatch: pytest.MonkeyPatch)
         raise AssertionError("H-term code used with lam = 0")
 
     monkeypatch.setattr(D2Buffer, "h_batch", forbidden)
-    monkeypatch.setattr(ddpg_mod, "hterm_objective", forbidden)
+    monkeypatch.setattr(ddpg_mod, "masked_hterm", forbidden)
     plain = make_run(tiny_ddpg(lam=0.0, k=8, d2_capacity=3, windows_per_minibatch=5,
                                seeds=(0, 1)), tmp_path / "c", 5)
     p_ref, p_plain, p_h = params(ref), params(plain), params(with_h)
@@ -326,6 +327,6 @@ def test_memory_check_counts_the_priorities(monkeypatch: pytest.MonkeyPatch) -> 
     assert plain == 4 * 2 * 600 * (2 * 3 + 1 + 2)
     per = tiny_ddpg(seeds=(0, 1), buffer_size=1000, prioritized_replay=True)
     assert per.memory_bytes(3, 1) == plain + 2 * 2 * 1024 * 8
-    monkeypatch.setattr(ddpg_mod, "available_memory", lambda: plain - 1)
+    monkeypatch.setattr(off_policy_mod, "available_memory", lambda: plain - 1)
     with pytest.raises(ValueError, match=r"buffer_size: .* need 43200 bytes"):
         cfg.validate()

@@ -50,3 +50,41 @@ def test_ppo_reproduces_the_stored_run(name: str, lam: str, tmp_path: Path) -> N
     for key, val in ref_cfg.items():  # every field of the stored run, unchanged
         if key != "out":
             assert saved[key] == val, key
+
+
+OTHERS = {
+    "golden_ddpg_per_h": ["--algo", "ddpg-per", "--env", "Pendulum-v1", "--seeds", "0", "1",
+                          "--total-steps", "600", "--steps-per-iteration", "200",
+                          "--learning-starts", "200", "--batch-size", "16", "--hidden-sizes",
+                          "16", "16", "--k", "4", "--lam", "0.125", "--eval-episodes", "2"],
+    "golden_dqn": ["--algo", "dqn", "--env", "FrozenLake8x8-v1", "--seeds", "0", "1",
+                   "--total-steps", "600", "--steps-per-iteration", "200", "--learning-starts",
+                   "100", "--target-network-frequency", "50", "--hidden-sizes", "16", "16",
+                   "16", "--eval-agents", "5", "--eval-episodes", "2", "--eval-interval", "200"],
+    "golden_dhn": ["--algo", "dhn", "--env", "FrozenLake8x8-v1", "--seeds", "0", "1",
+                   "--total-steps", "300", "--steps-per-episode", "100", "--gradient-steps",
+                   "2", "--batch-windows", "8", "--hidden-sizes", "16", "16", "16",
+                   "--eval-agents", "5", "--eval-episodes", "2", "--eval-interval", "100"],
+}
+"""DDPG+PER+H, DQN and DHN runs stored before the off-policy base and the H-term helper were
+factored out of them (tests/deep/data/README.md)."""
+
+
+@pytest.mark.parametrize("name", sorted(OTHERS))
+def test_ddpg_dqn_dhn_reproduce_the_stored_runs(name: str, tmp_path: Path) -> None:
+    out = tmp_path / name
+    assert main([*OTHERS[name], "--quiet", "--out", str(out)]) == 0
+    ref_rows, rows = _rows(DATA / name / "metrics.csv"), _rows(out / "metrics.csv")
+    ref_eval = json.loads((DATA / name / "eval.json").read_text())
+    ev = json.loads((out / "eval.json").read_text())
+    assert list(rows[0]) == list(ref_rows[0]) and len(rows) == len(ref_rows)
+    here, there = fingerprint(), json.loads((DATA / name / "fingerprint.json").read_text())
+    if here == there:
+        assert rows == ref_rows
+        assert ev == ref_eval
+    else:
+        warnings.warn(f"{name} made elsewhere: only the first iteration is compared, to "
+                      "float32 tolerance", stacklevel=1)
+        for col, ref in ref_rows[0].items():
+            assert float(rows[0][col]) == pytest.approx(float(ref), rel=1e-3, abs=1e-5,
+                                                        nan_ok=True), col

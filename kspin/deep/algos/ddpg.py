@@ -37,53 +37,28 @@ stratified uniforms) and the D2 windows; the networks are initialised from
 from __future__ import annotations
 
 import copy
-import os
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
-import gymnasium as gym
 import numpy as np
 import torch
 
-from kspin.deep.algorithm import ActFn, Algorithm, register
-from kspin.deep.config import HTermConfig, RunConfig, is_int, is_num
-from kspin.deep.d2_buffer import D2Buffer, EpisodeTracker
-from kspin.deep.envs import STREAM_INIT, STREAM_POLICY, derive_seed
-from kspin.deep.hterm import hterm_objective
+from kspin.deep.algorithm import ActFn, register
+from kspin.deep.config import RunConfig, is_int, is_num
+from kspin.deep.envs import STREAM_INIT, derive_seed
+from kspin.deep.hterm import masked_hterm
 from kspin.deep.networks import (
     StackedDeterministicActor,
     StackedQCritic,
     gaussian_log_prob,
     soft_update,
-    update_precision,
 )
-from kspin.deep.prioritized import PrioritizedSampler, beta_schedule
-from kspin.deep.replay import ReplayBuffer, replay_nbytes
-
-REPLAY_DIR = "replay"
-"""Subdirectory of the run directory holding the replay arrays."""
-
-
-def available_memory() -> int:
-    """Bytes of memory available to a new allocation (``MemAvailable`` on Linux)."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
-
-
-def _gib(n: int) -> str:
-    return f"{n / 2**30:.2f} GiB"
+from kspin.deep.off_policy import OffPolicyAlgorithm, OffPolicyConfig, mean_per_update
 
 
 @dataclass
-class DDPGConfig(HTermConfig, RunConfig):
+class DDPGConfig(OffPolicyConfig):
     """All settings of one run of DDPG, DDPG+PER (``prioritized_replay``) or DDPG+H
     (``lam > 0``).
 
@@ -133,103 +108,23 @@ class DDPGConfig(HTermConfig, RunConfig):
     """Updates each time (DDPG: 1; Alg. 2: G)."""
     policy_frequency: int = 1
     """Actor and target updates every N critic updates (DDPG paper: 1; CleanRL: 2)."""
-    steps_per_iteration: int = 1000
-    """Env steps per seed per iteration (one metrics row; checkpoints count iterations)."""
-
-    # --- DDPG+PER (Schaul et al. 2016, proportional) -------------------------------------------
-    prioritized_replay: bool = False
-    """Sample the critic's transitions proportionally to priority (``--algo ddpg-per``)."""
-    per_alpha: float = 0.6
-    """Priority exponent alpha (Schaul et al.: 0.6 for proportional)."""
-    per_beta0: float = 0.4
-    """Importance-sampling exponent beta at step 0, annealed linearly to 1 at the end."""
-    per_eps: float = 1e-6
-    """Priority ``|TD error| + per_eps`` (keeps every transition sampleable)."""
-
-    # ----------------------------------------------------------------------------------------
-    @property
-    def iteration_steps(self) -> int:
-        return self.steps_per_iteration
-
-    @property
-    def h_minibatch_samples(self) -> int:
-        return self.batch_size
-
-    @property
-    def replay_capacity(self) -> int:
-        """Slots allocated per seed: ``min(buffer_size, total_steps)``."""
-        return min(self.buffer_size, self.run_steps)
-
     def _validate_fields(self) -> None:
+        super()._validate_fields()
         need = self.need
-        need(self.num_envs == 1, "num_envs",
-             "1 (DDPG steps one env per seed; batch seeds for parallel envs)")
-        need(is_int(self.steps_per_iteration) and self.steps_per_iteration >= 1,
-             "steps_per_iteration", "an int >= 1")
-        need(is_int(self.total_steps) and self.total_steps >= self.steps_per_iteration,
-             "total_steps", f"an int >= steps_per_iteration = {self.steps_per_iteration}")
-        self._validate_learner()
         need(is_num(self.tau) and 0 < self.tau <= 1, "tau", "a float in (0, 1]")
-        need(is_int(self.buffer_size) and self.buffer_size >= 1, "buffer_size", "an int >= 1")
-        need(is_int(self.batch_size) and self.batch_size >= 1, "batch_size", "an int >= 1")
         need(is_num(self.exploration_noise) and self.exploration_noise >= 0,
              "exploration_noise", "a float >= 0")
-        need(is_int(self.learning_starts) and 1 <= self.learning_starts <= self.total_steps,
-             "learning_starts", f"an int in [1, total_steps = {self.total_steps}]")
-        need(is_int(self.train_freq) and self.train_freq >= 1, "train_freq", "an int >= 1")
-        need(is_int(self.gradient_steps) and self.gradient_steps >= 1, "gradient_steps",
-             "an int >= 1")
         need(is_int(self.policy_frequency) and self.policy_frequency >= 1, "policy_frequency",
              "an int >= 1")
-        need(is_num(self.per_alpha) and 0 <= self.per_alpha <= 1, "per_alpha",
-             "a float in [0, 1]")
-        need(is_num(self.per_beta0) and 0 <= self.per_beta0 <= 1, "per_beta0",
-             "a float in [0, 1]")
-        need(is_num(self.per_eps) and self.per_eps > 0, "per_eps", "a float > 0")
-        self._validate_hterm()
         if self.lam > 0:
             need(self.exploration_noise > 0, "exploration_noise",
                  "a float > 0 when lam > 0 (the H-term's Gaussian has std delta)")
 
-    def _validate_env(self, obs_space: gym.Space, act_space: gym.Space) -> None:
-        super()._validate_env(obs_space, act_space)
-        if not (np.all(np.isfinite(act_space.low)) and np.all(np.isfinite(act_space.high))):
-            raise ValueError(f"env_id: {self.env_id!r} has action space {act_space}, accepted: "
-                             "an env with finite action bounds (DDPG's actor is tanh-scaled)")
-        self._validate_k_fits()
-        self._validate_memory(int(np.prod(obs_space.shape)), int(np.prod(act_space.shape)))
 
-    def memory_bytes(self, obs_dim: int, act_dim: int) -> int:
-        """Bytes of the run's replay buffers (and PER sum trees)."""
-        n_s, cap = len(self.seeds), self.replay_capacity
-        total = replay_nbytes(n_s, cap, obs_dim, act_dim)
-        if self.prioritized_replay:
-            total += n_s * 2 * (1 << max(cap - 1, 0).bit_length()) * 8
-        return total
-
-    def _validate_memory(self, obs_dim: int, act_dim: int) -> None:
-        need_b, have = self.memory_bytes(obs_dim, act_dim), available_memory()
-        if need_b > have:
-            raise ValueError(
-                f"buffer_size: got {self.buffer_size}, accepted: a size whose replay buffers "
-                f"fit in memory: {len(self.seeds)} seeds x {self.replay_capacity} transitions "
-                f"of {self.env_id} need {need_b} bytes ({_gib(need_b)}), {have} bytes "
-                f"({_gib(have)}) are available; reduce --buffer-size (or --seeds)")
-
-    def _resolved_fields(self) -> dict[str, Any]:
-        return {**super()._resolved_fields(), **self._hterm_resolved_fields()}
-
-
-class DDPG(Algorithm):
+class DDPG(OffPolicyAlgorithm):
     """DDPG (+PER, +H) of ``S`` seeds: stacked actor, critic and their targets, two fused
-    Adams, per-seed replay D1 (and priorities), D2 and generators.
-
-    Sets torch's intra-op thread count to ``cfg.torch_threads`` (resolved) for the whole
-    iteration (the action forwards are too small to be split either way), and flushes
-    denormal floats to zero during an iteration (``torch.set_flush_denormal``; restored to
-    off after it): as the ReLU networks train, denormal values appear in the
-    matmuls and slowed an 8-seed HalfCheetah run from 15 to 24 ms per step here; values
-    below 1.2e-38 read as 0 change nothing that matters to training.
+    Adams, on the off-policy base (per-seed replay D1 and priorities, D2, generators, the
+    step loop: ``kspin/deep/off_policy.py``).
     """
 
     config_class = DDPGConfig
@@ -248,6 +143,8 @@ class DDPG(Algorithm):
         "losses/td_abs",
     )
     loss_metrics = ("losses/qf_loss", "losses/actor_loss", "losses/hterm")
+    update_stats = ("qf_loss", "qf_values", "td_abs", "actor_loss", "hterm", "n_critic",
+                    "n_actor")
 
     def __init__(self, cfg: DDPGConfig, run_dir: Path) -> None:
         super().__init__(cfg, run_dir)
@@ -273,42 +170,16 @@ class DDPG(Algorithm):
                                           eps=cfg.adam_eps, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic_params, lr=cfg.learning_rate,
                                            eps=cfg.adam_eps, fused=True)
-        self.rngs = [np.random.Generator(np.random.PCG64(derive_seed(s, STREAM_POLICY)))
-                     for s in seeds]
-        cap = cfg.replay_capacity
-        replay_dir = run_dir / REPLAY_DIR
-        need_b = cfg.memory_bytes(d, a)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        free = shutil.disk_usage(run_dir).free
-        existing = sum(f.stat().st_size for f in replay_dir.glob("*.npy")) \
-            if replay_dir.exists() else 0
-        if need_b > free + existing:
-            raise ValueError(
-                f"buffer_size: got {cfg.buffer_size}, accepted: a size whose replay buffers fit "
-                f"on the disk of {run_dir}: they need {need_b} bytes ({_gib(need_b)}), "
-                f"{free} bytes ({_gib(free)}) are free; reduce --buffer-size (or --seeds)")
-        self.replay = ReplayBuffer(n_s, cap, d, a, replay_dir)
-        self.per = (PrioritizedSampler(n_s, cap, cfg.per_alpha, cfg.per_eps)
-                    if cfg.prioritized_replay else None)
-        # lam = 0: D2 feeds Fig. 6's H value only, from the windows' rewards
-        self.d2 = D2Buffer(n_s, cfg.d2_capacity, cfg.k, d, a, cfg.keep_fraction,
-                           rewards_only=cfg.lam == 0)
-        self.episodes = EpisodeTracker(n_s, 1, self.t_max, d, a, rewards_only=cfg.lam == 0)
         # exploration: std delta in units of the action half-range (eq. (16)'s Gaussian)
         self.noise_std = (cfg.exploration_noise * (self.envs.high - self.envs.low) / 2)
         self.h_logstd = torch.as_tensor(np.log(np.maximum(self.noise_std, 1e-12)),
                                         dtype=torch.float32, device=dev)
-        self.t = 0  # env steps per seed so far
-        self.n_updates = 0  # critic updates so far
-        self.raw_obs = self.envs.reset_all()[:, 0]  # [S, d]
 
     # ------------------------------------------------------------------------------ state
-    def state_dict(self) -> dict[str, Any]:
+    def learner_state(self) -> dict[str, Any]:
         def params(m: torch.nn.Module) -> dict[str, torch.Tensor]:
             return {k: v.detach().cpu().clone() for k, v in m.state_dict().items()}
 
-        cfg = self.cfg
-        upcoming = cfg.checkpoint_every * cfg.steps_per_iteration
         return {
             "actor": params(self.actor),
             "critic": params(self.critic),
@@ -316,60 +187,31 @@ class DDPG(Algorithm):
             "critic_target": params(self.critic_target),
             "actor_opt": copy.deepcopy(self.actor_opt.state_dict()),
             "critic_opt": copy.deepcopy(self.critic_opt.state_dict()),
-            "rngs": [r.bit_generator.state for r in self.rngs],
-            "replay": self.replay.state_dict(upcoming),
-            "per": self.per.state_dict() if self.per is not None else None,
-            "d2": self.d2.state_dict(),
-            "episodes": self.episodes.state_dict(),
-            "t": self.t,
-            "n_updates": self.n_updates,
-            "raw_obs": self.raw_obs.copy(),
         }
 
-    def load_state_dict(self, st: dict[str, Any]) -> None:
+    def load_learner_state(self, st: dict[str, Any]) -> None:
         self.actor.load_state_dict(st["actor"])
         self.critic.load_state_dict(st["critic"])
         self.actor_target.load_state_dict(st["actor_target"])
         self.critic_target.load_state_dict(st["critic_target"])
         self.actor_opt.load_state_dict(st["actor_opt"])
         self.critic_opt.load_state_dict(st["critic_opt"])
-        for r, s in zip(self.rngs, st["rngs"], strict=True):
-            r.bit_generator.state = s
-        self.replay.load_state_dict(st["replay"])
-        if self.per is not None:
-            self.per.load_state_dict(st["per"])
-        self.d2.load_state_dict(st["d2"])
-        self.episodes.load_state_dict(st["episodes"])
-        self.t = int(st["t"])
-        self.n_updates = int(st["n_updates"])
-        self.raw_obs = st["raw_obs"]
-
-    def before_checkpoint(self, final: bool) -> None:
-        self.replay.flush()
 
     # ------------------------------------------------------------------------------ acting
     @torch.no_grad()
-    def _explore(self) -> np.ndarray:
-        """Alg. 2 line 6 for every seed: ``[S, act_dim]`` (before clipping)."""
-        lo, hi = self.envs.low, self.envs.high
-        if self.t < self.cfg.learning_starts:
-            return np.stack([r.uniform(lo, hi) for r in self.rngs])
+    def policy_action(self) -> np.ndarray:
+        """Alg. 2 line 6 for every seed after the warm-up: ``eta(s) + eps``, ``[S, act_dim]``."""
+        lo = self.envs.low
         mean = self.actor(torch.as_tensor(self.raw_obs[:, None], dtype=torch.float32,
                                           device=self.device))[:, 0]
         noise = np.stack([r.standard_normal(lo.shape) for r in self.rngs]) * self.noise_std
         return mean.cpu().numpy().astype(np.float64) + noise
 
     # ------------------------------------------------------------------------------ update
-    def _update(self, stats: dict[str, torch.Tensor]) -> None:
+    def update(self, stats: dict[str, torch.Tensor]) -> None:
         """One critic update (and, every ``policy_frequency``, one actor + target update)."""
         cfg, dev = self.cfg, self.device
-        n_s = len(cfg.seeds)
-        if self.per is not None:
-            beta = beta_schedule(self.t, cfg.run_steps, cfg.per_beta0)
-            idx, w = self.per.sample(self.rngs, cfg.batch_size, self.replay.size, beta)
-        else:
-            idx, w = self.replay.sample_indices(self.rngs, cfg.batch_size), None
-        b = {k: torch.as_tensor(v, device=dev) for k, v in self.replay.gather(idx).items()}
+        b, idx, w = self.sample_batch()
         with torch.no_grad():
             next_q = self.critic_target(b["next_obs"], self.actor_target(b["next_obs"]))
             y = b["rew"] + cfg.gamma * (1.0 - b["term"]) * next_q
@@ -383,12 +225,7 @@ class DDPG(Algorithm):
         qf_loss.sum().backward()
         self.critic_opt.step()
         td_abs = td.detach().abs()
-        if self.per is not None:
-            td_np = td_abs.cpu().numpy().astype(np.float64)
-            # a non-finite TD error is a seed diverging (its loss stops it after this
-            # iteration, kspin/deep/divergence.py): its priorities fall to the minimum so that
-            # its sampling stays defined until then; the other seeds' are untouched
-            self.per.update(idx, np.where(np.isfinite(td_np), td_np, 0.0))
+        self.update_priorities(idx, td_abs)
         self.n_updates += 1
         stats["qf_loss"] += qf_loss.detach()
         stats["qf_values"] += q.detach().mean(1)
@@ -413,8 +250,7 @@ class DDPG(Algorithm):
         if cfg.lam > 0:
             logp = gaussian_log_prob(eta_all[:, cfg.batch_size:], self.h_logstd,
                                      hb.actions[:, 0])  # eq. (16)'s pi~ at the stored actions
-            rew = hb.rewards[:, 0]  # [S, B', K]
-            h = hterm_objective(logp.view(n_s, *rew.shape[1:]), rew, hb.gamma) * hb.mask
+            h = masked_hterm(logp, hb.rewards[:, 0], hb.gamma, hb.mask)
             # Alg. 2 line 14: eq. (56) with eq. (17)'s estimator, theta += alpha (grad J'
             # - lam grad H'), grad H' = -grad h (eq. (58) as printed drops that minus)
             loss = actor_loss - cfg.lam * h
@@ -430,75 +266,20 @@ class DDPG(Algorithm):
         stats["actor_loss"] += actor_loss.detach()
         stats["n_actor"] += 1
 
-    # ------------------------------------------------------------------------------ iteration
-    def iterate(self, iteration: int) -> tuple[dict[str, float], dict[str, np.ndarray]]:
-        """``steps_per_iteration`` env steps of every seed and their updates."""
-        torch.set_num_threads(self.update_threads)
-        torch.set_flush_denormal(True)  # see the class docstring
-        try:
-            return self._iterate()
-        finally:
-            torch.set_flush_denormal(False)
-
-    def _iterate(self) -> tuple[dict[str, float], dict[str, np.ndarray]]:
-        cfg = self.cfg
-        n_s = len(cfg.seeds)
-        zero = torch.zeros(n_s, device=self.device)
-        stats = {k: zero.clone() for k in ("qf_loss", "qf_values", "td_abs", "actor_loss",
-                                           "hterm", "n_critic", "n_actor")}
-        ep_returns: list[list[float]] = [[] for _ in range(n_s)]
-        ep_lengths: list[list[int]] = [[] for _ in range(n_s)]
-        lo, hi = self.envs.low, self.envs.high
-        for _ in range(cfg.steps_per_iteration):
-            action = self._explore()
-            executed = np.clip(action, lo, hi)
-            pos = self.envs.ep_len.copy()
-            next_raw, r, term, _trunc, final = self.envs.step(action[:, None])
-            real_next = next_raw[:, 0].copy()
-            for (s, _e), o in final.items():
-                real_next[s] = o
-            slot = self.replay.add(self.raw_obs, executed, r[:, 0], real_next, term[:, 0])
-            if self.per is not None:
-                self.per.add(np.full(n_s, slot))
-            self.episodes.record(pos, self.raw_obs[:, None], action[:, None], r)
-            # D2 holds episodes of pi~ only: one that began in the warm-up (uniform random
-            # actions, first step t - pos < learning_starts) is not stored
-            self.episodes.finish(sorted(final), pos, self.d2, ep_returns, ep_lengths,
-                                 to_d2=self.t - pos >= cfg.learning_starts)
-            self.raw_obs = next_raw[:, 0]
-            self.t += 1
-            if self.t >= cfg.learning_starts and self.t % cfg.train_freq == 0:
-                with update_precision(cfg.precision, self.actor, self.critic,
-                                      self.actor_target, self.critic_target):
-                    for _ in range(cfg.gradient_steps):
-                        self._update(stats)
+    def update_metrics(self, stats: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
+        n_s = len(self.cfg.seeds)
         n_c = stats.pop("n_critic").cpu().numpy()
         n_a = stats.pop("n_actor").cpu().numpy()
+        lam = self.cfg.lam
         self.metric_counts = {"losses/qf_loss": n_c, "losses/actor_loss": n_a,
-                              "losses/hterm": n_a if cfg.lam > 0 else np.ones(n_s)}
-
-        def mean_of(key: str, n: np.ndarray) -> np.ndarray:
-            v = stats[key].cpu().numpy().astype(np.float64)
-            return np.where(n > 0, v / np.maximum(n, 1), np.nan)
-
-        per_seed: dict[str, np.ndarray] = {
-            "charts/episodic_return": np.array(
-                [np.mean(x) if x else np.nan for x in ep_returns], dtype=np.float64),
-            "charts/episodic_length": np.array(
-                [np.mean(x) if x else np.nan for x in ep_lengths], dtype=np.float64),
-            "charts/episodes": np.array([len(x) for x in ep_returns], dtype=np.float64),
-            "charts/hvalue": self.d2.h_values(cfg.resolved_h_gamma,
-                                              minmax=cfg.h_reward_norm == "minmax"),
-            "charts/d2_size": self.d2.size.astype(np.float64),
-            "losses/qf_loss": mean_of("qf_loss", n_c),
-            "losses/qf_values": mean_of("qf_values", n_c),
-            "losses/actor_loss": mean_of("actor_loss", n_a),
-            "losses/hterm": mean_of("hterm", n_a) if cfg.lam > 0 else np.zeros(n_s),
-            "losses/td_abs": mean_of("td_abs", n_c),
+                              "losses/hterm": n_a if lam > 0 else np.ones(n_s)}
+        return {
+            "losses/qf_loss": mean_per_update(stats["qf_loss"], n_c),
+            "losses/qf_values": mean_per_update(stats["qf_values"], n_c),
+            "losses/actor_loss": mean_per_update(stats["actor_loss"], n_a),
+            "losses/hterm": mean_per_update(stats["hterm"], n_a) if lam > 0 else np.zeros(n_s),
+            "losses/td_abs": mean_per_update(stats["td_abs"], n_c),
         }
-        beta = (beta_schedule(self.t, cfg.run_steps, cfg.per_beta0)
-                if self.per is not None else float("nan"))
-        return {"charts/replay_size": float(self.replay.size), "charts/per_beta": beta}, per_seed
 
     # ------------------------------------------------------------------------------ policy
     @torch.no_grad()

@@ -49,7 +49,7 @@ from kspin.deep.algorithm import register
 from kspin.deep.config import RunConfig, is_int, is_num
 from kspin.deep.d2_buffer import D2Buffer, EpisodeTracker
 from kspin.deep.envs import STREAM_INIT, STREAM_POLICY, derive_seed
-from kspin.deep.hterm import hterm_objective
+from kspin.deep.hterm import hterm_objective, masked_hterm
 from kspin.deep.networks import StackedMLP
 from kspin.deep.tabular import (
     TabularAlgorithm,
@@ -248,10 +248,11 @@ class DHN(TabularAlgorithm):
 
     def gradient_step(self) -> np.ndarray:
         """One update (Alg. 3 lines 11-12): B windows per seed from D, one Adam step on
-        :func:`dhn_loss` (zero for seeds with an empty D). Returns the loss per seed ``[S]``."""
+        :func:`dhn_loss` masked to zero for seeds with an empty D (:func:`masked_hterm`). Returns
+        the loss per seed ``[S]``."""
         cfg = self.cfg
         obs, act, rew, mask = self.windows()
-        loss = dhn_loss(self.net, obs, act, rew, cfg.gamma) * mask  # [S]
+        loss = -masked_hterm(window_logp(self.net, obs, act), rew, cfg.gamma, mask)  # [S]
         self.optimizer.zero_grad(set_to_none=True)
         loss.sum().backward()
         self.optimizer.step()

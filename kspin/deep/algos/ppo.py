@@ -140,17 +140,9 @@ class PPOConfig(HTermConfig, RunConfig):
              "a float > 0")
         need(is_num(self.clip_obs) and self.clip_obs > 0, "clip_obs", "a float > 0")
         need(is_num(self.clip_reward) and self.clip_reward > 0, "clip_reward", "a float > 0")
-        self._validate_hterm()
         need(self.k <= self.n_steps, "k", f"an int in [1, n_steps = {self.n_steps}] (a "
              "window of the H-term at most one rollout long: with longer ones every window "
              "spans rollouts of older policies)")
-
-    def _validate_env(self, obs_space: Any, act_space: Any) -> None:
-        super()._validate_env(obs_space, act_space)
-        self._validate_k_fits()
-
-    def _resolved_fields(self) -> dict[str, Any]:
-        return {**super()._resolved_fields(), **self._hterm_resolved_fields()}
 
 
 class PPO(Algorithm):
