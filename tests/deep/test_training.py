@@ -70,7 +70,7 @@ def test_lam_zero_is_plain_ppo(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
         raise AssertionError("H-term code used with lam = 0")
 
     monkeypatch.setattr(D2Buffer, "sample_indices", forbidden)
-    monkeypatch.setattr(ppo_mod, "hterm_objective", forbidden)
+    monkeypatch.setattr(ppo_mod, "masked_hterm", forbidden)
     plain = run_updates(
         tiny_config(lam=0.0, k=8, d2_capacity=3, windows_per_minibatch=5, seeds=(0, 1)),
         tmp_path, 3,
