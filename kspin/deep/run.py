@@ -19,6 +19,7 @@ wall-clock columns ``charts/SPS`` and ``time/elapsed_s``).
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 import shutil
@@ -226,11 +227,33 @@ def _resolved_like(config: RunConfig, saved: RunConfig, run_dir: Path) -> dict[s
     return d
 
 
+@dataclasses.dataclass(frozen=True)
+class Progress:
+    """What a :func:`train` callback is given after each iteration."""
+
+    run_dir: Path
+    update: int
+    """Iterations done (the one just finished included)."""
+    num_iterations: int
+    global_step: int
+    """Env steps per seed so far."""
+    row: dict[str, str]
+    """The metrics row just written (metrics.csv's columns, as text)."""
+    checkpointed: bool
+    """Whether a checkpoint was written after this iteration."""
+
+
+Callback = Callable[[Progress], "bool | None"]
+"""Called after each iteration; returning ``False`` stops training there (as
+Stable-Baselines3's callbacks do)."""
+
+
 def train(
     config: RunConfig | None = None,
     *,
     resume: str | Path | None = None,
     quiet: bool | None = None,
+    callback: Callback | None = None,
 ) -> Path:
     """Train (or, with ``resume=RUN_DIR``, continue) a run; returns the run directory.
 
@@ -243,7 +266,16 @@ def train(
     ``checkpoint_every`` iterations and at the end), ``policy.pt`` and ``eval.json`` (with
     each seed's gait label for tasks that have gait rules, ``gait_episodes``); TensorBoard
     logs under ``tb/`` if asked.
+
+    ``callback(progress)`` runs after each iteration (after its checkpoint, when one is
+    due) with a :class:`Progress`; when it returns ``False`` training stops there and the
+    run is left as an interrupted one (no policy.pt or eval.json; ``resume=RUN_DIR``
+    continues from its last checkpoint, as after a kill). Not with ``seed_groups > 1``
+    (the groups train in other processes).
     """
+    if callback is not None and not callable(callback):
+        raise ValueError(f"callback: got {type(callback).__name__}, accepted: a function of "
+                         "a Progress, or None")
     if resume is not None:
         run_dir = Path(resume)
         cfg = read_config(run_dir, "resume")
@@ -291,6 +323,10 @@ def train(
     if quiet is None:
         quiet = cfg.quiet
     if cfg.seed_groups > 1:
+        if callback is not None:
+            raise ValueError(f"callback: got a callback with seed_groups = {cfg.seed_groups}, "
+                             "accepted: None (the seed groups train in processes of their "
+                             "own)")
         return _train_grouped(cfg, run_dir, quiet, new=resume is None)
 
     run = Run(cfg, run_dir)
@@ -319,6 +355,7 @@ def train(
     from tqdm import tqdm
 
     n_iter, it_steps = cfg.num_iterations, cfg.iteration_steps
+    interrupted = False
     bar = tqdm(total=cfg.run_steps, initial=run.global_step, unit="step", disable=quiet,
                desc=f"{cfg.env_id} {cfg.algo} x{len(cfg.seeds)} seeds", dynamic_ncols=True)
     try:
@@ -335,19 +372,29 @@ def train(
                             writer.add_scalar(c, v, run.global_step)
                     writer.flush()
                 last = run.update == n_iter
+                saved = False
                 if run.algo.stopped.all():  # every seed diverged: the last checkpoint stays
                     pass                    # the last good one
                 elif last or (cfg.checkpoint_every and run.update % cfg.checkpoint_every == 0):
                     run.finished = last
                     run.save_checkpoint()
+                    saved = True
                 bar.update(it_steps)
                 bar.set_postfix(SPS=f"{float(row['charts/SPS']):.0f}",
                                 ret=f"{float(row['charts/episodic_return']):.1f}")
+                if callback is not None and callback(Progress(
+                        run_dir, run.update, n_iter, run.global_step, dict(row), saved)
+                ) is False and not last:  # after the last iteration there is nothing to stop
+                    interrupted = True
+                    break
     finally:
         bar.close()
         if writer is not None:
             writer.close()
 
+    if interrupted:  # the callback stopped it: resumable, as after a kill
+        run.close()
+        return run_dir
     if not (run_dir / POLICY).exists() or not (run_dir / EVAL).exists():
         atomic_torch_save(run_dir / POLICY, run.policy_file())
         write_evaluation(run.algo.act, cfg, run_dir, run.algo.policy_description, quiet,

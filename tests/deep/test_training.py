@@ -417,3 +417,33 @@ def test_system_json_records_each_segment_and_a_changed_stack_warns(
         warnings.simplefilter("error")
         train(resume=out)
     assert len(system_mod.read_system(out)) == 3
+
+
+def test_a_callback_stops_training_and_resume_continues_exactly(tmp_path: Path) -> None:
+    """``train(callback=...)`` sees every iteration; returning False after iteration 2 (its
+    checkpoint written) leaves an interrupted run that resumes to the uninterrupted result."""
+    from kspin.deep.run import Progress
+
+    seen: list[Progress] = []
+    cfg = dict(seeds=(0, 1), total_steps=256, checkpoint_every=2)
+    full = train(tiny_config(out=str(tmp_path / "full"), **cfg), callback=seen.append)
+    assert [(p.update, p.checkpointed) for p in seen] == [(1, False), (2, True), (3, False),
+                                                          (4, True)]
+    assert seen[1].global_step == 128 and seen[1].row["update"] == "2"
+    assert seen[0].num_iterations == 4 and seen[0].run_dir == full
+
+    part = train(tiny_config(out=str(tmp_path / "part"), **cfg),
+                 callback=lambda p: p.update < 2)
+    assert not (part / "eval.json").exists() and not (part / "policy.pt").exists()
+    assert [r["update"] for r in read_metrics(part)] == ["1", "2"]
+    train(resume=part)
+    strip = ("time/elapsed_s", "charts/SPS")
+    assert ([{k: v for k, v in r.items() if k not in strip} for r in read_metrics(part)]
+            == [{k: v for k, v in r.items() if k not in strip} for r in read_metrics(full)])
+    assert (json.loads((part / "eval.json").read_text())
+            == json.loads((full / "eval.json").read_text()))
+    with pytest.raises(ValueError, match="callback: got int, accepted: a function"):
+        train(tiny_config(out=str(tmp_path / "x")), callback=3)
+    with pytest.raises(ValueError, match="callback: got a callback with seed_groups = 2"):
+        train(tiny_config(out=str(tmp_path / "y"), seeds=(0, 1), seed_groups=2),
+              callback=seen.append)
