@@ -224,6 +224,7 @@ def _metrics_rows(point_dir: Path) -> list[dict[str, str]]:
                 for r in csv.DictReader(f)]
 
 
+@pytest.mark.slow  # ~70 s: the campaign's carrying tool, a real kill and restore
 def test_a_snapshot_carries_a_killed_point_to_a_new_machine(tmp_path: Path, capsys) -> None:
     """inflight.py: a point stopped part-way is saved, its runs/ lost (a new machine),
     restored and resumed by the sweep; it ends exactly like an uninterrupted run (one

@@ -151,6 +151,7 @@ def test_bad_seed_groups_are_refused(tmp_path: Path) -> None:
     assert not (tmp_path / "dqn").exists()  # refused before any work
 
 
+@pytest.mark.slow  # ~90 s of processes; PPO's and DDPG's own SIGKILL tests stay in the default tier
 @pytest.mark.skipif(sys.platform != "linux", reason="groups die with their parent on Linux")
 def test_grouped_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> None:
     args = ["--env", "Hopper-v5", "--seeds", "0", "3", "5", "--seed-groups", "2",

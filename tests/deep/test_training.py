@@ -158,7 +158,8 @@ def test_load_policy_round_trip(tmp_path: Path) -> None:
         load_policy(out, 9)
 
 
-@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+# one real SIGKILL and resume of PPO in the default suite; the bf16 twin in the slow tier
+@pytest.mark.parametrize("precision", ["fp32", pytest.param("bf16", marks=pytest.mark.slow)])
 def test_resume_after_sigkill_equals_uninterrupted(precision: str, tmp_path: Path) -> None:
     # checkpoints every 3 updates: the rows logged after the last one are dropped on resume
     # and computed again
