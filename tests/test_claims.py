@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -14,14 +15,38 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def audit(tmp_path_factory) -> dict:
+    """The quick audit, run once, with one synthetic PPO run directory as ``--results`` (so
+    that the empirical claims' rows come too; their verdicts are tested on synthetic runs in
+    tests/test_paper_figs.py)."""
+    from test_paper_figs import PPO_CFG, _fake_run
+
     out = tmp_path_factory.mktemp("claims")
+    results = tmp_path_factory.mktemp("results")
+    gaits = ["hopping"] * 10 + ["diving"] * 10
+    h_last = [-6.0 + 0.01 * s for s in range(10)] + [-3.0 + 0.01 * s for s in range(10)]
+    _fake_run(results / "ppo", PPO_CFG, [3000.0 + s for s in range(20)], gaits, [-1.0] * 20,
+              h_last)
     proc = subprocess.run([sys.executable, str(ROOT / "paper_figs/claims.py"), "--quick",
-                           "--out", str(out)], capture_output=True, text=True, cwd=ROOT,
-                          timeout=600)  # a hang guard: ~12 s alone, longer on a loaded machine
+                           "--out", str(out), "--results", str(results)], capture_output=True,
+                          text=True, cwd=ROOT, timeout=600,  # a hang guard: ~12 s alone
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stderr
     data = json.loads((out / "claims.json").read_text())
     return {"json": data, "md": (out / "claims.md").read_text(),
             "rows": {r["id"]: r for r in data["rows"]}}
+
+
+def test_the_command_line_adds_the_empirical_claims(audit, tmp_path) -> None:
+    md = audit["md"]
+    assert "## The paper's empirical claims, against this project's runs" in md
+    assert "--results" in md.splitlines()[2]
+    emp = [x for x in audit["json"]["rows"] if x.get("kind") == "empirical"]
+    assert {x["id"] for x in emp} >= {"table2_std_hopper", "fig6_hvalue", "fig4_ddpg_hopper"}
+    bad = subprocess.run([sys.executable, str(ROOT / "paper_figs/claims.py"), "--quick",
+                          "--out", str(tmp_path), "--results", str(tmp_path / "nothing")],
+                         cwd=ROOT, capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert bad.returncode != 0 and "paths" in bad.stderr
 
 
 def _v(audit: dict, cid: str) -> str:

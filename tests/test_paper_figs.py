@@ -513,7 +513,7 @@ def test_empirical_claims_ddpg_family_as_real_runs_record_it(tmp_path: Path) -> 
     assert len(r["numbers"]["ddpg_h"]) == 2  # the PER+H run is neither DDPG+H nor DDPG+PER
 
 
-def test_empirical_claims_stationary_h_and_the_command_line(tmp_path: Path) -> None:
+def test_empirical_claims_stationary_h(tmp_path: Path) -> None:
     gaits = ["hopping"] * 10 + ["diving"] * 10
     h_last = [-6.0 + 0.01 * s for s in range(10)] + [-3.0 + 0.01 * s for s in range(10)]
     _fake_run(tmp_path / "r" / "ppo", PPO_CFG, [3000.0 + s for s in range(20)], gaits,
@@ -531,19 +531,4 @@ def test_empirical_claims_stationary_h_and_the_command_line(tmp_path: Path) -> N
     assert _rows_by_id([tmp_path / "r"])["sec53_stationary_low_h"]["verdict"] == (
         "does not hold (lower in 0, higher in 1, no difference shown in 0 of 1 arm(s))")
 
-    out = tmp_path / "claims"
-    subprocess.run([sys.executable, str(FIGS / "claims.py"), "--quick", "--out", str(out),
-                    "--results", str(tmp_path / "r")], check=True, cwd=ROOT,
-                   capture_output=True, timeout=300,
-                   env={**os.environ, "PYTHONPATH": str(ROOT)})
-    md = (out / "claims.md").read_text()
-    assert "## The paper's empirical claims, against this project's runs" in md
-    assert "--results" in md.splitlines()[2]
-    js = json.loads((out / "claims.json").read_text())
-    emp = [x for x in js["rows"] if x.get("kind") == "empirical"]
-    assert {x["id"] for x in emp} >= {"table2_std_hopper", "fig6_hvalue", "fig4_ddpg_hopper"}
-    bad = subprocess.run([sys.executable, str(FIGS / "claims.py"), "--quick", "--out",
-                          str(out), "--results", str(tmp_path / "nothing")], cwd=ROOT,
-                         capture_output=True, text=True, timeout=120,
-                         env={**os.environ, "PYTHONPATH": str(ROOT)})
-    assert bad.returncode != 0 and "paths" in bad.stderr
+    # the audit's command line with --results: tests/test_claims.py (one audit run for both)
