@@ -7,7 +7,7 @@ cannot harm the others; what it must not do is pass silently. After each iterati
 machinery (``kspin/deep/run.py``) asks, per seed, in this order:
 
 1. ``loss``: is every loss the algorithm reports for the iteration finite
-   (:attr:`kspin.deep.run.Algorithm.loss_metrics`)?
+   (:attr:`kspin.deep.algorithm.Algorithm.loss_metrics`)?
 2. ``gradient``: is every gradient statistic finite (``gradient_metrics``: PPO's
    pre-clipping gradient norm; algorithms that do not compute one have none)?
 3. ``parameter``: is every parameter of the seed's networks finite (:func:`finite_per_seed`)?
