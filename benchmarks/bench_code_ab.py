@@ -1,5 +1,5 @@
-"""Time the same runs with two versions of kspin's code, alternating, in one session: does a
-change of the code move PPO's or DDPG's speed?
+"""Time the same runs with two versions of kspin's code, alternating, in one benchmark run:
+does a change of the code move PPO's or DDPG's speed?
 
 Each measurement is a fresh process whose ``PYTHONPATH`` is one of the two work trees
 (``--trees OLD NEW``, e.g. ``git worktree add ../old <commit>``): it builds a run
@@ -21,11 +21,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
 from pathlib import Path
+
+from kspin.deep.system import system_info
 
 CASES = {
     "ppo": ("PPOConfig.preset('cleanrl', env_id='Hopper-v5', seeds=tuple(range(8)), "
@@ -55,16 +56,6 @@ print((time.perf_counter() - t) / {iterations}, (time.process_time() - c) / {ite
 """
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
 def measure(tree: Path, case: str, warmup: int, iterations: int) -> tuple[float, float]:
     """(wall seconds, CPU seconds of the process, all threads) per iteration."""
     code = CHILD.format(cfg=CASES[case], warmup=warmup, iterations=iterations)
@@ -87,7 +78,8 @@ def main(argv: list[str] | None = None) -> int:
     for t in a.trees:
         if not (t / "kspin" / "deep" / "run.py").is_file():
             p.error(f"--trees: {t} is not a kspin work tree (no kspin/deep/run.py)")
-    result: dict = {"cpu": _cpu(), "cases": {}, "command": " ".join(sys.argv),
+    info = system_info()
+    result: dict = {"cpu": info["cpu"], "system": info, "cases": {}, "command": " ".join(sys.argv),
                     "trees": [str(t) for t in a.trees], "repeats": a.repeats,
                     "warmup": a.warmup, "iterations": a.iterations}
     for case in a.cases:

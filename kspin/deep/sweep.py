@@ -357,9 +357,8 @@ def point_status(point_dir: Path) -> tuple[str, str | None]:
     otherwise count as done with no result); a finished point with seeds that diverged is
     ``done`` with a note naming them (its other seeds' results stand; it is not rerun)."""
     if (point_dir / EVAL).exists():
-        damage = _eval_damage(point_dir / EVAL)
-        return ("done", _diverged_note(point_dir / EVAL)) if damage is None else ("failed",
-                                                                                damage)
+        ev, damage = _read_eval(point_dir / EVAL)
+        return ("failed", damage) if ev is None else ("done", _diverged_note(ev))
     if _locked_by_other(point_dir):
         return "running", None
     if (point_dir / FAILED).exists():
@@ -373,19 +372,21 @@ def point_status(point_dir: Path) -> tuple[str, str | None]:
     return "pending", None
 
 
-def _eval_damage(path: Path) -> str | None:
-    """What is wrong with an ``eval.json`` (None if it reads as an evaluation)."""
+def _read_eval(path: Path) -> tuple[dict[str, Any] | None, str | None]:
+    """``(eval dict, None)`` if ``path`` reads as an evaluation, else ``(None, what is
+    wrong)``."""
     try:
-        seed_means(json.loads(path.read_text()), skip_diverged=True)
+        ev = json.loads(path.read_text())
+        seed_means(ev, skip_diverged=True)
     except (OSError, UnicodeDecodeError, ValueError, TypeError, KeyError, AttributeError) as exc:
-        return (f"{EVAL}: {path} is damaged ({type(exc).__name__}: {str(exc)[:200]}); "
-                "accepted: the eval.json a finished run writes")
-    return None
+        return None, (f"{EVAL}: {path} is damaged ({type(exc).__name__}: {str(exc)[:200]}); "
+                      "accepted: the eval.json a finished run writes")
+    return ev, None
 
 
-def _diverged_note(path: Path) -> str | None:
-    """``"diverged: ..."`` naming each seed of a readable ``eval.json`` that diverged."""
-    per_seed = json.loads(path.read_text())["seeds"]
+def _diverged_note(ev: dict[str, Any]) -> str | None:
+    """``"diverged: ..."`` naming each seed of a readable eval dict that diverged."""
+    per_seed = ev["seeds"]
     recs = [r["diverged"] for r in per_seed.values()
             if isinstance(r, dict) and isinstance(r.get("diverged"), dict)]
     if not recs:

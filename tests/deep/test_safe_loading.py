@@ -161,8 +161,8 @@ def test_the_upgrade_command_wants_the_trust_flag(tmp_path, capsys) -> None:
     assert main(["upgrade", str(tmp_path), "--trust-pickles"]) == 0  # nothing to convert
 
 
-def test_a_truncated_replay_file_is_refused_not_zero_extended(tmp_path, monkeypatch) -> None:
-    """numpy.memmap would extend a short .npy with zeros; resuming refuses it, naming it."""
+def _interrupted_ddpg(tmp_path: Path, monkeypatch) -> tuple[Path, Path]:
+    """A DDPG run stopped after iteration 3 (checkpointed): its directory and replay obs file."""
     from .test_ddpg import tiny_ddpg
 
     out = tmp_path / "run"
@@ -170,7 +170,12 @@ def test_a_truncated_replay_file_is_refused_not_zero_extended(tmp_path, monkeypa
     with pytest.raises(KeyboardInterrupt):
         train(tiny_ddpg(out=str(out), checkpoint_every=1))
     monkeypatch.undo()
-    obs = next(out.rglob("obs.npy"))
+    return out, next(out.rglob("obs.npy"))
+
+
+def test_a_truncated_replay_file_is_refused_not_zero_extended(tmp_path, monkeypatch) -> None:
+    """numpy.memmap would extend a short .npy with zeros; resuming refuses it, naming it."""
+    out, obs = _interrupted_ddpg(tmp_path, monkeypatch)
     data = obs.read_bytes()
     obs.write_bytes(data[: len(data) // 2])
     with pytest.raises(ValueError, match=rf"replay: {obs} is truncated \({len(data) // 2} "
@@ -183,14 +188,7 @@ def test_a_planted_pickle_in_a_replay_file_is_refused_and_runs_nothing(tmp_path,
                                                                         monkeypatch) -> None:
     """A replay .npy whose array holds Python objects (stored as a pickle) is refused on
     resume, naming the file; unpickling it would have created the marker."""
-    from .test_ddpg import tiny_ddpg
-
-    out = tmp_path / "run"
-    _stop_at(monkeypatch, 3)
-    with pytest.raises(KeyboardInterrupt):
-        train(tiny_ddpg(out=str(out), checkpoint_every=1))
-    monkeypatch.undo()
-    obs = next(out.rglob("obs.npy"))
+    out, obs = _interrupted_ddpg(tmp_path, monkeypatch)
     marker = tmp_path / "ran"
     np.save(obs, np.array([Planted(marker)], dtype=object), allow_pickle=True)
     with pytest.raises(ValueError, match=rf"replay: got a checkpoint of 300 stored transitions "
