@@ -3,7 +3,7 @@
 and bfloat16, on ``--threads`` threads (medians of ``--repeats`` timings of ``--calls``
 calls each). Run it with the project's background runs paused:
 
-    benchmarks/deep_paused.sh .venv/bin/python benchmarks/bench_bmm.py --threads 1 2
+    .venv/bin/python benchmarks/bench_bmm.py --threads 1 2
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ time and in the process's CPU time (all its threads; less sensitive to other loa
 shared or virtual machine).
 
     git worktree add ../old 04afeec
-    benchmarks/deep_paused.sh .venv/bin/python benchmarks/bench_code_ab.py \\
+    .venv/bin/python benchmarks/bench_code_ab.py \\
         --trees ../old . --out docs/results/code_ab.json
 """
 

@@ -15,7 +15,7 @@ The optimiser steps stay eager in both (they are already one fused kernel per op
 Compilation time is reported apart; the timed repetitions start after a warm-up pass of each.
 Run it with the project's background runs paused::
 
-    benchmarks/deep_paused.sh .venv/bin/python benchmarks/bench_compile.py \
+    .venv/bin/python benchmarks/bench_compile.py \
         --seeds 20 8 --out docs/results/compile.json
 """
 

@@ -14,7 +14,7 @@ a minibatch of 32), one thread, three ways, interleaved in one process:
 It prints the milliseconds per forward and backward, and whether each variant's gradients
 equal autograd's bit for bit. Run it with the project's background runs paused::
 
-    benchmarks/deep_paused.sh .venv/bin/python benchmarks/bench_mlp_backward.py \\
+    .venv/bin/python benchmarks/bench_mlp_backward.py \\
         --repeats 4 > docs/results/mlp_backward.txt
 """
 

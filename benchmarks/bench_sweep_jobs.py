@@ -5,9 +5,9 @@ The same two-point grid (PPO and PPO+H, ``--preset cleanrl``, Hopper-v5, 2 seeds
 other, each with ``torch_threads = 2``: the CPU count over the jobs) and with ``--jobs 2``
 (both at once, one torch thread each), ``--repeats`` times, interleaved. Aggregate env
 steps/s = all points' env steps / the sweep's wall time. Run it on an otherwise idle machine
-(``benchmarks/deep_paused.sh`` stops this project's background runs meanwhile):
+(pause background training meanwhile: ``kill -STOP -- -PGID``, then ``kill -CONT``):
 
-    benchmarks/deep_paused.sh .venv/bin/python benchmarks/bench_sweep_jobs.py \
+    .venv/bin/python benchmarks/bench_sweep_jobs.py \
         --out docs/results/sweep_jobs.json
 """
 

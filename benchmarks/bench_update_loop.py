@@ -13,7 +13,7 @@ critic; 2048 samples per seed, minibatches of 32, 10 epochs; fused Adam), one th
 
 Run it with the project's background runs paused::
 
-    benchmarks/deep_paused.sh .venv/bin/python benchmarks/bench_update_loop.py \\
+    .venv/bin/python benchmarks/bench_update_loop.py \\
         --seeds 10 20 --lam 0 0.125 --against 2f5d6c4 --out docs/results/update_loop.json
 """
 

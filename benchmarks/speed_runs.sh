@@ -1,6 +1,6 @@
 # The speed measurements of docs/benchmarks.md ("Seed groups, bfloat16, and where one
 # iteration's time goes"), in the order they ran. Run it paused:
-#   benchmarks/deep_paused.sh bash benchmarks/speed_runs.sh
+#   bash benchmarks/speed_runs.sh
 set -ex
 cd "$(dirname "$0")/.."
 P=.venv/bin/python

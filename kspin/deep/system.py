@@ -12,11 +12,13 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from kspin import __version__
 from kspin.deep.checkpoint import atomic_write_text
 
 SYSTEM = "system.json"
@@ -62,6 +64,25 @@ def system_info() -> dict[str, Any]:
     return {**fingerprint(flags), "cpu": model, "python": sys.version.split()[0],
             "gymnasium": gymnasium.__version__, "platform": platform.platform(),
             "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+
+def code_version() -> dict[str, Any]:
+    """kspin's version and, where it runs from a git checkout, the commit and whether
+    ``kspin/`` has changes not committed (``None`` where that cannot be told)."""
+    root = Path(__file__).resolve().parents[2]
+    out: dict[str, Any] = {"version": __version__, "commit": None, "modified": None}
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(root), *args], check=True, text=True,
+                              capture_output=True, timeout=30).stdout.strip()
+    try:
+        if Path(git("rev-parse", "--show-toplevel")).resolve() != root:
+            return out  # an installed copy inside some other repository
+        out["commit"] = git("rev-parse", "HEAD")
+        out["modified"] = bool(git("status", "--porcelain", "--", "kspin"))
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return out
 
 
 def read_system(run_dir: str | Path) -> list[dict[str, Any]]:

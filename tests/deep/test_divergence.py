@@ -31,8 +31,8 @@ from kspin.deep.divergence import (
 from kspin.deep.gaits import label_run
 from kspin.deep.run import Run
 from kspin.deep.stats import seed_means
-from kspin.deep.sweep import _summary as sweep_summary
 from kspin.deep.sweep import point_status
+from kspin.deep.sweep_spec import point_summary as sweep_summary
 
 from .deep_helpers import tiny_config
 

@@ -413,7 +413,7 @@ def test_archive_policies_is_a_spec_switch(tmp_path: Path) -> None:
 def test_sweep_edges_are_refused_naming_what_is_wrong(tmp_path: Path) -> None:
     """An arm name that would leave out, two points with one name, an out that is a file,
     and a lock that is not a regular file: each a clear error, nothing hangs."""
-    from kspin.deep.sweep import _locked_by_other, parse_spec
+    from kspin.deep.sweep_spec import locked_by_other, parse_spec
 
     text = TINY.format(out=str(tmp_path / "runs"), steps=128)
     for bad in ("../../x", "/abs"):
@@ -433,15 +433,15 @@ def test_sweep_edges_are_refused_naming_what_is_wrong(tmp_path: Path) -> None:
     point.mkdir()
     os.mkfifo(point / "sweep.lock")
     with pytest.raises(ValueError, match=r"sweep.lock: got .*it is a FIFO"):
-        _locked_by_other(point)
+        locked_by_other(point)
     (point / "sweep.lock").unlink()
     (point / "sweep.lock").symlink_to(tmp_path / "file")
     with pytest.raises(ValueError, match=r"sweep.lock: got .*it is a symlink"):
-        _locked_by_other(point)
+        locked_by_other(point)
     (point / "sweep.lock").unlink()
     (point / "sweep.lock").mkdir()
     with pytest.raises(ValueError, match=r"sweep.lock: got .*it is a directory"):
-        _locked_by_other(point)
+        locked_by_other(point)
 
 
 @pytest.mark.slow
