@@ -214,8 +214,8 @@ class RunConfig(FieldChecks):
                   and _json_plain(self.env_kwargs), "env_kwargs",
                   "a dict of keyword names to JSON values (numbers, strings, booleans, None, "
                   "lists, dicts)")
-        if isinstance(self, HTermConfig):  # every H-term config, without it asking (first:
-            self._validate_hterm()        # an algorithm's checks may use lam and k)
+        if isinstance(self, D2Config):  # every H-term or D2 config, without it asking
+            self._validate_d2()         # (first: an algorithm's checks may use lam and k)
         self._validate_fields()
         self.need(not is_int(self.total_steps) or self.total_steps <= MAX_TOTAL_STEPS,
                   "total_steps", f"an int <= {MAX_TOTAL_STEPS:_} (environment steps per seed)")
@@ -249,7 +249,7 @@ class RunConfig(FieldChecks):
         finally:
             env.close()
         self._validate_env(obs_space, act_space)
-        if isinstance(self, HTermConfig):
+        if isinstance(self, D2Config):
             self._validate_k_fits()
         return self
 
@@ -367,8 +367,40 @@ class RunConfig(FieldChecks):
 
 
 @dataclass
-class HTermConfig(FieldChecks):
-    """The H-term (Sec. 4.1-4.2, eq. (17); Alg. 1 line 15, Alg. 2 line 14) and buffer D2.
+class D2Config(FieldChecks):
+    """Buffer D2 of K-step windows (Sec. 4.1; Alg. 1 lines 7-9, Alg. 3 line 6): the windows
+    the H-term reads. Mixed into every config whose algorithm fills a D2 (the H-term's, and
+    DHN, whose whole loss is H): :meth:`RunConfig.validate` checks these fields, and ``k``
+    against the episode time limit, for every such config."""
+
+    k: int = 16
+    """Window length K (Tables 6, 7: 16); at most the episode time limit."""
+    d2_capacity: int = 1000
+    """Windows held by each seed's D2 (Sec. 5.5: 1000); oldest evicted first."""
+    keep_fraction: float = 0.8
+    """Fraction of each episode's T-K+1 windows kept, best by cumulative reward (Sec. 4.1,
+    App. I.1)."""
+
+    def _validate_d2(self) -> None:
+        need = self.need
+        need(is_int(self.k) and self.k >= 1, "k", "an int >= 1")
+        need(is_int(self.d2_capacity) and self.d2_capacity >= 1, "d2_capacity", "an int >= 1")
+        need(is_num(self.keep_fraction) and 0 < self.keep_fraction <= 1, "keep_fraction",
+             "a float in (0, 1]")
+
+    def _validate_k_fits(self) -> None:
+        """``k`` at most the episode time limit (after the env checks)."""
+        t_max = self.resolved_max_episode_steps()  # type: ignore[attr-defined]
+        if self.k > t_max:
+            raise ValueError(
+                f"k: got {self.k}, accepted: an int in [1, {t_max}] (an episode of "
+                f"{self.env_id} lasts at most {t_max} steps, a window cannot be longer)"  # type: ignore[attr-defined]
+            )
+
+
+@dataclass
+class HTermConfig(D2Config):
+    """The H-term (Sec. 4.1-4.2, eq. (17); Alg. 1 line 15, Alg. 2 line 14) on D2's windows.
 
     Mixed into the config of every algorithm that carries the H-term; ``lam = 0`` is the
     plain algorithm exactly (D2 is filled for the H value metric, never sampled).
@@ -379,12 +411,6 @@ class HTermConfig(FieldChecks):
 
     lam: float = 0.125
     """H-term temperature lambda (Tables 6, 7: 2^-3). 0 is the plain algorithm."""
-    k: int = 16
-    """Window length K of the H-term (Tables 6, 7: 16); at most the episode time limit."""
-    d2_capacity: int = 1000
-    """Windows held by each seed's D2 (Sec. 5.5: 1000); oldest evicted first."""
-    keep_fraction: float = 0.8
-    """Fraction of each episode's T-K+1 windows kept, best by cumulative reward (Sec. 4.1)."""
     windows_per_minibatch: int | None = None
     """B', windows per minibatch; ``None`` -> max(1, samples per minibatch // k)."""
     h_gamma: float | None = None
@@ -415,13 +441,11 @@ class HTermConfig(FieldChecks):
         """Discount used inside the H-term."""
         return self.gamma if self.h_gamma is None else self.h_gamma  # type: ignore[attr-defined]
 
-    def _validate_hterm(self) -> None:
+    def _validate_d2(self) -> None:
+        """The H-term's fields, ``lam`` first (an algorithm's checks may use it), then D2's."""
         need = self.need
         need(is_num(self.lam) and self.lam >= 0, "lam", "a float >= 0 (0 = the plain algorithm)")
-        need(is_int(self.k) and self.k >= 1, "k", "an int >= 1")
-        need(is_int(self.d2_capacity) and self.d2_capacity >= 1, "d2_capacity", "an int >= 1")
-        need(is_num(self.keep_fraction) and 0 < self.keep_fraction <= 1, "keep_fraction",
-             "a float in (0, 1]")
+        super()._validate_d2()
         need(self.windows_per_minibatch is None
              or (is_int(self.windows_per_minibatch) and self.windows_per_minibatch >= 1),
              "windows_per_minibatch", "None or an int >= 1")
@@ -429,15 +453,6 @@ class HTermConfig(FieldChecks):
              "h_gamma", "None or a float in (0, 1]")
         need(self.h_reward_norm in self.H_REWARD_NORMS, "h_reward_norm",
              " or ".join(repr(x) for x in self.H_REWARD_NORMS))
-
-    def _validate_k_fits(self) -> None:
-        """``k`` at most the episode time limit (after the env checks)."""
-        t_max = self.resolved_max_episode_steps()  # type: ignore[attr-defined]
-        if self.k > t_max:
-            raise ValueError(
-                f"k: got {self.k}, accepted: an int in [1, {t_max}] (an episode of "
-                f"{self.env_id} lasts at most {t_max} steps, a window cannot be longer)"  # type: ignore[attr-defined]
-            )
 
     def _hterm_resolved_fields(self) -> dict[str, Any]:
         return {"windows_per_minibatch": self.resolved_windows_per_minibatch,

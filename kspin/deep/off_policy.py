@@ -65,9 +65,10 @@ def _gib(n: int) -> str:
 
 
 @dataclass
-class OffPolicyConfig(HTermConfig, RunConfig):
-    """The replay and cadence fields of an off-policy algorithm (an algorithm's config
-    derives from this and may redeclare a field to change its default)."""
+class ReplayConfig(RunConfig):
+    """Replay D1 and the step cadence that every off-policy learner shares (DQN on tabular
+    tasks; the continuous-control algorithms through :class:`OffPolicyConfig`). A config
+    may redeclare a field to change its default."""
 
     buffer_size: int = 1_000_000
     """Replay D1 slots per seed; at most ``total_steps`` are allocated."""
@@ -78,33 +79,24 @@ class OffPolicyConfig(HTermConfig, RunConfig):
     are stored (CleanRL: 25,000)."""
     train_freq: int = 1
     """Updates happen every ``train_freq`` env steps."""
-    gradient_steps: int = 1
-    """Updates each time."""
     steps_per_iteration: int = 1000
     """Env steps per seed per iteration (one metrics row; checkpoints count iterations)."""
-    prioritized_replay: bool = False
-    """Sample the transitions proportionally to priority (Schaul et al. 2016, proportional)."""
-    per_alpha: float = 0.6
-    """Priority exponent alpha (Schaul et al.: 0.6 for proportional)."""
-    per_beta0: float = 0.4
-    """Importance-sampling exponent beta at step 0, annealed linearly to 1 at the end."""
-    per_eps: float = 1e-6
-    """Priority ``|TD error| + per_eps`` (keeps every transition sampleable)."""
+
+    MIN_LEARNING_STARTS: ClassVar[int] = 1
+    """The smallest ``learning_starts`` the algorithm accepts."""
 
     @property
     def iteration_steps(self) -> int:
         return self.steps_per_iteration
 
     @property
-    def h_minibatch_samples(self) -> int:
-        return self.batch_size
-
-    @property
     def replay_capacity(self) -> int:
         """Slots allocated per seed: ``min(buffer_size, total_steps)``."""
         return min(self.buffer_size, self.run_steps)
 
-    def _validate_fields(self) -> None:
+    def _validate_replay(self) -> None:
+        """The fields above (and ``num_envs``, ``total_steps``), then the learner's
+        (``_validate_learner``)."""
         need = self.need
         need(self.num_envs == 1, "num_envs",
              f"1 ({self.algo} steps one env per seed; batch seeds for parallel envs)")
@@ -115,9 +107,36 @@ class OffPolicyConfig(HTermConfig, RunConfig):
         self._validate_learner()
         need(is_int(self.buffer_size) and self.buffer_size >= 1, "buffer_size", "an int >= 1")
         need(is_int(self.batch_size) and self.batch_size >= 1, "batch_size", "an int >= 1")
-        need(is_int(self.learning_starts) and 1 <= self.learning_starts <= self.total_steps,
-             "learning_starts", f"an int in [1, total_steps = {self.total_steps}]")
+        low = self.MIN_LEARNING_STARTS
+        need(is_int(self.learning_starts) and low <= self.learning_starts <= self.total_steps,
+             "learning_starts", f"an int in [{low}, total_steps = {self.total_steps}]")
         need(is_int(self.train_freq) and self.train_freq >= 1, "train_freq", "an int >= 1")
+
+
+@dataclass
+class OffPolicyConfig(HTermConfig, ReplayConfig):
+    """The replay, cadence and prioritised-replay fields of an off-policy algorithm with the
+    H-term (an algorithm's config derives from this and may redeclare a field to change its
+    default)."""
+
+    gradient_steps: int = 1
+    """Updates each time."""
+    prioritized_replay: bool = False
+    """Sample the transitions proportionally to priority (Schaul et al. 2016, proportional)."""
+    per_alpha: float = 0.6
+    """Priority exponent alpha (Schaul et al.: 0.6 for proportional)."""
+    per_beta0: float = 0.4
+    """Importance-sampling exponent beta at step 0, annealed linearly to 1 at the end."""
+    per_eps: float = 1e-6
+    """Priority ``|TD error| + per_eps`` (keeps every transition sampleable)."""
+
+    @property
+    def h_minibatch_samples(self) -> int:
+        return self.batch_size
+
+    def _validate_fields(self) -> None:
+        need = self.need
+        self._validate_replay()
         need(is_int(self.gradient_steps) and self.gradient_steps >= 1, "gradient_steps",
              "an int >= 1")
         need(is_num(self.per_alpha) and 0 <= self.per_alpha <= 1, "per_alpha",

@@ -131,7 +131,7 @@ class PPOH(PPO):
             d2_capacity=d2_capacity, keep_fraction=keep_fraction,
             windows_per_minibatch=windows_per_minibatch,
             gamma=kwargs.get("gamma", 0.99), batch_size=kwargs.get("batch_size", 64))
-        self.hterm._validate_hterm()
+        self.hterm._validate_d2()
         self.d2: D2Buffer | None = None
         self.d2_episodes: RolloutEpisodes | None = None
         self.d2_rng: np.random.Generator | None = None

@@ -1,7 +1,6 @@
 """Every bad input gives one clear ValueError naming the parameter, before any work."""
 
-import subprocess
-import sys
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -124,12 +123,33 @@ def test_cli_flags_map_to_config() -> None:
     assert "gamma" not in given
 
 
-def _cli(*argv: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "kspin.deep.train", *argv], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
+@dataclasses.dataclass
+class _Result:
+    returncode: int
+    stdout: str
+    stderr: str
 
 
-def test_cli_help_and_bad_input_exit_code(tmp_path: Path) -> None:
+@pytest.fixture()
+def _cli(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch):
+    """``kspin-train ARGV`` in this process (``kspin.deep.cli.main``; argparse's exits
+    caught), run from ``cwd``: its exit status, stdout and stderr. The console scripts
+    themselves run as processes in tests/deep/test_entrypoints.py."""
+    from kspin.deep.cli import main
+
+    def run(*argv: str, cwd: Path) -> _Result:
+        monkeypatch.chdir(cwd)
+        capsys.readouterr()
+        try:
+            code = main(list(argv))
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else 2
+        out = capsys.readouterr()
+        return _Result(code, out.out, out.err)
+    return run
+
+
+def test_cli_help_and_bad_input_exit_code(tmp_path: Path, _cli) -> None:
     res = _cli("--help", cwd=tmp_path)
     assert res.returncode == 0
     for flag in ("--env", "--algo", "--lam", "--k", "--seeds", "--total-steps",
@@ -212,7 +232,7 @@ def test_torch_threads_zero_resolves_to_the_usable_cpus() -> None:
     assert tiny_config(torch_threads=3).validate().resolved("x").torch_threads == 3
 
 
-def test_help_lists_every_algorithm_and_algo_help_its_own_flags(tmp_path: Path) -> None:
+def test_help_lists_every_algorithm_and_algo_help_its_own_flags(tmp_path: Path, _cli) -> None:
     res = _cli("--help", cwd=tmp_path)
     assert res.returncode == 0
     for section in ("--algo ppo", "--algo ddpg", "--algo ddpg-per"):
@@ -225,11 +245,11 @@ def test_help_lists_every_algorithm_and_algo_help_its_own_flags(tmp_path: Path) 
     assert "paper preset: 0.995" in res.stdout  # Table 7's gamma, not Table 6's
     res = _cli("--algo", "ppo", "--tau", "0.1", cwd=tmp_path)
     assert res.returncode == 2 and "unrecognized arguments: --tau" in res.stderr
-    res = _cli("--algo", "sac", cwd=tmp_path)
-    assert res.returncode == 2 and "error: algo: got 'sac', accepted: one of" in res.stderr
+    res = _cli("--algo", "no-such-algo", cwd=tmp_path)
+    assert res.returncode == 2 and "error: algo: got 'no-such-algo', accepted: one of" in res.stderr
 
 
-def test_env_kwargs_reach_gymnasium_make_and_config_json(tmp_path: Path) -> None:
+def test_env_kwargs_reach_gymnasium_make_and_config_json(tmp_path: Path, _cli) -> None:
     import json
 
     from kspin.deep.cli import config_from_args

@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from held_runs import stop_at_env, wait_stopped
+from killed_runs import start_stopped
 
 import kspin.deep.algos.ddpg as ddpg_mod
 import kspin.deep.off_policy as off_policy_mod
@@ -193,27 +193,19 @@ def _cli(args: list[str], out: Path) -> list[str]:
 
 @pytest.mark.parametrize("extra", [  # DDPG+PER with the H-term (default suite) covers every
     # piece of state plain DDPG checkpoints, and priorities and D2 besides
-    pytest.param([], marks=pytest.mark.slow), ["--algo", "ddpg-per", "--lam", "0.125"]])
-def test_resume_after_sigkill_equals_uninterrupted(extra: list[str], tmp_path: Path) -> None:
+    pytest.param({}, marks=pytest.mark.slow), {"prioritized_replay": True, "lam": 0.125}])
+def test_resume_after_sigkill_equals_uninterrupted(extra: dict, tmp_path: Path) -> None:
     # a 300-slot replay wraps twice in 900 steps, so slots are overwritten between checkpoints
-    args = ["--env", "Pendulum-v1", "--algo", "ddpg", "--seeds", "0", "2",
-            "--total-steps", "900", "--steps-per-iteration", "50", "--learning-starts", "100",
-            "--batch-size", "16", "--hidden-sizes", "16", "16", "--k", "4",
-            "--buffer-size", "300", "--eval-episodes", "1", "--checkpoint-every", "3",
-            "--quiet", *extra]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cfg = dict(seeds=(0, 2), total_steps=900, steps_per_iteration=50, buffer_size=300,
+               checkpoint_every=3, **extra)
     full, killed = tmp_path / "full", tmp_path / "killed"
-    subprocess.run(_cli(args, full), check=True, env=env, timeout=300, capture_output=True)
-    proc = subprocess.Popen(_cli(args, killed), env=stop_at_env(env, 11),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    wait_stopped(proc)  # after update 11: its last checkpoint is update 9's
+    train(tiny_ddpg(out=str(full), **cfg))
+    proc = start_stopped(tiny_ddpg(out=str(killed), **cfg), 11)  # its last checkpoint: 9
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (killed / "eval.json").exists()
     assert len(read_metrics(killed)) == 11
-    res = subprocess.run([sys.executable, "-m", "kspin.deep.train", "--resume", str(killed),
-                          "--quiet"], env=env, timeout=300, capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
+    train(resume=killed)
     assert read_metrics(killed) == read_metrics(full)
     assert len(read_metrics(full)) == 18
     assert (json.loads((killed / "eval.json").read_text())

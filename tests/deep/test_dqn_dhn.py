@@ -265,26 +265,11 @@ def test_dhn_gradient_step_uses_minus_hterm_objective(tmp_path: Path) -> None:
 
 # ------------------------------------------------------------------------------ resume
 @pytest.mark.parametrize("algo", ["dqn", "dhn"])
-def test_resume_continues_the_same_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                       algo: str) -> None:
-    import kspin.deep.run as run_mod
-
+def test_resume_continues_the_same_run(tmp_path: Path, algo: str) -> None:
     make = _dqn if algo == "dqn" else _dhn
     full = train(make(tmp_path / "full", GW, checkpoint_every=1, seeds=(0,)))
-    calls = {"n": 0}
-    orig = run_mod.Run.step
-
-    def crash_after_two(self):  # a crash in iteration 3, after two checkpoints
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt
-        return orig(self)
-
-    cut = tmp_path / "cut"
-    monkeypatch.setattr(run_mod.Run, "step", crash_after_two)
-    with pytest.raises(KeyboardInterrupt):
-        train(make(cut, GW, checkpoint_every=1, seeds=(0,)))
-    monkeypatch.setattr(run_mod.Run, "step", orig)
+    cut = tmp_path / "cut"  # stopped after two iterations, each checkpointed
+    train(make(cut, GW, checkpoint_every=1, seeds=(0,)), callback=lambda p: p.update < 2)
     assert not (cut / "eval.json").exists()
     train(resume=cut)
     drop = ("time/elapsed_s", "charts/SPS")

@@ -67,24 +67,14 @@ def test_env_state_as_arrays_continues_bit_for_bit(task: str, tmp_path: Path) ->
         assert np.array_equal(ta, tb) and np.array_equal(ua, ub) and fa.keys() == fb.keys()
 
 
-def _stop_at(monkeypatch, n: int) -> None:
-    """The next training run raises before its iteration n + 1 (an in-process kill)."""
-    step = run_mod.Run.step
-
-    def stopping(self):
-        if self.update == n:
-            raise KeyboardInterrupt
-        return step(self)
-
-    monkeypatch.setattr(run_mod.Run, "step", stopping)
+def _stop_after(n: int):
+    """A ``train`` callback that stops the run after iteration ``n`` (resumable, as a kill)."""
+    return lambda progress: progress.update < n
 
 
-def test_a_planted_pickle_in_a_checkpoint_is_refused_and_runs_nothing(tmp_path, monkeypatch):
+def test_a_planted_pickle_in_a_checkpoint_is_refused_and_runs_nothing(tmp_path):
     out = tmp_path / "run"
-    _stop_at(monkeypatch, 2)
-    with pytest.raises(KeyboardInterrupt):
-        train(tiny_config(out=str(out), checkpoint_every=1))
-    monkeypatch.undo()
+    train(tiny_config(out=str(out), checkpoint_every=1), callback=_stop_after(2))
     marker = tmp_path / "ran"
     state = load_data_file(out / CHECKPOINT, "checkpoint", "ours")
     state["algo"]["planted"] = Planted(marker)
@@ -129,16 +119,14 @@ def _as_format_2(path: Path) -> None:
     torch.save(state, path)
 
 
-def test_an_old_checkpoint_is_refused_with_the_command_that_converts_it(tmp_path, monkeypatch):
+def test_an_old_checkpoint_is_refused_with_the_command_that_converts_it(tmp_path):
     """A format-2 checkpoint (pickled simulator state) is refused naming the upgrade command;
     upgraded, it resumes to exactly the uninterrupted run."""
     full = train(tiny_config(seeds=(0, 2), total_steps=320, out=str(tmp_path / "full"),
                              checkpoint_every=2))
     out = tmp_path / "old"
-    _stop_at(monkeypatch, 3)
-    with pytest.raises(KeyboardInterrupt):
-        train(tiny_config(seeds=(0, 2), total_steps=320, out=str(out), checkpoint_every=2))
-    monkeypatch.undo()
+    train(tiny_config(seeds=(0, 2), total_steps=320, out=str(out), checkpoint_every=2),
+          callback=_stop_after(3))
     _as_format_2(out / CHECKPOINT)
     with pytest.raises(ValueError, match=r"stores the simulator state as a pickle .* "
                        rf"python -m kspin.deep.checkpoint upgrade {out} --trust-pickles"):
@@ -161,21 +149,18 @@ def test_the_upgrade_command_wants_the_trust_flag(tmp_path, capsys) -> None:
     assert main(["upgrade", str(tmp_path), "--trust-pickles"]) == 0  # nothing to convert
 
 
-def _interrupted_ddpg(tmp_path: Path, monkeypatch) -> tuple[Path, Path]:
+def _interrupted_ddpg(tmp_path: Path) -> tuple[Path, Path]:
     """A DDPG run stopped after iteration 3 (checkpointed): its directory and replay obs file."""
     from .test_ddpg import tiny_ddpg
 
     out = tmp_path / "run"
-    _stop_at(monkeypatch, 3)
-    with pytest.raises(KeyboardInterrupt):
-        train(tiny_ddpg(out=str(out), checkpoint_every=1))
-    monkeypatch.undo()
+    train(tiny_ddpg(out=str(out), checkpoint_every=1), callback=_stop_after(3))
     return out, next(out.rglob("obs.npy"))
 
 
-def test_a_truncated_replay_file_is_refused_not_zero_extended(tmp_path, monkeypatch) -> None:
+def test_a_truncated_replay_file_is_refused_not_zero_extended(tmp_path) -> None:
     """numpy.memmap would extend a short .npy with zeros; resuming refuses it, naming it."""
-    out, obs = _interrupted_ddpg(tmp_path, monkeypatch)
+    out, obs = _interrupted_ddpg(tmp_path)
     data = obs.read_bytes()
     obs.write_bytes(data[: len(data) // 2])
     with pytest.raises(ValueError, match=rf"replay: {obs} is truncated \({len(data) // 2} "
@@ -184,11 +169,10 @@ def test_a_truncated_replay_file_is_refused_not_zero_extended(tmp_path, monkeypa
     assert obs.stat().st_size == len(data) // 2  # left as it was found
 
 
-def test_a_planted_pickle_in_a_replay_file_is_refused_and_runs_nothing(tmp_path,
-                                                                        monkeypatch) -> None:
+def test_a_planted_pickle_in_a_replay_file_is_refused_and_runs_nothing(tmp_path) -> None:
     """A replay .npy whose array holds Python objects (stored as a pickle) is refused on
     resume, naming the file; unpickling it would have created the marker."""
-    out, obs = _interrupted_ddpg(tmp_path, monkeypatch)
+    out, obs = _interrupted_ddpg(tmp_path)
     marker = tmp_path / "ran"
     np.save(obs, np.array([Planted(marker)], dtype=object), allow_pickle=True)
     with pytest.raises(ValueError, match=rf"replay: got a checkpoint of 300 stored transitions "

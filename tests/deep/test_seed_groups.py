@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from held_runs import alive, children, stop_at_env, wait_groups_stopped
+from killed_runs import alive, children, rows_logged, wait_until
 
 from kspin.deep import DDPGConfig, load_policy, train
 from kspin.deep.algorithm import TIME_COLUMNS
@@ -165,22 +165,23 @@ def test_grouped_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> No
 
     full, killed = tmp_path / "full", tmp_path / "killed"
     subprocess.run(cli(full), check=True, env=env, timeout=300, capture_output=True)
-    proc = subprocess.Popen(cli(killed), env=stop_at_env(env, 4), stdout=subprocess.DEVNULL,
+    proc = subprocess.Popen(cli(killed), env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     groups = [killed / "groups" / g for g in ("0", "1")]
-    held = wait_groups_stopped(proc, groups)  # each after update 4 (checkpointed at 3)
+    wait_until(lambda: all(rows_logged(g / "metrics.csv") >= 4 for g in groups),
+               "both groups' 4th update (checkpointed at 3)", proc)
     kids = children(proc.pid)
-    assert sorted(kids) == sorted(held)
+    assert len(kids) == 2
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     t0 = time.time()
     while any(alive(c) for c in kids) and time.time() - t0 < 10:
         time.sleep(0.05)
     assert not any(alive(c) for c in kids), "a group outlived its killed parent"
-    rows = [len(_rows_if(g / "metrics.csv")) for g in groups]
+    rows = [rows_logged(g / "metrics.csv") for g in groups]
     time.sleep(2.0)  # an orphan would go on logging (an iteration takes ~0.1 s)
-    assert [len(_rows_if(g / "metrics.csv")) for g in groups] == rows
-    assert rows == [4, 4] and not any((g / "policy.pt").exists() for g in groups)
+    assert [rows_logged(g / "metrics.csv") for g in groups] == rows
+    assert all(4 <= r < 25 for r in rows) and not any((g / "policy.pt").exists() for g in groups)
     assert not (killed / "eval.json").exists()
     res = subprocess.run([sys.executable, "-m", "kspin.deep.train", "--resume", str(killed),
                           "--quiet"], env=env, timeout=300, capture_output=True, text=True)
@@ -262,13 +263,6 @@ def test_runs_pool_across_groups_and_with_runs_from_before_the_new_fields() -> N
            if k not in ("seed_groups", "precision")}
     assert comparison_key(new) == comparison_key(old)
     assert comparison_key(tiny_config(precision="bf16").to_dict()) != comparison_key(old)
-
-
-def _rows_if(path: Path) -> list[str]:
-    try:
-        return path.read_text().splitlines()[1:]
-    except OSError:
-        return []
 
 
 def test_a_run_written_before_these_fields_existed_resumes(tmp_path: Path) -> None:

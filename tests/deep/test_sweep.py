@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from held_runs import stop_at_env, wait_children_stopped
+from killed_runs import alive, children, rows_logged, wait_until
 from sweep_specs import tiny_spec
 
 from kspin.deep.sweep import (
@@ -297,32 +297,32 @@ def _status(spec: Path) -> list[str]:
     return status_lines(parse_spec(spec))
 
 
-@pytest.mark.slow  # ~50 s; the default suite kills and resumes a sweep in
-# tests/test_campaign.py::test_a_snapshot_carries_a_killed_point_to_a_new_machine
+@pytest.mark.slow  # ~50 s of processes; the default suite moves an interrupted sweep
+# (tests/deep/test_sweep_move.py) and kills PPO's and DDPG's runs themselves
 def test_a_killed_sweep_resumes_and_ends_like_an_uninterrupted_one(tmp_path: Path) -> None:
     full = write_spec(tmp_path, TINY.format(out=tmp_path / "full", steps=1280), "full.toml")
     killed = write_spec(tmp_path, TINY.format(out=tmp_path / "killed", steps=1280), "k.toml")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, "-m", "kspin.deep.sweep", "--jobs", "2", "--quiet"]
     subprocess.run([*cmd, str(full)], check=True, env=env, timeout=300, capture_output=True)
-    proc = subprocess.Popen([*cmd, str(killed)], env=stop_at_env(env, 5),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    wait_children_stopped(proc, 2)  # both points' workers, after their 5th update
-    os.killpg(proc.pid, signal.SIGKILL)  # the scheduler and its workers
-    proc.wait()
+    proc = subprocess.Popen([*cmd, str(killed)], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
     names = ("lam=0.0", "lam=0.125")
+    wait_until(lambda: all(rows_logged(tmp_path / "killed" / n / "metrics.csv") >= 5
+                           for n in names), "both points' 5th update", proc)
+    os.killpg(proc.pid, signal.SIGKILL)  # the scheduler and its workers, part-way
+    proc.wait()
     t0 = time.time()  # the workers' locks go with them, once the kernel has ended them
     while "running" in [point_status(tmp_path / "killed" / n)[0] for n in names]:
         assert time.time() - t0 < 30, "a killed worker still holds its lock"
         time.sleep(0.05)
     status = [point_status(tmp_path / "killed" / n)[0] for n in names]
     assert status == ["interrupted", "interrupted"], status
-    assert [len(rows(tmp_path / "killed" / n)) for n in names] == [5, 5]
+    assert all(5 <= len(rows(tmp_path / "killed" / n)) < 20 for n in names)
     res = subprocess.run([*cmd, str(killed)], env=env, timeout=300, capture_output=True,
                          text=True)
     assert res.returncode == 0, res.stderr
-    for name in ("lam=0.0", "lam=0.125"):
+    for name in names:
         a, b = tmp_path / "full" / name, tmp_path / "killed" / name
         assert rows(a) == rows(b) and len(rows(a)) == 20
         assert json.loads((a / "eval.json").read_text()) == json.loads(
@@ -449,14 +449,15 @@ def test_killing_the_driver_alone_ends_its_workers(tmp_path: Path) -> None:
     """SIGKILL to the local backend's driver only (not its process group): its workers die
     with it (PR_SET_PDEATHSIG) instead of training on as orphans holding the points' locks,
     and the points resume as interrupted."""
-    from held_runs import alive
-
     spec = write_spec(tmp_path, TINY.format(out=tmp_path / "o", steps=1280))
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, "-m", "kspin.deep.sweep", "--jobs", "2",
-                             "--quiet", str(spec)], env=stop_at_env(env, 3),
+                             "--quiet", str(spec)], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    workers = wait_children_stopped(proc, 2)
+    wait_until(lambda: all(rows_logged(tmp_path / "o" / n / "metrics.csv") >= 3
+                           for n in ("lam=0.0", "lam=0.125")), "both points' 3rd update", proc)
+    workers = children(proc.pid)
+    assert len(workers) == 2
     proc.send_signal(signal.SIGKILL)  # the driver alone
     proc.wait()
     t0 = time.time()

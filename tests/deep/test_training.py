@@ -16,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from held_runs import stop_at_env, wait_stopped
+from killed_runs import start_stopped
 
 import kspin.deep.algos.ppo as ppo_algo_mod
 import kspin.deep.ppo_update as ppo_mod
@@ -165,25 +165,16 @@ def test_resume_after_sigkill_equals_uninterrupted(precision: str, tmp_path: Pat
     # and computed again
     if precision == "bf16" and bf16_unsupported("cpu"):
         pytest.skip(bf16_unsupported("cpu"))
-    args = ["--env", "Hopper-v5", "--seeds", "0", "3", "--total-steps", "1920",
-            "--n-steps", "64", "--update-epochs", "2", "--hidden-sizes", "16", "16",
-            "--k", "4", "--lam", "0.125", "--eval-episodes", "2", "--checkpoint-every", "3",
-            "--precision", precision, "--quiet"]
-    cmd = [sys.executable, "-m", "kspin.deep.train", *args]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cfg = dict(seeds=(0, 3), total_steps=1920, eval_episodes=2, checkpoint_every=3,
+               precision=precision)
     full, killed = tmp_path / "full", tmp_path / "killed"
-    subprocess.run([*cmd, "--out", str(full)], check=True, env=env, timeout=300,
-                   capture_output=True)
-    proc = subprocess.Popen([*cmd, "--out", str(killed)], env=stop_at_env(env, 8),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    wait_stopped(proc)  # after update 8; its last checkpoint is update 6's
+    train(tiny_config(out=str(full), **cfg))
+    proc = start_stopped(tiny_config(out=str(killed), **cfg), 8)  # its last checkpoint: 6
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (killed / "eval.json").exists()
     assert len(read_metrics(killed)) == 8
-    res = subprocess.run([*cmd[:3], "--resume", str(killed), "--quiet"], env=env,
-                         timeout=300, capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
+    train(resume=killed)
     assert read_metrics(killed) == read_metrics(full)
     assert len(read_metrics(full)) == 30
     assert (json.loads((killed / "eval.json").read_text())

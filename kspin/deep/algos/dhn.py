@@ -46,7 +46,7 @@ import numpy as np
 import torch
 
 from kspin.deep.algorithm import register
-from kspin.deep.config import RunConfig, is_int, is_num
+from kspin.deep.config import D2Config, RunConfig, is_int
 from kspin.deep.d2_buffer import D2Buffer, EpisodeTracker
 from kspin.deep.envs import STREAM_INIT, STREAM_POLICY, derive_seed
 from kspin.deep.hterm import hterm_objective, masked_hterm
@@ -76,10 +76,11 @@ def dhn_loss(net: StackedMLP, obs: torch.Tensor, actions: torch.Tensor, rewards:
 
 
 @dataclass
-class DHNConfig(TabularEvalConfig, RunConfig):
+class DHNConfig(TabularEvalConfig, D2Config, RunConfig):
     """All settings of one DHN run (Alg. 3) on a tabular task. App. I.2 where it gives a
     value (Adam 1e-3, batch 100, the 4-layer network shared with DQN), the H-term's K = 16
-    (Tables 6, 7), keep 80% (App. I.1); the rest is said in each field's docstring."""
+    (Tables 6, 7), keep 80% (App. I.1): D2's fields (``k``, ``d2_capacity``, ``keep_fraction``,
+:class:`~kspin.deep.config.D2Config`); the rest is said in each field's docstring."""
 
     algo: ClassVar[str] = "dhn"
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {"paper": {}}
@@ -90,18 +91,12 @@ class DHNConfig(TabularEvalConfig, RunConfig):
     total_steps: int = 500_000
     """Environment steps per seed (as DQN's, CleanRL ``total_timesteps``)."""
 
-    k: int = 16
-    """Window length K (Alg. 3's look-ahead step; Tables 6, 7: 16); at most the time limit."""
     batch_windows: int = 100
     """B, windows per minibatch (App. I.2: batch size 100)."""
     gradient_steps: int = 1
     """G, updates per iteration (Alg. 3 line 10, G >= 1; paper silent: the smallest)."""
     steps_per_episode: int | None = None
     """T, steps of every env per iteration (Alg. 3 line 5); ``None``: the time limit."""
-    d2_capacity: int = 1000
-    """Windows held by each seed's D (Sec. 5.5: 1000); oldest evicted first."""
-    keep_fraction: float = 0.8
-    """Fraction of each episode's T-K+1 windows kept, best by cumulative reward (App. I.1)."""
     gamma: float = 0.99
     """Discount inside the H-term (paper silent; 0.99 as DQN)."""
     learning_rate: float = 1e-3
@@ -135,22 +130,14 @@ class DHNConfig(TabularEvalConfig, RunConfig):
              "steps_per_episode", "None or an int >= 1")
         need(is_int(self.total_steps) and self.total_steps >= 1, "total_steps", "an int >= 1")
         self._validate_learner()
-        need(is_int(self.k) and self.k >= 1, "k", "an int >= 1")
         need(is_int(self.batch_windows) and self.batch_windows >= 1, "batch_windows",
              "an int >= 1")
         need(is_int(self.gradient_steps) and self.gradient_steps >= 1, "gradient_steps",
              "an int >= 1")
-        need(is_int(self.d2_capacity) and self.d2_capacity >= 1, "d2_capacity", "an int >= 1")
-        need(is_num(self.keep_fraction) and 0 < self.keep_fraction <= 1, "keep_fraction",
-             "a float in (0, 1]")
         self._validate_tabular_fields()
 
     def _validate_env(self, obs_space: gym.Space, act_space: gym.Space) -> None:
         self._validate_tabular_env(obs_space, act_space)
-        t_max = self.resolved_max_episode_steps()
-        if self.k > t_max:
-            raise invalid("k", self.k, f"an int in [1, {t_max}] (an episode of {self.env_id} "
-                          f"lasts at most {t_max} steps, a window cannot be longer)")
         it = self.iteration_steps
         if self.total_steps < it:
             raise invalid("total_steps", self.total_steps,

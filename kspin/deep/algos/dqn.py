@@ -34,9 +34,10 @@ import numpy as np
 import torch
 
 from kspin.deep.algorithm import register
-from kspin.deep.config import RunConfig, is_int, is_num
+from kspin.deep.config import is_int, is_num
 from kspin.deep.envs import STREAM_INIT, STREAM_POLICY, derive_seed
 from kspin.deep.networks import soft_update
+from kspin.deep.off_policy import ReplayConfig
 from kspin.deep.replay import ReplayBuffer
 from kspin.deep.tabular import (
     TabularAlgorithm,
@@ -58,12 +59,13 @@ def linear_schedule(start_e: float, end_e: float, duration: float, t: int) -> fl
 
 
 @dataclass
-class DQNConfig(TabularEvalConfig, RunConfig):
+class DQNConfig(TabularEvalConfig, ReplayConfig):
     """All settings of one DQN run on a tabular task (App. I.2 where it gives a value,
     CleanRL's ``dqn.py`` otherwise). Presets: ``paper`` (default) and ``cleanrl``
     (CleanRL's learning rate 2.5e-4, batch 128 and 120-84 network)."""
 
     algo: ClassVar[str] = "dqn"
+    MIN_LEARNING_STARTS: ClassVar[int] = 0
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
         "cleanrl": {"learning_rate": 2.5e-4, "batch_size": 128, "hidden_sizes": (120, 84)},
@@ -107,36 +109,17 @@ class DQNConfig(TabularEvalConfig, RunConfig):
     steps_per_iteration: int = 1000
     """Env steps per seed per iteration (one metrics row; checkpoints count iterations)."""
 
-    @property
-    def iteration_steps(self) -> int:
-        return self.steps_per_iteration
-
-    @property
-    def replay_capacity(self) -> int:
-        """Slots allocated per seed: ``min(buffer_size, total_steps)``."""
-        return min(self.buffer_size, self.run_steps)
-
     def default_out(self) -> str:
         return f"runs/{self.env_id.replace('/', '-')}-dqn"
 
     def _validate_fields(self) -> None:
         need = self.need
-        need(self.num_envs == 1, "num_envs", "1 (DQN steps one env per seed)")
-        need(is_int(self.steps_per_iteration) and self.steps_per_iteration >= 1,
-             "steps_per_iteration", "an int >= 1")
-        need(is_int(self.total_steps) and self.total_steps >= self.steps_per_iteration,
-             "total_steps", f"an int >= steps_per_iteration = {self.steps_per_iteration}")
-        self._validate_learner()
-        need(is_int(self.buffer_size) and self.buffer_size >= 1, "buffer_size", "an int >= 1")
-        need(is_int(self.batch_size) and self.batch_size >= 1, "batch_size", "an int >= 1")
+        self._validate_replay()
         for name in ("start_e", "end_e"):
             need(is_num(getattr(self, name)) and 0 <= getattr(self, name) <= 1, name,
                  "a float in [0, 1]")
         need(is_num(self.exploration_fraction) and 0 <= self.exploration_fraction <= 1,
              "exploration_fraction", "a float in [0, 1]")
-        need(is_int(self.learning_starts) and 0 <= self.learning_starts <= self.total_steps,
-             "learning_starts", f"an int in [0, total_steps = {self.total_steps}]")
-        need(is_int(self.train_freq) and self.train_freq >= 1, "train_freq", "an int >= 1")
         need(is_int(self.target_network_frequency) and self.target_network_frequency >= 1,
              "target_network_frequency", "an int >= 1")
         need(is_num(self.tau) and 0 < self.tau <= 1, "tau", "a float in (0, 1]")
