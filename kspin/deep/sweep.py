@@ -67,6 +67,9 @@ archive (:mod:`kspin.deep.sweep_move`).
 a worker process; a point whose config does not set ``torch_threads`` gets
 ``max(1, cpus // jobs)`` so that the cores are not oversubscribed.
 
+**Serial backend** (``--backend serial``): the points one after another in this process,
+for debugging a point and for sweeps of points shorter than a process start.
+
 **Ray backend** (``--backend ray [--address ADDR]``, the ``kspin[ray]`` extra): one Ray task
 per point with ``num_cpus`` CPUs, on a local Ray (started here) or an existing cluster. The
 tasks write their run directories where the spec says, so on a cluster ``out`` must be on a
@@ -113,7 +116,7 @@ from kspin.deep.sweep_spec import (
 from kspin.validation import invalid
 
 __all__ = ["FAILED", "INDEX", "LOCK", "POINT", "STATUSES", "Point", "Spec", "archive_points",
-           "main", "parse_spec", "point_status", "run_local", "run_point", "run_ray",
+           "main", "parse_spec", "point_status", "run_local", "run_point", "run_ray", "run_serial",
            "setup_differences", "spec_point_status", "status_lines", "write_index"]
 
 PARENT_ENV = "KSPIN_SWEEP_PARENT"
@@ -137,12 +140,12 @@ def run_point(point_dir: str | Path) -> str:
             else:
                 cfg = config_from_dict(json.loads((point_dir / POINT).read_text()))
                 train(cfg)
-        except BaseException as exc:  # noqa: BLE001 - recorded, then re-raised if fatal
+        except (KeyboardInterrupt, SystemExit):
+            raise  # stopped, not failed: the point stays interrupted, resumable
+        except BaseException as exc:  # noqa: BLE001 - recorded in the point
             last = f"{type(exc).__name__}: {exc}".strip().splitlines()[-1]
             atomic_write_json(point_dir / FAILED, {"error": last,
                                                    "traceback": traceback.format_exc()})
-            if isinstance(exc, (KeyboardInterrupt, SystemExit)):
-                raise
             return "failed"
         (point_dir / FAILED).unlink(missing_ok=True)
         return "done"
@@ -222,6 +225,26 @@ def run_local(spec: Spec | Sequence[Spec], jobs: int, retry_failed: bool = False
         write_index(s)
 
 
+def run_serial(spec: Spec | Sequence[Spec], retry_failed: bool = False, quiet: bool = False,
+               max_points: int | None = None) -> None:
+    """Run the points one after another in this process (no worker processes): for
+    debugging a point (a breakpoint or a traceback in its own code reaches the terminal) and
+    for small sweeps where starting a process per point would take longer than the point.
+    The queue, locks and statuses are :func:`run_local`'s; Ctrl-C stops the sweep and leaves
+    the current point interrupted (resumable)."""
+    specs = _specs(spec)
+    todo = _todo(specs, retry_failed, max_points)
+    for s in specs:
+        write_index(s)
+    for sp, p in todo:
+        if not quiet:
+            print(f"started {p.dir} (in this process)", flush=True)
+        status = run_point(p.dir)
+        if not quiet:
+            print(f"{p.dir}: {status}", flush=True)
+        write_index(sp)
+
+
 def run_ray(spec: Spec | Sequence[Spec], address: str | None, retry_failed: bool = False,
             quiet: bool = False, init_kwargs: dict[str, Any] | None = None,
             max_points: int | None = None) -> None:
@@ -279,7 +302,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--status", action="store_true", help="print every point's state, run nothing")
     p.add_argument("--jobs", type=int, default=None,
                    help="local backend: points at once (default: the CPU count)")
-    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("--backend", choices=["local", "serial", "ray"], default="local",
+                   help="local: points as worker processes, --jobs at once; serial: one after "
+                        "another in this process (debugging, tiny sweeps); ray: Ray tasks")
     p.add_argument("--address", default=None, help="Ray: address of an existing cluster")
     p.add_argument("--retry-failed", action="store_true", help="run failed points again")
     p.add_argument("--quiet", action="store_true")
@@ -351,6 +376,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if a.backend == "ray":
             run_ray(specs, a.address, a.retry_failed, a.quiet, max_points=a.max_points)
+        elif a.backend == "serial":
+            run_serial(specs, a.retry_failed, a.quiet, max_points=a.max_points)
         else:
             run_local(specs, jobs, a.retry_failed, a.quiet, max_points=a.max_points)
     except ValueError as exc:

@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
-import subprocess
 import sys
 from pathlib import Path
 
@@ -241,14 +239,13 @@ def test_warm_up_episodes_do_not_enter_d2(learning_starts: int, tmp_path: Path) 
 
 
 def test_cli_run_writes_the_run_directory_and_policy(tmp_path: Path) -> None:
+    from kspin.deep.cli import main
+
     out = tmp_path / "r"
-    res = subprocess.run(
-        [sys.executable, "-m", "kspin.deep.train", "--env", "Hopper-v5", "--algo", "ddpg",
-         "--lam", "0.125", "--k", "16", "--seeds", "0", "1", "--total-steps", "600",
-         "--steps-per-iteration", "200", "--learning-starts", "200", "--hidden-sizes", "32",
-         "32", "--eval-episodes", "2", "--out", str(out)],
-        capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
-    assert res.returncode == 0, res.stderr
+    assert main(["--env", "Hopper-v5", "--algo", "ddpg", "--lam", "0.125", "--k", "16",
+                 "--seeds", "0", "1", "--total-steps", "600", "--steps-per-iteration", "200",
+                 "--learning-starts", "200", "--hidden-sizes", "32", "32", "--eval-episodes",
+                 "2", "--out", str(out), "--quiet"]) == 0
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["algo"] == "ddpg" and cfg["lam"] == 0.125 and cfg["windows_per_minibatch"] == 4
     rows = read_metrics(out)

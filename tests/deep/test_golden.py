@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from kspin.deep.cli import main
+from kspin.deep.cli import build_parser, config_from_args, main
+from kspin.deep.run import train
 from kspin.deep.system import fingerprint
 
 DATA = Path(__file__).parent / "data"
@@ -26,23 +27,29 @@ def _rows(path: Path) -> list[dict[str, str]]:
 @pytest.mark.parametrize(("name", "lam"), [("golden_ppo", "0"), ("golden_ppo_h", "0.125")])
 def test_ppo_reproduces_the_stored_run(name: str, lam: str, tmp_path: Path) -> None:
     out = tmp_path / name
-    assert main([*ARGS, "--lam", lam, "--out", str(out)]) == 0
-    ref_rows, rows = _rows(DATA / name / "metrics.csv"), _rows(out / "metrics.csv")
-    ref_eval = json.loads((DATA / name / "eval.json").read_text())
-    ev = json.loads((out / "eval.json").read_text())
-    # gait labels (Table 2's policy types) were added to eval.json after the stored runs
-    gaits = [v.pop("gait") for v in ev["seeds"].values()]
-    assert [len(g["episodes"]) for g in gaits] == [3, 3]
-    assert list(rows[0]) == list(ref_rows[0])  # the same columns, in the same order
-    assert len(rows) == len(ref_rows) == 2
+    argv = [*ARGS, "--lam", lam, "--out", str(out)]
+    ref_rows = _rows(DATA / name / "metrics.csv")
     here, there = fingerprint(), json.loads((DATA / "fingerprint.json").read_text())
-    if here == there:
+    if here == there:  # the whole run, through the command line, bit for bit
+        assert main(argv) == 0
+        rows = _rows(out / "metrics.csv")
+        ref_eval = json.loads((DATA / name / "eval.json").read_text())
+        ev = json.loads((out / "eval.json").read_text())
+        # gait labels (Table 2's policy types) were added to eval.json after the stored runs
+        gaits = [v.pop("gait") for v in ev["seeds"].values()]
+        assert [len(g["episodes"]) for g in gaits] == [3, 3]
+        assert list(rows[0]) == list(ref_rows[0])  # the same columns, in the same order
+        assert len(rows) == len(ref_rows) == 2
         assert rows == ref_rows  # bit for bit: every value's repr is the same
         assert ev == ref_eval
     else:  # another CPU or library version: float32-level agreement of the first update
         differ = [f"{k}: {there.get(k)} here {here.get(k)}" for k in here if here[k] != there.get(k)]
         warnings.warn("golden runs made elsewhere (" + "; ".join(differ) + "): only the first "
-                      "update is compared, to float32 tolerance", stacklevel=1)
+                      "update is run and compared, to float32 tolerance", stacklevel=1)
+        cfg, _ = config_from_args(build_parser("ppo").parse_args(argv))
+        train(cfg, callback=lambda progress: False)  # stops after the first update
+        rows = _rows(out / "metrics.csv")
+        assert list(rows[0]) == list(ref_rows[0]) and len(rows) == 1
         for col, ref in ref_rows[0].items():
             assert float(rows[0][col]) == pytest.approx(float(ref), rel=1e-3, abs=1e-5), col
     saved = json.loads((out / "config.json").read_text())

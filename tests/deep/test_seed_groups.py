@@ -7,6 +7,7 @@ import csv
 import io
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -43,7 +44,7 @@ def test_split_seeds_is_contiguous_and_balanced() -> None:
         split_seeds((0, 1, 2), 4)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "ddpg"])
+@pytest.mark.parametrize("algo", ["ppo", pytest.param("ddpg", marks=pytest.mark.slow)])
 def test_grouped_run_equals_one_process_up_to_round_off(algo: str, tmp_path: Path) -> None:
     if algo == "ppo":
         def make(**kw: object):  # noqa: ANN202
@@ -183,18 +184,28 @@ def test_grouped_resume_after_sigkill_equals_uninterrupted(tmp_path: Path) -> No
     assert [rows_logged(g / "metrics.csv") for g in groups] == rows
     assert all(4 <= r < 25 for r in rows) and not any((g / "policy.pt").exists() for g in groups)
     assert not (killed / "eval.json").exists()
-    res = subprocess.run([sys.executable, "-m", "kspin.deep.train", "--resume", str(killed),
+    moved = Path(shutil.copytree(killed, tmp_path / "moved"))  # resumed elsewhere, as after
+    res = subprocess.run([sys.executable, "-m", "kspin.deep.train", "--resume", str(moved),
                           "--quiet"], env=env, timeout=300, capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
+    assert res.returncode == 0, res.stderr  # a sweep's --unpack into another out
     assert len(read_metrics(full)) == 25
-    assert read_metrics(killed) == read_metrics(full)
-    assert (json.loads((killed / "eval.json").read_text())
+    assert read_metrics(moved) == read_metrics(full)
+    assert (json.loads((moved / "eval.json").read_text())
             == json.loads((full / "eval.json").read_text()))
 
 
-def test_resume_after_the_groups_finished_merges_and_evaluates(tmp_path: Path) -> None:
-    """The parent killed after its groups trained: resume starts no group, merges, evaluates."""
-    run_dir = train(tiny_config(seeds=(0, 1), seed_groups=2, out=str(tmp_path / "r")))
+@pytest.fixture(scope="module")
+def grouped_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished run of two seeds in two seed groups (copied by the tests that change it)."""
+    return train(tiny_config(seeds=(0, 1), seed_groups=2,
+                             out=str(tmp_path_factory.mktemp("grouped") / "r")))
+
+
+def test_resume_after_the_groups_finished_merges_and_evaluates(grouped_run: Path,
+                                                               tmp_path: Path) -> None:
+    """The parent killed after its groups trained: resume starts no group, merges, evaluates
+    (in another directory than the one it trained in, as after a sweep's --unpack)."""
+    run_dir = Path(shutil.copytree(grouped_run, tmp_path / "moved"))
     want = {n: (run_dir / n).read_bytes() for n in ("metrics.csv", "eval.json")}
     for n in ("metrics.csv", "policy.pt", "eval.json"):
         (run_dir / n).unlink()
@@ -208,12 +219,12 @@ def test_resume_after_the_groups_finished_merges_and_evaluates(tmp_path: Path) -
     assert json.loads((run_dir / "eval.json").read_bytes()) == json.loads(want["eval.json"])
 
 
-def test_stale_or_edited_groups_are_refused(tmp_path: Path) -> None:
+def test_stale_or_edited_groups_are_refused(grouped_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "r"
     (out / "groups" / "0").mkdir(parents=True)
     with pytest.raises(ValueError, match=r"already holds a run \(groups\)"):
         train(tiny_config(seeds=(0, 1), seed_groups=2, out=str(out)))
-    run_dir = train(tiny_config(seeds=(0, 1), seed_groups=2, out=str(tmp_path / "ok")))
+    run_dir = Path(shutil.copytree(grouped_run, tmp_path / "ok"))
     (run_dir / "eval.json").unlink()
     gcfg = run_dir / "groups" / "1" / "config.json"
     d = json.loads(gcfg.read_text())

@@ -27,6 +27,7 @@ from kspin.deep.sweep import (
     point_status,
     run_local,
     run_point,
+    run_serial,
 )
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -210,7 +211,7 @@ def test_several_specs_run_as_one_queue(tmp_path: Path, capsys) -> None:
     twice = _todo([parse_spec(a, jobs=2), parse_spec(a, jobs=2)], retry_failed=False)
     assert [p.name for _, p in twice] == ["lam=0.0", "lam=0.125"]
 
-    assert main([str(a), str(b), "--jobs", "2", "--quiet"]) == 0
+    assert main([str(a), str(b), "--backend", "serial", "--quiet"]) == 0
     for d in (tmp_path / "a" / "lam=0.0", tmp_path / "a" / "lam=0.125", tmp_path / "b" / "lam=0.0"):
         assert point_status(d)[0] == "done"
     for out in ("a", "b"):  # each spec keeps its own index
@@ -236,7 +237,7 @@ def test_archived_points_count_as_done_on_a_new_machine(tmp_path: Path, capsys,
     text = TINY.format(out="runs", steps=128).replace(
         "seeds = [0, 1]", 'archive = "kept"\nseeds = [0, 1]')
     spec = write_spec(tmp_path, text)
-    assert main([str(spec), "--jobs", "2", "--quiet"]) == 0
+    assert main([str(spec), "--backend", "serial", "--quiet"]) == 0
     capsys.readouterr()
     assert main([str(spec), "--archive"]) == 0  # no DEST: the spec's archive
     assert capsys.readouterr().out.split("\n")[0] == "archived    lam=0.0 -> kept/lam=0.0"
@@ -249,7 +250,7 @@ def test_archived_points_count_as_done_on_a_new_machine(tmp_path: Path, capsys,
     assert capsys.readouterr().out.split("\n")[:2] == ["done        lam=0.0",
                                                        "archived    lam=0.125"]
     t0 = time.perf_counter()
-    assert main([str(spec), "--jobs", "2", "--quiet"]) == 0  # nothing is trained again
+    assert main([str(spec), "--backend", "serial", "--quiet"]) == 0  # nothing trained again
     assert time.perf_counter() - t0 < 15 and not (tmp_path / "runs" / "lam=0.125").exists()
     index = json.loads((tmp_path / "runs" / "index.json").read_text())
     kept = json.loads((tmp_path / "kept" / "lam=0.125" / "eval.json").read_text())
@@ -336,12 +337,12 @@ def test_a_locked_point_is_not_run_twice(tmp_path: Path) -> None:
     with open(held / LOCK, "a") as fh:  # another sweep's worker holds this point
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         assert point_status(held)[0] == "running"
-        run_local(spec, jobs=1, quiet=True)
+        run_serial(spec, quiet=True)
         assert point_status(held)[0] == "running" and not (held / "config.json").exists()
         assert point_status(spec.points[1].dir)[0] == "done"
         assert run_point(held) == "running"
     assert point_status(held)[0] == "pending"
-    run_local(spec, jobs=1, quiet=True)
+    run_serial(spec, quiet=True)
     assert point_status(held)[0] == "done"
 
 
@@ -355,12 +356,40 @@ def test_a_failed_point_is_retried_only_when_asked(tmp_path: Path) -> None:
     status, err = point_status(bad)
     assert status == "failed" and err == "ValueError: k: got 0, accepted: an int >= 1"
     assert "Traceback" in json.loads((bad / FAILED).read_text())["traceback"]
-    run_local(spec, jobs=1, quiet=True)
+    run_serial(spec, quiet=True)
     assert point_status(bad)[0] == "failed"  # not retried
     index = json.loads((tmp_path / "o" / "index.json").read_text())
     assert index["points"][0]["status"] == "failed" and index["points"][0]["error"] == err
-    run_local(spec, jobs=1, retry_failed=True, quiet=True)
+    run_serial(spec, retry_failed=True, quiet=True)
     assert point_status(bad)[0] == "done" and not (bad / FAILED).exists()
+
+
+def test_ctrl_c_in_a_serial_sweep_leaves_the_point_interrupted(tmp_path: Path,
+                                                               monkeypatch) -> None:
+    """KeyboardInterrupt inside a point (Ctrl-C) stops the sweep; the point is interrupted,
+    not failed, and the next sweep resumes it to the uninterrupted result."""
+    import kspin.deep.sweep as sweep_mod
+
+    ref = parse_spec(write_spec(tmp_path, TINY.format(out=tmp_path / "ref", steps=320), "r.toml"))
+    run_serial(ref, quiet=True)
+    spec = parse_spec(write_spec(tmp_path, TINY.format(out=tmp_path / "o", steps=320)))
+    real = sweep_mod.train
+
+    def ctrl_c_after_2(progress):
+        if progress.update == 2:
+            raise KeyboardInterrupt
+        return True
+
+    monkeypatch.setattr(sweep_mod, "train", lambda cfg=None, resume=None: real(
+        cfg, resume=resume, callback=ctrl_c_after_2))
+    with pytest.raises(KeyboardInterrupt):
+        run_serial(spec, quiet=True)
+    first = spec.points[0].dir
+    assert point_status(first) == ("interrupted", None) and not (first / FAILED).exists()
+    monkeypatch.setattr(sweep_mod, "train", real)
+    run_serial(spec, quiet=True)
+    for p, q in zip(ref.points, spec.points, strict=True):
+        assert rows(q.dir) == rows(p.dir)
 
 
 @pytest.mark.slow  # ~26 s starting a local Ray; the optional backend (the kspin[ray] extra)
@@ -384,10 +413,11 @@ def test_the_ray_backend_runs_a_tiny_grid_on_a_local_ray(tmp_path: Path) -> None
 
 def test_max_points_runs_only_the_first_points_still_to_run(tmp_path: Path, capsys) -> None:
     spec = write_spec(tmp_path, TINY.format(out=tmp_path / "o", steps=128))
-    assert main([str(spec), "--jobs", "1", "--quiet", "--max-points", "1"]) == 1  # one left
+    serial = ["--backend", "serial", "--quiet"]
+    assert main([str(spec), *serial, "--max-points", "1"]) == 1  # one left
     assert capsys.readouterr().out.split("\n")[:2] == ["done        lam=0.0",
                                                        "pending     lam=0.125"]
-    assert main([str(spec), "--jobs", "1", "--quiet", "--max-points", "1"]) == 0  # the next
+    assert main([str(spec), *serial, "--max-points", "1"]) == 0  # the next
     assert capsys.readouterr().out.split("\n")[:2] == ["done        lam=0.0",
                                                        "done        lam=0.125"]
     assert main([str(spec), "--max-points", "0"]) == 2

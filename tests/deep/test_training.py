@@ -5,10 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import signal
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -181,18 +178,19 @@ def test_resume_after_sigkill_equals_uninterrupted(precision: str, tmp_path: Pat
             == json.loads((full / "eval.json").read_text()))
 
 
-def test_cli_run_hopper_two_seeds(tmp_path: Path) -> None:
+def test_cli_run_hopper_two_seeds(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``kspin-train`` (its main, in this process; the console script itself runs in
+    tests/deep/test_entrypoints.py)."""
+    from kspin.deep.cli import main
+
     out = tmp_path / "cli"
-    res = subprocess.run(
-        [sys.executable, "-m", "kspin.deep.train", "--env", "Hopper-v5", "--algo", "ppo",
-         "--lam", "0.125", "--k", "16", "--seeds", "0", "1", "--total-steps", "2048",
-         "--n-steps", "1024", "--update-epochs", "2", "--eval-episodes", "2", "--out", str(out),
-         "--tensorboard", "--checkpoint-every", "1"],
-        capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)},
-    )
-    assert res.returncode == 0, res.stderr
-    assert "run directory" in res.stdout and "eval (2 episodes per seed)" in res.stdout
-    assert "step/s" in res.stderr  # the progress bar
+    assert main(["--env", "Hopper-v5", "--algo", "ppo", "--lam", "0.125", "--k", "16",
+                 "--seeds", "0", "1", "--total-steps", "2048", "--n-steps", "1024",
+                 "--update-epochs", "2", "--eval-episodes", "2", "--out", str(out),
+                 "--tensorboard", "--checkpoint-every", "1"]) == 0
+    res = capsys.readouterr()
+    assert "run directory" in res.out and "eval (2 episodes per seed)" in res.out
+    assert "step/s" in res.err  # the progress bar
     rows = read_metrics(out)
     assert len(rows) == 2 and rows[-1]["env_steps_total"] == "4096"
     assert float(rows[-1]["charts/d2_size/seed_1"]) > 0
