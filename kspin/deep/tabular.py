@@ -40,11 +40,13 @@ import numpy as np
 import torch
 
 import kspin.exact  # noqa: F401 (registers kspin/Gridworld-v0)
+import kspin.exact as ex
 from kspin.deep.algorithm import ActFn, Algorithm
 from kspin.deep.config import RunConfig, is_int
 from kspin.deep.envs import derive_seed, make_env
 from kspin.deep.networks import StackedMLP
 from kspin.deep.stats import summarize
+from kspin.exact.frozenlake import frozenlake_table
 from kspin.validation import invalid
 
 STREAM_MC = 5
@@ -61,9 +63,6 @@ TABULAR_ACCEPTED = ("an env with Discrete observation and action spaces whose ta
 def tabular_model(env_id: str, env_kwargs: dict[str, Any] | None = None):
     """The env's :class:`kspin.exact.TabularMDP` with ``gamma = 1`` (the scores are
     undiscounted), read from the env itself; ``ValueError`` if kspin cannot read one."""
-    import kspin.exact as ex
-    from kspin.exact.frozenlake import frozenlake_table
-
     env = make_env(env_id, env_kwargs)
     try:
         if isinstance(env, ex.GridworldEnv):
