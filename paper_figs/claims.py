@@ -6,10 +6,11 @@
     python paper_figs/claims.py --out DIR  # write DIR/claims.md and DIR/claims.json
     python paper_figs/claims.py --results docs/results/table2/*   # and the empirical rows
 
-The theoretical checks live in kspin.exact.claims (importable, used by tests/test_claims.py);
-the empirical rows (Table 2's spread and gaits per task, Fig. 4's DDPG family, Fig. 6's H
-values) in ``paper_figs/empirical_claims.py``, computed from the run or sweep directories
-given to ``--results``.
+The theoretical checks are in ``paper_figs/claims_theory.py`` (each computed with
+kspin.exact), the empirical rows (Table 2's spread and gaits per task, Fig. 4's DDPG family,
+Fig. 6's H values) in ``paper_figs/empirical_claims.py``, computed from the run or sweep
+directories given to ``--results``; ``paper_figs/claims_report.py`` has the row format and
+writes the two files. tests/test_claims.py runs this command line.
 """
 
 from __future__ import annotations
@@ -19,12 +20,13 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # empirical_claims, as a script
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the claims_* modules, as a script
 
+from claims_report import write_reports  # noqa: E402
+from claims_theory import run_claims  # noqa: E402
 from empirical_claims import empirical_rows  # noqa: E402
 
 from kspin.deep.results import find_runs  # noqa: E402
-from kspin.exact.claims import run_claims, write_reports  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,6 +1,6 @@
 """The paper's empirical claims checked against this project's runs: one audit row each.
 
-Rows in the format of :mod:`kspin.exact.claims` (``id``, ``section``, ``paper``,
+Rows in the format of ``claims_report.py`` (``id``, ``section``, ``paper``,
 ``computed``, ``numbers``, ``summary``, ``verdict``, ``status``); ``paper_figs/claims.py
 --results PATH...`` appends them to ``docs/claims.md`` after the theoretical rows. Inputs:
 run directories, sweep directories or folders of either (the campaign's archives under
@@ -46,8 +46,9 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # paper_numbers, table2
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # claims_report, paper_numbers, table2
 
+from claims_report import claim_row  # noqa: E402
 from paper_numbers import (  # noqa: E402
     GYM_IDS,
     POLICIES,
@@ -67,7 +68,6 @@ from kspin.deep.results import (  # noqa: E402
     group_arms,
 )
 from kspin.deep.stats import DEFAULT_RESAMPLES, compare  # noqa: E402
-from kspin.exact.claims import claim_row  # noqa: E402
 
 #: "PPO+H" in the verdicts: the arm stage 2's rule picked from stage 1 (the authors' variant
 #: at lam = 2^-9: min-max rewards, H discount 0.8, K = 16), carried to every task unchanged.

@@ -8,6 +8,7 @@ import pytest
 from kspin.exact import blackmailer, optimal_stopping, random_mdp, shortest_path
 from kspin.exact.bellman import (
     bellman_optimality,
+    bellman_q,
     contraction_factor,
     fixed_points,
     greedy_sets,
@@ -15,6 +16,7 @@ from kspin.exact.bellman import (
     tie_policy,
     value_iteration,
 )
+from kspin.exact.examples import stopping_continue_radii
 from kspin.exact.regularized import (
     optimal_state_hamiltonian,
     regularized_fixed_points,
@@ -30,6 +32,36 @@ def test_value_iteration_signature_unchanged() -> None:
     assert res.converged and res.V[1] == pytest.approx(5.0)
     assert res.history.shape == (res.n_iter + 1, 2)
     assert res.actions[1] == 0 and res.policy.shape == (2, 2)
+
+
+def test_bellman_q_is_the_lookahead_of_eq4() -> None:
+    m = random_mdp(4, 3, 0.9, np.random.default_rng(0), n_terminal=1)
+    V = np.where(m.terminal, 0.0, np.arange(4.0))
+    Q = bellman_q(m, V)
+    assert Q.shape == (4, 3)
+    np.testing.assert_allclose(Q, m.R + 0.9 * np.einsum("sat,t->sa", m.P, V))
+    TV, _ = bellman_optimality(m, V)
+    np.testing.assert_allclose(TV[~m.terminal], Q.max(axis=1)[~m.terminal])
+    # the shortest path at V(1) = b: stay and go tie (Sec. 1)
+    assert greedy_sets(bellman_q(shortest_path(gamma=1.0), np.array([0.0, 1.0])))[1] == (0, 1)
+
+
+def test_stopping_continue_radii() -> None:
+    m = optimal_stopping(gamma=1.0)
+    res = value_iteration(m, 0.0)
+    ray = len(m.info["angles"]) // 2  # 180 degrees: outside the cone
+    rings = stopping_continue_radii(m, res.policy, ray)
+    assert rings and all(r <= m.info["threshold"] for r in rings)  # inside (1 - alpha) c
+    assert rings == [float(r) for r in m.info["radii"][:len(rings)]]  # innermost first
+    stop = np.zeros((m.n_states, 2))
+    stop[:, 0] = 1.0
+    assert stopping_continue_radii(m, stop, ray) == []
+    with pytest.raises(ValueError, match=r"^ray: got 12, accepted: an int in \[0, 11\]"):
+        stopping_continue_radii(m, res.policy, 12)
+    with pytest.raises(ValueError, match=r"^mdp: got 'shortest_path'"):
+        stopping_continue_radii(shortest_path(), np.eye(2), 0)
+    with pytest.raises(ValueError, match=r"^pi: got shape \(2, 2\)"):
+        stopping_continue_radii(m, np.eye(2), 0)
 
 
 def test_greedy_sets_keep_ties() -> None:

@@ -7,6 +7,7 @@ from .bellman import (
     FixedPointSet,
     ValueIterationResult,
     bellman_optimality,
+    bellman_q,
     contraction_factor,
     fixed_points,
     greedy_mask,
@@ -16,7 +17,7 @@ from .bellman import (
     tie_policy,
     value_iteration,
 )
-from .examples import blackmailer, optimal_stopping, shortest_path
+from .examples import blackmailer, optimal_stopping, shortest_path, stopping_continue_radii
 from .frozenlake import frozenlake
 from .gradients import GRAD_METHODS, corollary1_tail_bound, grad_hamiltonian, policy_gradient
 from .gridworld import GridworldEnv, draw_gridworld, gridworld
@@ -44,9 +45,9 @@ from .values import occupancy, q_value, value
 _register_envs()
 
 # Heavier studies load on first use (PEP 562), so that ``import kspin`` stays fast:
-# ``symbolic`` (sympy), ``lq`` (Theorem 2 / Corollaries 2-3), ``variance`` (Appendix E),
-# ``claims`` (the audit).
-_LAZY_MODULES = ("symbolic", "lq", "variance", "claims")
+# ``symbolic`` (sympy), ``lq`` (Theorem 2 / Corollaries 2-3), ``variance`` (Appendix E).
+# The audit of the paper's claims that reports them is paper_figs/claims.py.
+_LAZY_MODULES = ("symbolic", "lq", "variance")
 _LAZY_NAMES = {"LQSystem": "lq", "appendix_e_study": "variance", "variance_study": "variance"}
 
 
@@ -77,7 +78,6 @@ __all__ = [
     "regularized_q",
     "regularized_value_iteration",
     "symbolic",
-    "claims",
     "LQSystem",
     "appendix_e_study",
     "lq",
@@ -86,6 +86,7 @@ __all__ = [
     "GridworldEnv",
     "ValueIterationResult",
     "bellman_optimality",
+    "bellman_q",
     "blackmailer",
     "draw_gridworld",
     "frozenlake",
@@ -93,6 +94,7 @@ __all__ = [
     "gridworld",
     "optimal_stopping",
     "shortest_path",
+    "stopping_continue_radii",
     "value_iteration",
     "GRAD_METHODS",
     "TabularMDP",

@@ -7,6 +7,7 @@ undiscounted problems of Fig. 1 well posed at the terminal state.
 The audit of the paper's claims adds the tools to count fixed points without letting
 tie-breaking decide:
 
+* :func:`bellman_q`: the Q-values ``R + gamma P V`` inside eq. (4) for a given ``V``;
 * :func:`greedy_sets` / :func:`greedy_mask`: the *set* of greedy actions per state (ties
   within ``TIE_TOL`` kept), :func:`tie_policy` the uniform policy over them;
 * :func:`fixed_points`: value iteration from a grid of starts, limits grouped
@@ -28,6 +29,7 @@ from .mdp import TabularMDP, check_positive_int, invalid
 
 __all__ = [
     "bellman_optimality",
+    "bellman_q",
     "greedy_policy",
     "value_iteration",
     "ValueIterationResult",
@@ -57,7 +59,15 @@ def _check_V(mdp: TabularMDP, V: object, name: str = "V") -> np.ndarray:
     return arr
 
 
-def _q_of(mdp: TabularMDP, V: np.ndarray) -> np.ndarray:
+def bellman_q(mdp: TabularMDP, V: np.ndarray) -> np.ndarray:
+    """The Q-values inside eq. (4): ``Q[s, a] = R[s, a] + gamma sum_s' P[s, a, s'] V[s']``.
+
+    ``V`` shape (S,) -> ``Q`` shape (S, A), so that ``(T V)(s) = max_a Q[s, a]`` on
+    non-terminal states and :func:`greedy_sets` of it are the greedy actions of ``V``. ``V``
+    is used as given (no check, no terminal masking: :func:`bellman_optimality` and
+    :func:`value_iteration` hold terminal states at 0 before calling it); for ``Q^pi`` of a
+    policy see :func:`kspin.exact.q_value`.
+    """
     return mdp.R + mdp.gamma * (mdp.P @ V)
 
 
@@ -73,7 +83,7 @@ def greedy_policy(Q: np.ndarray, atol: float = 1e-12) -> np.ndarray:
 def bellman_optimality(mdp: TabularMDP, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One application of eq. (4): ``(T V, greedy policy of V)``; shapes (S,), (S, A)."""
     V = _check_V(mdp, V)
-    Q = _q_of(mdp, np.where(mdp.terminal, 0.0, V))
+    Q = bellman_q(mdp, np.where(mdp.terminal, 0.0, V))
     TV = np.where(mdp.terminal, 0.0, Q.max(axis=1))
     return TV, greedy_policy(Q)
 
@@ -135,7 +145,7 @@ def value_iteration(
             break
     else:
         message = f"not converged: max_iter = {max_iter} reached, last max change {delta:.3g}"
-    Q = _q_of(mdp, np.where(np.isfinite(V), V, 0.0))
+    Q = bellman_q(mdp, np.where(np.isfinite(V), V, 0.0))
     pi = greedy_policy(Q)
     return ValueIterationResult(
         V=V, policy=pi, actions=np.argmax(pi, axis=1), n_iter=n, converged=converged,
@@ -341,7 +351,7 @@ def fixed_points(
         msgs.append(res.message)
         if res.converged:
             limits.append(res.V)
-            greedy.append(greedy_sets(_q_of(mdp, res.V), tie_tol))
+            greedy.append(greedy_sets(bellman_q(mdp, res.V), tie_tol))
         else:
             limits.append(None)
             greedy.append(None)

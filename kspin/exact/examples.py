@@ -13,7 +13,7 @@ import numpy as np
 
 from .mdp import TabularMDP, check_positive_int, invalid
 
-__all__ = ["shortest_path", "blackmailer", "optimal_stopping"]
+__all__ = ["shortest_path", "blackmailer", "optimal_stopping", "stopping_continue_radii"]
 
 DISCOUNTED_GAMMA = 0.9
 
@@ -199,3 +199,27 @@ def optimal_stopping(
               "in_cone": cone_state, "threshold": (1 - alpha) * c,
               "figure": "Fig. 1(c)" if gamma == 1 else "Fig. 5(c)"},
     )
+
+
+def stopping_continue_radii(mdp: TabularMDP, pi: np.ndarray, ray: int) -> list[float]:
+    """The radii of the rings where ``pi`` continues on ray ``ray`` of :func:`optimal_stopping`.
+
+    ``mdp``: an :func:`optimal_stopping` MDP (its ``info`` has ``radii`` and ``angles``);
+    ``pi``: a policy, shape (S, A), e.g. ``value_iteration(mdp).policy``; ``ray``: the ray
+    index ``m`` in ``0 .. n_angles - 1`` (angle ``2 pi m / n_angles``). Returns ``r_n`` for
+    every ring ``n`` (innermost first) whose point ``2 + n * n_angles + m`` has
+    ``pi[s, continue] == 1``: the continuation region along that ray, to compare with the
+    paper's radius ``(1 - alpha) c`` (Sec. 1; App. A (c): ``(1 - gamma alpha) c`` at
+    ``gamma < 1``).
+    """
+    if mdp.name != "optimal_stopping" or "radii" not in mdp.info:
+        raise invalid("mdp", mdp.name, "an optimal_stopping MDP")
+    n_angles = len(mdp.info["angles"])
+    if isinstance(ray, bool) or not isinstance(ray, int | np.integer) or not 0 <= ray < n_angles:
+        raise invalid("ray", ray, f"an int in [0, {n_angles - 1}]")
+    pi = np.asarray(pi, dtype=np.float64)
+    if pi.shape != (mdp.n_states, mdp.n_actions):
+        raise invalid("pi", got=f"shape {pi.shape}",
+                      accepted=f"shape (S, A) = ({mdp.n_states}, {mdp.n_actions})")
+    return [float(r) for n, r in enumerate(mdp.info["radii"])
+            if pi[2 + n * n_angles + ray, 1] == 1.0]

@@ -45,8 +45,8 @@ from .bellman import (
     TIE_TOL,
     FixedPointSet,
     _check_V,
-    _q_of,
     _starts,
+    bellman_q,
     greedy_mask,
     group_limits,
     value_iteration,
@@ -82,7 +82,7 @@ def optimal_state_hamiltonian(mdp: TabularMDP, K: int | None) -> np.ndarray:
     K = _check_K(K)
     V = np.zeros(mdp.n_states)
     for _ in range(K):
-        V = np.where(mdp.terminal, 0.0, _q_of(mdp, V).max(axis=1))
+        V = np.where(mdp.terminal, 0.0, bellman_q(mdp, V).max(axis=1))
     return -V
 
 
@@ -201,7 +201,7 @@ def regularized_value_iteration(
         if np.any(np.isnan(H_const)):
             raise invalid("H_given", got="NaN entries", accepted=f"shape (S,) = ({S},) without NaN")
     V = np.where(mdp.terminal, 0.0, _check_V(mdp, V0, "V0"))
-    mask = greedy_mask(_q_of(mdp, V), tie_tol)
+    mask = greedy_mask(bellman_q(mdp, V), tie_tol)
     hist = [V.copy()] if record else None
     recent: list[bytes] = []
     past: list[np.ndarray] = []

@@ -1,15 +1,13 @@
-"""The audit of the paper's claims: every theoretical claim checked exactly, one row each.
+"""The theoretical rows of the audit of the paper's claims: every claim checked exactly.
 
-Each ``claim_*`` function computes one check and returns a row (a dict)::
-
-    {"id", "section", "paper", "computed", "numbers" (JSON-ready dict), "summary" (short
-     text of the numbers), "verdict" ("holds" | "does not hold" | "holds only when ..."),
-     "status" ("computed" | "not computed: ...")}
-
-:func:`run_claims` runs them all (``quick=True``: smaller grids, < 1 minute);
-:func:`write_reports` writes ``docs/claims.md`` and ``docs/claims.json``
-(``paper_figs/claims.py`` is the command line). Everything is seeded: the same call gives
-the same numbers.
+Each ``claim_*`` function computes one check with :mod:`kspin.exact` and returns a row
+(:func:`claims_report.claim_row`: ``id``, ``section``, ``paper``, ``computed``, ``numbers``,
+``summary``, ``verdict``, ``status``). :func:`run_claims` runs them all (``quick=True``:
+smaller grids, < 1 minute); ``paper_figs/claims.py`` is the command line and
+:func:`claims_report.write_reports` writes ``docs/claims.md`` and ``docs/claims.json``.
+Everything is seeded: the same call gives the same numbers. The computations are the
+library's (``kspin.exact``: bellman, examples, gradients, hamiltonian, regularized,
+symbolic, values); what is here picks the cases, compares and words the verdicts.
 
 The LQ rows (Theorem 2, Corollaries 2-3) call :mod:`kspin.exact.lq`, the variance rows
 (Appendix E) :mod:`kspin.exact.variance`, each through one adapter function here; a module
@@ -19,44 +17,53 @@ or function that is missing gives a row marked "not computed" instead of an erro
 from __future__ import annotations
 
 import importlib
-import json
 import math
+import sys
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import sympy as sp
 
-from . import symbolic as sy
-from .bellman import (
-    _q_of,
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # claims_report, as a script
+
+from claims_report import claim_row  # noqa: E402
+
+from kspin.exact import symbolic as sy  # noqa: E402
+from kspin.exact.bellman import (  # noqa: E402
+    bellman_q,
     contraction_factor,
     fixed_points,
     greedy_sets,
     iteration_ratios,
+    tie_policy,
     value_iteration,
 )
-from .examples import DISCOUNTED_GAMMA, blackmailer, optimal_stopping, shortest_path
-from .gradients import corollary1_tail_bound, grad_hamiltonian, policy_gradient
-from .hamiltonian import hamiltonian, hamiltonian_limit, state_hamiltonian, truncation_bound
-from .mdp import TabularMDP, invalid, random_mdp, softmax_policy
-from .regularized import regularized_fixed_points
-from .values import value
+from kspin.exact.examples import (  # noqa: E402
+    DISCOUNTED_GAMMA,
+    blackmailer,
+    optimal_stopping,
+    shortest_path,
+    stopping_continue_radii,
+)
+from kspin.exact.gradients import (  # noqa: E402
+    corollary1_tail_bound,
+    grad_hamiltonian,
+    policy_gradient,
+)
+from kspin.exact.hamiltonian import (  # noqa: E402
+    hamiltonian,
+    hamiltonian_limit,
+    state_hamiltonian,
+    truncation_bound,
+)
+from kspin.exact.mdp import TabularMDP, random_mdp, softmax_policy  # noqa: E402
+from kspin.exact.regularized import regularized_fixed_points  # noqa: E402
+from kspin.exact.values import value  # noqa: E402
 
-__all__ = [
-    "VERDICTS",
-    "claim_row",
-    "run_claims",
-    "write_reports",
-    "regularized_table",
-    "start_grid",
-    "EXAMPLES",
-]
+__all__ = ["run_claims", "regularized_table", "start_grid", "EXAMPLES"]
 
-VERDICTS = ("holds", "does not hold", "holds only when", "not shown")
-"""How a verdict starts. "not shown": the data neither confirm nor exclude the claim (an
-empirical row whose confidence interval contains no effect, and the claimed effect where
-the paper gives one, or is undefined)."""
 G = DISCOUNTED_GAMMA  # 0.9, the discount of the gamma < 1 examples
 EXAMPLES: dict[str, Callable[..., TabularMDP]] = {
     "shortest_path": shortest_path,
@@ -69,20 +76,6 @@ def start_grid(quick: bool) -> np.ndarray:
     """The scalar starts ``V0`` (every state starts there): 11 (quick) or 41 values on
     ``[-5, 5]``; the examples' default parameters put their fixed points inside."""
     return np.linspace(-5.0, 5.0, 11 if quick else 41)
-
-
-def claim_row(cid: str, section: str, paper: str, computed: str, numbers: dict, summary: str,
-              verdict: str, status: str = "computed") -> dict:
-    """One audit row (the module docstring's format); a computed row's verdict must start
-    with one of :data:`VERDICTS`."""
-    if not any(verdict.startswith(v) for v in VERDICTS) and status == "computed":
-        raise invalid("verdict", verdict, f"a text starting with one of {VERDICTS}")
-    return {"id": cid, "section": section, "paper": paper, "computed": computed,
-            "numbers": numbers, "summary": summary, "verdict": verdict, "status": status}
-
-
-def _live_profiles(fp) -> list[tuple[list[list[int]], int]]:
-    return [([list(s) for s in k], n) for k, n in fp.policies().items()]
 
 
 def _labels(mdp: TabularMDP, acts: tuple[int, ...]) -> str:
@@ -131,7 +124,7 @@ def claim_fig1b(quick: bool) -> dict:
     ce = contraction_factor(m, np.random.default_rng(2), n_pairs=400 if quick else 4000)
     a = m.info["demands"]
     run = value_iteration(m, 5.0, record=True)
-    smallest = [greedy_sets(_q_of(m, V))[1] == (0,) for V in run.history[:-1] if V[1] > 1 + 1e-7]
+    smallest = [greedy_sets(bellman_q(m, V))[1] == (0,) for V in run.history[:-1] if V[1] > 1 + 1e-7]
     grid_sol = sy.blackmailer_solutions(1, [sp.Rational(k, 20) for k in range(1, 21)])
     cont_sol = sy.blackmailer_solutions(1)
     all_greedy = all(len(p.greedy[1]) == len(a) for p in fp.points)
@@ -162,12 +155,6 @@ def claim_fig1b(quick: bool) -> dict:
                 nums, summ, verdict)
 
 
-def _stopping_continue_rings(m: TabularMDP, res, ray: int) -> list[float]:
-    na = len(m.info["angles"])
-    return [float(r) for n, r in enumerate(m.info["radii"])
-            if res.policy[2 + n * na + ray, 1] == 1.0]
-
-
 def claim_fig1c(quick: bool) -> dict:
     m = optimal_stopping(gamma=1.0)
     starts = start_grid(quick)
@@ -176,7 +163,7 @@ def claim_fig1c(quick: bool) -> dict:
     sol = sy.stopping_limit_solutions(1, 1)
     res0 = value_iteration(m, 0.0)
     ray = len(m.info["angles"]) // 2  # 180 degrees: outside the cone
-    cont = _stopping_continue_rings(m, res0, ray)
+    cont = stopping_continue_radii(m, res0.policy, ray)
     thr = float(m.info["threshold"])
     nums = {"alpha": m.info["alpha"], "c": m.info["c"], "n_states": m.n_states,
             "n_starts": len(starts), "n_distinct_limits": fp.n_distinct,
@@ -225,7 +212,7 @@ def claim_appA_a(quick: bool) -> dict:
     sol = sy.shortest_path_solutions(bq, cq, gq)
     claimed = sy.appendix_a_claimed_solutions(bq, cq, gq)
     test_pts = [float(claimed.inf), 1.0, 2.0, 10.0]
-    resid = {f"{v:g}": float(abs(_q_of(m, np.array([0.0, v]))[1].max() - v)) for v in test_pts}
+    resid = {f"{v:g}": float(abs(bellman_q(m, np.array([0.0, v]))[1].max() - v)) for v in test_pts}
     V1 = float(fp.points[0].V[1])
     prof = {_labels(m, k[0]): n for k, n in fp.policies().items()}
     nums.update({"b": 1.0, "c": 0.5, "solveset": str(sol), "paper_claimed_set": str(claimed),
@@ -274,7 +261,7 @@ def claim_appA_b_K0(quick: bool) -> dict:
                            ("a_min=1e-6", np.concatenate([[1e-6], np.linspace(0.05, 1, 20)]))):
         m = blackmailer(gamma=g, demands=demands)
         run = value_iteration(m, c0, record=True)
-        sets = [greedy_sets(_q_of(m, V))[1] for V in run.history[:-1]]
+        sets = [greedy_sets(bellman_q(m, V))[1] for V in run.history[:-1]]
         n_small = 0
         for st in sets:
             if st != (0,):
@@ -326,9 +313,9 @@ def claim_appA_c_threshold(quick: bool) -> dict:
     r_min = 0.52 / 2**8
     m = optimal_stopping(gamma=g, alpha=al, c=cv, n_radii=10, n_angles=4, r_min=r_min)
     res = value_iteration(m, 0.0)
-    cont = _stopping_continue_rings(m, res, 2)
+    cont = stopping_continue_radii(m, res.policy, 2)
     m1 = optimal_stopping(gamma=1.0, alpha=al, c=cv, n_radii=10, n_angles=4, r_min=r_min)
-    cont1 = _stopping_continue_rings(m1, value_iteration(m1, 0.0), 2)
+    cont1 = stopping_continue_radii(m1, value_iteration(m1, 0.0).policy, 2)
     nums = {"gamma": g, "alpha": al, "c": cv, "ours_(1-gamma*alpha)c": thr,
             "paper_(1-alpha)c": thr_paper, "rings": [float(r) for r in m.info["radii"]],
             "continue_rings_gamma<1": cont, "continue_rings_gamma=1": cont1,
@@ -474,9 +461,7 @@ def _profile_returns(m: TabularMDP, fp) -> list[float]:
     what the policy picked really earns."""
     out = []
     for p in fp.points:
-        pi = np.zeros((m.n_states, m.n_actions))
-        for st, acts in enumerate(p.greedy):
-            pi[st, list(acts)] = 1.0 / len(acts)
+        pi = tie_policy(p.greedy, m.n_actions)
         try:
             v = round(float(m.d0 @ value(m, pi)), 4)
         except ValueError:
@@ -713,16 +698,6 @@ def _module(name: str):
         return None, f"module kspin.exact.{name} missing ({exc})"
 
 
-def _module_rows(name: str, quick: bool, seed: int) -> list[dict] | None:
-    """A module may publish its own audit rows as ``claim_rows(quick, seed) -> list[dict]``
-    (the row format of this module); if so they are used as they are."""
-    mod, _ = _module(name)
-    fn = getattr(mod, "claim_rows", None) if mod is not None else None
-    if fn is None:
-        return None
-    return [dict(r) for r in fn(quick=quick, seed=seed)]
-
-
 def claim_theorem2(quick: bool, seed: int) -> dict:
     sec, paper = ("Sec. 4.2 eq. (16), App. D Theorem 2 eq. (28)",
                   "grad H'_K = -E[sum_k gamma^k R(mu_k) grad log(pi~(mu_0)...pi~(mu_k))]")
@@ -780,7 +755,6 @@ def claim_corollary3(quick: bool, seed: int) -> dict:
     sec, paper = ("App. D Corollary 3 eq. (30)", "grad H' = lim_{delta -> 0} grad H")
     lq, why = _module("lq")
     try:
-        from dataclasses import replace
         base = lq.LQSystem()
         theta, K = -0.4, 16
         g0 = lq.lq_grad_hamiltonian(replace(base, delta=0.0), theta, K)
@@ -803,9 +777,6 @@ def claim_corollary3(quick: bool, seed: int) -> dict:
 def _variance_rows(quick: bool, seed: int) -> list[dict]:
     """Appendix E through :func:`kspin.exact.variance.appendix_e_study` (one row a case)."""
     sec, paper = ("App. E eqs. (44), (48)", "Var[grad J - lam grad H] <= Var[grad J]")
-    rows = _module_rows("variance", quick, seed)
-    if rows is not None:
-        return rows
     var, why = _module("variance")
     cases = ("random10x4_K16",) if quick else None
     try:
@@ -851,7 +822,7 @@ def _variance_rows(quick: bool, seed: int) -> list[dict]:
 
 
 # ---------------------------------------------------------------------------------------
-# run, write
+# run
 # ---------------------------------------------------------------------------------------
 
 def run_claims(quick: bool = False, seed: int = 0) -> dict:
@@ -865,104 +836,7 @@ def run_claims(quick: bool = False, seed: int = 0) -> dict:
             *claim_sec33_regularized(quick, table),
             claim_eq7(quick, seed + 1), claim_truncation(quick, seed + 2),
             claim_theorem1(quick, seed + 3), claim_corollary1(quick, seed + 4)]
-    lq_rows = _module_rows("lq", quick, seed)
-    if lq_rows is None:
-        lq_rows = [claim_theorem2(quick, seed + 5), claim_corollary2(quick, seed + 6),
-                   claim_corollary3(quick, seed + 7)]
-    rows += lq_rows
+    rows += [claim_theorem2(quick, seed + 5), claim_corollary2(quick, seed + 6),
+             claim_corollary3(quick, seed + 7)]
     rows += _variance_rows(quick, seed + 8)
     return {"rows": rows, "regularized_table": table, "quick": quick, "seed": seed}
-
-
-def _md_cell(s: object) -> str:
-    return str(s).replace("|", "\\|").replace("\n", " ")
-
-
-def _json_ready(x: object) -> object:
-    if isinstance(x, dict):
-        return {str(k): _json_ready(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_ready(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else str(v)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    return x
-
-
-def write_reports(result: dict, md_path: str | Path, json_path: str | Path,
-                  command: str) -> None:
-    """Write the audit as Markdown (one row a claim, then the regularised-iteration table)
-    and as JSON (the same rows with every number)."""
-    md_path, json_path = Path(md_path), Path(json_path)
-    md_path.parent.mkdir(parents=True, exist_ok=True)
-    json_path.parent.mkdir(parents=True, exist_ok=True)
-    rows = result["rows"]
-    lines = [
-        "# Audit of the paper's claims",
-        "",
-        f"Generated by `{command}` (seed {result['seed']}, "
-        f"{'quick' if result['quick'] else 'full'} mode); machine-readable copy: "
-        f"`{json_path.name}`. Every number below comes from that run. Conventions: "
-        "`H` is eq. (7) (`H = -J`; per state `H_K(s) = -V_K^pi(s)`), terminal state 0, "
-        "the examples of `kspin.exact.examples` with their default parameters (b = 1; "
-        "c = 0 at gamma = 1 and c = 0.5 at gamma = 0.9; 20 demands 0.05..1; alpha = 0.5, "
-        "c = 1, 8 rings x 12 rays). Explanations: `docs/bellman.md`.",
-        "",
-        "| # | Section / eq. | The paper says | Computed | Numbers | Verdict |",
-        "|---|---|---|---|---|---|",
-    ]
-    theory = [r for r in rows if r.get("kind") != "empirical"]
-    empirical = [r for r in rows if r.get("kind") == "empirical"]
-
-    def table_rows(part: list[dict], first: int) -> None:
-        for i, r in enumerate(part, first):
-            verdict = r["verdict"] if r["status"] == "computed" else f"**{r['status']}**"
-            lines.append("| " + " | ".join(_md_cell(v) for v in (
-                i, r["section"], r["paper"], r["computed"], r["summary"], verdict)) + " |")
-
-    table_rows(theory, 1)
-    if empirical:
-        lines += [
-            "",
-            "## The paper's empirical claims, against this project's runs",
-            "",
-            "Rows from `paper_figs/empirical_claims.py` on the runs named in the command "
-            "above (its module docstring gives each rule; the per-arm numbers are "
-            "`paper_figs/table2.py`'s on the same runs). A verdict starting 'not shown' "
-            "means the data neither confirm nor refute the claim: an interval that contains "
-            "no effect (and, where the paper gives one, its effect), or is undefined. Where "
-            "runs are missing the row says so.",
-            "",
-            "| # | Section / eq. | The paper says | Computed | Numbers | Verdict |",
-            "|---|---|---|---|---|---|",
-        ]
-        table_rows(empirical, len(theory) + 1)
-    lines += [
-        "",
-        "## Sec. 3.3's regularised iteration: distinct greedy policies over the starts",
-        "",
-        "`V(s) <- max_a {R + gamma sum_s' P (V + lam H)(s')}` from every start of the grid "
-        "(scalar V0 on [-5, 5]); `greedy`: H of the current greedy policy (uniform over ties), "
-        "recomputed each step; `min`: H = -V*_K (lowest energy over policies); lam = 0 is "
-        "plain value iteration. `n_greedy` counts distinct greedy-set profiles over the "
-        "converged starts; `cycles`: starts whose iteration cycles (no fixed point). "
-        "Profiles: state 1's greedy set (x starts), or for optimal stopping the number of "
-        "states where 'continue' is greedy (strictly, + tied). Last column: what each "
-        "distinct greedy policy (uniform over ties) earns in the unregularised MDP, "
-        "d0 . V^pi.",
-        "",
-        "| example | gamma | reading | lam | K | converged | limits | n_greedy | cycles | "
-        "profiles | d0.V^pi (plain MDP) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for t in result["regularized_table"]:
-        lines.append("| " + " | ".join(_md_cell(v) for v in (
-            t["example"], f"{t['gamma']:g}", t["reading"], f"{t['lam']:g}", t["K"],
-            f"{t['n_converged']}/{t['n_starts']}", t["n_limits"], t["n_greedy"], t["cycles"],
-            t["profiles"], t["returns"])) + " |")
-    md_path.write_text("\n".join(lines) + "\n")
-    json_path.write_text(json.dumps(_json_ready(result), indent=1, sort_keys=False) + "\n")
