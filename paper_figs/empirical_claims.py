@@ -46,8 +46,9 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # claims_report, paper_numbers, table2
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # arms, claims_report, paper_numbers, table2
 
+from arms import arm_label, paper_arms  # noqa: E402
 from claims_report import claim_row  # noqa: E402
 from paper_numbers import (  # noqa: E402
     GYM_IDS,
@@ -60,13 +61,7 @@ from paper_numbers import (  # noqa: E402
 from scipy.stats import fisher_exact  # noqa: E402
 from table2 import CONFIDENCE, NOT_CLASSIFIED, RNG, build_table  # noqa: E402
 
-from kspin.deep.results import (  # noqa: E402
-    RunRecord,
-    algo_of,
-    arm_label,
-    curves,
-    group_arms,
-)
+from kspin.deep.results import RunRecord, algo_of, curves  # noqa: E402
 from kspin.deep.stats import DEFAULT_RESAMPLES, compare  # noqa: E402
 
 #: "PPO+H" in the verdicts: the arm stage 2's rule picked from stage 1 (the authors' variant
@@ -346,7 +341,7 @@ def _norm(config: Mapping[str, Any]) -> str:
 def hvalue_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
     """``fig6_hvalue`` and ``sec53_stationary_low_h`` from the runs' metrics and gaits."""
     per_arm: dict[tuple[str, str], dict[str, Any]] = {}
-    for (env, label), recs in group_arms([r for r in records if r.finished]).items():
+    for (env, label), recs in paper_arms([r for r in records if r.finished]).items():
         if algo_of(recs[0].config) not in ("ppo", "ddpg", "ddpg-per"):
             continue
         first, last, gaits = [], [], []

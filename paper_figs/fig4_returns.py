@@ -6,7 +6,7 @@
 
 PATHS: run directories, sweep directories (``index.json``) or folders of run directories
 (``kspin.deep.results.find_runs``); runs of one task with the same setup are pooled into one
-arm (``kspin.deep.results.group_arms``). Per arm: each seed's curve (thin), the mean over
+arm (``paper_arms`` of ``paper_figs/arms.py``). Per arm: each seed's curve (thin), the mean over
 seeds (thick) and a band of ± one std over seeds (ddof = 1), at each logged iteration. The
 default column is the mean raw return of the training episodes that ended in an iteration
 (``docs/deep.md``, metrics.csv columns), so an iteration in which no episode ended has no
@@ -33,17 +33,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from kspin.deep.results import (  # noqa: E402
-    RunRecord,
-    arm_sort_key,
-    curve_band,
-    find_runs,
-    group_arms,
-    pooled_curves,
-)
+from kspin.deep.results import RunRecord, curve_band, find_runs, pooled_curves  # noqa: E402
 from kspin.validation import invalid  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # paper_numbers, run as a script
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # arms, paper_numbers, as a script
+from arms import arm_sort_key, paper_arms  # noqa: E402
 from paper_numbers import TASKS, paper_task  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -94,7 +88,7 @@ def collect(records: Sequence[RunRecord], column: str, smooth: int = 1,
     if isinstance(smooth, bool) or not isinstance(smooth, int) or smooth < 1:
         raise invalid("smooth", smooth, "an int >= 1 (iterations)")
     arms = []
-    for (env, label), recs in group_arms(records).items():
+    for (env, label), recs in paper_arms(records).items():
         if select is not None and not select(recs[0].config):
             continue
         steps, values, seeds = pooled_curves(recs, column)

@@ -17,11 +17,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # fig4_returns, run as a script
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # arms, fig4_returns, as a script
 
+from arms import arm_sort_key, is_baseline  # noqa: E402
 from fig4_returns import COLUMN, ArmCurve, collect, run_cli  # noqa: E402
 
-from kspin.deep.results import RunRecord, algo_of, arm_sort_key, is_baseline  # noqa: E402
+from kspin.deep.results import RunRecord, algo_of  # noqa: E402
 from kspin.validation import invalid  # noqa: E402
 
 BASELINE_STYLE = {"linestyle": "--", "color": "black"}

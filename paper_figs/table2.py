@@ -7,7 +7,8 @@
 Writes ``OUT.md`` and ``OUT.json`` (``--out docs/results/table2`` -> ``docs/results/table2.md``
 and ``docs/results/table2.json``). Inputs: run directories, sweep directories (``index.json``)
 or folders of run directories (``kspin.deep.results.find_runs``). Runs of one task with the
-same setup are pooled into one arm (``kspin.deep.results.group_arms``).
+same setup are pooled into one arm (``arms.paper_arms``: ``kspin.deep.results.group_arms``
+under the arm names of ``paper_figs/arms.py``).
 
 Per task (env id) and arm, as the paper's Tables 2 and 8: the policy types (counted from
 ``eval["seeds"][s]["gait"]["label"]`` where every seed has one, the labels of
@@ -36,8 +37,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # paper_numbers, run as a script
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # arms, paper_numbers, as a script
 
+from arms import arm_label, is_baseline, paper_arms  # noqa: E402
 from paper_numbers import (  # noqa: E402
     PAPER_GYM_VERSION,
     PAPER_LAM,
@@ -59,11 +61,8 @@ from kspin.deep.results import (  # noqa: E402
     HTERM_KEYS,
     RunRecord,
     algo_of,
-    arm_label,
     comparison_key,
     find_runs,
-    group_arms,
-    is_baseline,
 )
 from kspin.deep.stats import (  # noqa: E402
     DEFAULT_RESAMPLES,
@@ -223,7 +222,7 @@ def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPL
         raise invalid("paths", [], "at least one kspin.deep run directory", got="no runs")
     finished = [r for r in records if r.finished]
     unfinished = [r for r in records if not r.finished]
-    arms = group_arms(finished)
+    arms = paper_arms(finished)
     per_env: dict[str, list[tuple[str, dict[str, Any]]]] = {}
     for (env, label), recs in arms.items():
         per_env.setdefault(env, []).append((label, recs[0].config))

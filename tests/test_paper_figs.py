@@ -1,4 +1,5 @@
-"""Table 2 / 8 and Figs. 4, 6, 7 from run directories: kspin.deep.results and paper_figs/.
+"""Table 2 / 8 and Figs. 4, 6, 7 from run directories: kspin.deep.results and paper_figs/
+(its arm names, paper_figs/arms.py, too).
 
 Three tiny runs (Pendulum-v1: PPO, PPO+H, DDPG+H; a few hundred steps) are trained once by
 ``python -m kspin.deep.train`` and read back by the readers and the four scripts.
@@ -21,12 +22,12 @@ import pytest
 
 from kspin.deep.results import (
     RunRecord,
-    arm_label,
+    algo_of,
     curve_band,
     curves,
     find_runs,
-    format_lam,
     group_arms,
+    lam_of,
     load_run,
     pooled_curves,
 )
@@ -136,7 +137,46 @@ def test_reader_errors(runs: dict[str, Path], tmp_path: Path) -> None:
         curves(load_run(runs["ppo"]), "charts/nope")
 
 
+def test_curves_and_band(runs: dict[str, Path]) -> None:
+    rec = load_run(runs["pph"])
+    steps, values = curves(rec, "charts/episodic_return")
+    assert steps.tolist() == [64.0, 128.0, 192.0] and values.shape == (3, 3)
+    assert values[1].tolist() == rec.metrics["charts/episodic_return/seed_1"].tolist()
+    mean, std, n = curve_band(values)
+    ok = n >= 2
+    np.testing.assert_allclose(mean, np.nanmean(values, axis=0))
+    np.testing.assert_allclose(std[ok], np.nanstd(values, axis=0, ddof=1)[ok])
+    band = curve_band(np.array([[1.0, np.nan], [3.0, np.nan]]))
+    assert band[1][0] == pytest.approx(math.sqrt(2)) and math.isnan(band[0][1])
+    st, vals, seeds = pooled_curves([load_run(runs["ppo"]), rec], "charts/hvalue")
+    assert vals.shape == (6, 3) and seeds == [0, 1, 2, 0, 1, 2]
+
+
+def test_group_arms_names_arms_by_the_given_label(runs: dict[str, Path]) -> None:
+    """Pooled by setup, named by ``label``, ordered by ``sort_key`` (else by name); setups
+    of one name are told apart by the keys in which they differ."""
+    records = find_runs([runs["root"]])
+    assert lam_of(records[0].config) >= 0.0 and lam_of({}) == 0.0
+    with pytest.raises(ValueError, match=r"^config\['lam'\]: got 'x'"):
+        lam_of({"lam": "x"})
+    by_algo = group_arms(records, lambda c: algo_of(c).upper())
+    names = [name for _, name in by_algo]  # by name: no sort_key
+    assert names[0] == "DDPG" and len(names) == 3
+    assert names[1].startswith("PPO [d2_capacity=1000, ") and "lam=0.125" in names[1]
+    assert names[2].startswith("PPO [d2_capacity=<absent>, ") and "lam=<absent>" in names[2]
+    # the paper's names and order (paper_figs/arms.py)
+    arms = _script("arms").paper_arms(records)
+    assert list(arms) == [("Pendulum-v1", "PPO"), ("Pendulum-v1", "PPO+H (K=4, lam=2^-3)"),
+                          ("Pendulum-v1", "DDPG+H (K=4, lam=2^-3)")]
+
+
+# ---------------------------------------------------------------------------------------
+# paper_figs
+
+
 def test_arm_label_variants() -> None:
+    arms = _script("arms")
+    arm_label, format_lam = arms.arm_label, arms.format_lam
     ppo = {"algo": "ppo", "lam": 0.0, "k": 16, "gamma": 0.99, "h_gamma": 0.99,
            "h_reward_norm": "none", "d2_capacity": 1000}
     assert arm_label(ppo) == "PPO"
@@ -160,29 +200,9 @@ def test_arm_label_variants() -> None:
         ["2^-3", "2^0", "2^1", "0.1", "0"]
     with pytest.raises(ValueError, match=r"^config: got .*accepted: a kspin.deep config"):
         arm_label({"lam": 0.0})
-
-
-def test_curves_and_band(runs: dict[str, Path]) -> None:
-    rec = load_run(runs["pph"])
-    steps, values = curves(rec, "charts/episodic_return")
-    assert steps.tolist() == [64.0, 128.0, 192.0] and values.shape == (3, 3)
-    assert values[1].tolist() == rec.metrics["charts/episodic_return/seed_1"].tolist()
-    mean, std, n = curve_band(values)
-    ok = n >= 2
-    np.testing.assert_allclose(mean, np.nanmean(values, axis=0))
-    np.testing.assert_allclose(std[ok], np.nanstd(values, axis=0, ddof=1)[ok])
-    band = curve_band(np.array([[1.0, np.nan], [3.0, np.nan]]))
-    assert band[1][0] == pytest.approx(math.sqrt(2)) and math.isnan(band[0][1])
-    # two runs of one arm pool into one arm with both runs' seeds
-    arms = group_arms(find_runs([runs["root"]]))
-    assert list(arms) == [("Pendulum-v1", "PPO"), ("Pendulum-v1", "PPO+H (K=4, lam=2^-3)"),
-                          ("Pendulum-v1", "DDPG+H (K=4, lam=2^-3)")]
-    st, vals, seeds = pooled_curves([load_run(runs["ppo"]), rec], "charts/hvalue")
-    assert vals.shape == (6, 3) and seeds == [0, 1, 2, 0, 1, 2]
-
-
-# ---------------------------------------------------------------------------------------
-# paper_figs
+    assert arms.is_baseline(ppo) and arms.is_baseline(ddpg)
+    assert not arms.is_baseline({**ddpg, "prioritized_replay": True})
+    assert not arms.is_baseline({**ppo, "lam": 0.125})
 
 
 def test_paper_numbers() -> None:

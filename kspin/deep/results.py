@@ -1,23 +1,24 @@
-"""Readers of kspin.deep run directories, for the paper's Table 2 / Table 8 and Figs. 4, 6, 7.
+"""Readers of kspin.deep run directories: runs, their configs' keys, curves over seeds.
 
-Pure readers (no plotting, nothing written): ``paper_figs/table2.py``,
-``paper_figs/fig4_returns.py``, ``paper_figs/fig6_hvalues.py`` and
-``paper_figs/fig7_k_ablation.py`` are built on them. A *run directory* is what
-``python -m kspin.deep.train`` writes (``docs/deep.md``, "Run directory"): ``config.json``
-(the resolved config), ``metrics.csv`` (one row per iteration) and, once the run has finished,
-``eval.json``. Typical use::
+Pure readers (no plotting; nothing written but :func:`archive_run`'s copy): the scripts of
+``paper_figs/`` (Table 2 / Table 8, Figs. 4, 6, 7; the paper's names of the arms are
+``paper_figs/arms.py``'s) and ``kspin/deep/sweep.py`` are built on them. A *run directory*
+is what ``python -m kspin.deep.train`` writes (``docs/deep.md``, "Run directory"):
+``config.json`` (the resolved config), ``metrics.csv`` (one row per iteration) and, once the
+run has finished, ``eval.json``. Typical use::
 
-    from kspin.deep.results import arm_label, curves, find_runs
+    from kspin.deep.results import algo_of, curves, find_runs, lam_of
     for rec in find_runs(["runs/quality_ddpg"]):          # runs, sweeps, folders of runs
         steps, values = curves(rec, "charts/episodic_return")  # [T], [S, T]
-        print(rec.config["env_id"], arm_label(rec.config), values.shape, rec.finished)
+        print(rec.env_id, algo_of(rec.config), lam_of(rec.config), values.shape,
+              rec.finished)
 
 * :func:`load_run` reads one run directory into a :class:`RunRecord`.
 * :func:`find_runs` accepts run directories, sweep directories (``index.json`` written by
   ``kspin/deep/sweep.py``) and folders holding run directories one level down.
-* :func:`arm_label` names the algorithm variant of a config (``PPO``, ``PPO+H (K=16,
-  lam=2^-3)``, ``DDPG+PER``, ...); :func:`comparison_key` is the part of a config that two runs
-  must share to be pooled as one arm; :func:`group_arms` pools runs into arms per task.
+* :func:`algo_of` and :func:`lam_of` read a config's algorithm and H-term weight;
+  :func:`comparison_key` is the part of a config that two runs must share to be pooled as
+  one arm; :func:`group_arms` pools runs into arms per task, named by a given function.
 * :func:`curves` gives a per-seed metrics.csv column family against ``global_step``;
   :func:`curve_band` its mean and std (ddof = 1, :data:`kspin.deep.stats.STD_DDOF`) over
   seeds at each step; :func:`pooled_curves` stacks the seeds of several runs of one arm.
@@ -32,7 +33,7 @@ import csv
 import json
 import math
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -48,15 +49,12 @@ __all__ = [
     "BOOKKEEPING_KEYS",
     "HTERM_KEYS",
     "RunRecord",
-    "arm_label",
-    "arm_sort_key",
     "comparison_key",
     "curve_band",
     "curves",
     "find_runs",
-    "format_lam",
     "group_arms",
-    "is_baseline",
+    "lam_of",
     "load_run",
     "pooled_curves",
     "algo_of",
@@ -76,9 +74,6 @@ BOOKKEEPING_KEYS: frozenset[str] = frozenset(
 HTERM_KEYS: frozenset[str] = frozenset(
     {"lam", "k", "d2_capacity", "keep_fraction", "windows_per_minibatch", "h_gamma",
      "h_reward_norm"})
-
-#: Default D2 capacity (Sec. 5.5: 1000); another value is named in the arm label.
-_D2_DEFAULT = 1000
 
 
 # ---------------------------------------------------------------------------------------
@@ -344,7 +339,7 @@ def find_runs(paths: Iterable[str | os.PathLike[str]]) -> list[RunRecord]:
 
 
 # ---------------------------------------------------------------------------------------
-# naming the algorithm variant
+# a config: its algorithm, its H-term weight, the setup runs share to be pooled
 
 
 def algo_of(config: Mapping[str, Any]) -> str:
@@ -368,67 +363,17 @@ def algo_of(config: Mapping[str, Any]) -> str:
     return algo.lower()
 
 
-def format_lam(lam: float) -> str:
-    """``lam`` as a power of two when it is one (``0.125`` -> ``2^-3``), else ``%g``."""
-    lam = float(lam)
-    if lam > 0 and math.isfinite(lam):
-        e = math.log2(lam)
-        if e == round(e) and 2.0 ** round(e) == lam:
-            return f"2^{int(round(e))}"
-    return f"{lam:g}"
+def lam_of(config: Mapping[str, Any]) -> float:
+    """``config["lam"]``, the H-term weight (0 when absent: no H-term), as a float.
 
-
-def _lam(config: Mapping[str, Any]) -> float:
+    Raises:
+        ValueError: ``"config['lam']: got ..."`` for a bool, a non-number or a non-finite
+            number.
+    """
     lam = config.get("lam", 0.0)
     if isinstance(lam, bool) or not isinstance(lam, int | float) or not math.isfinite(lam):
         raise invalid("config['lam']", lam, "a finite number >= 0")
     return float(lam)
-
-
-def is_baseline(config: Mapping[str, Any]) -> bool:
-    """Whether the config is a baseline arm: ``lam == 0`` and no prioritized replay (plain PPO,
-    plain DDPG: the arms that Table 2's std reductions are taken against)."""
-    return _lam(config) == 0.0 and not config.get("prioritized_replay", False)
-
-
-def arm_label(config: Mapping[str, Any]) -> str:
-    """A short name of the algorithm variant of a config (a ``config.json`` dict).
-
-    ``PPO``; ``PPO+H (K=16, lam=2^-3)`` (the paper's H-term); ``PPO+H authors' variant (K=16,
-    lam=2^-6, minmax, h_gamma 0.8)`` (the authors' code: min-max rewards and H discount 0.8);
-    other departures are appended as ``, <h_reward_norm>``, ``, h_gamma <g>``, ``, D2 <n>``
-    (a D2 capacity other than 1000); ``DDPG``, ``DDPG+PER``, ``DDPG+H (K=16, lam=2^-3)``,
-    ``DDPG+PER+H (...)``. Another algorithm is named in upper case (``SAC``, ``SAC+H (...)``).
-    With ``lam == 0`` the H-term fields are ignored (they do nothing). Pure.
-
-    Raises:
-        ValueError: naming ``config`` when it has no ``algo`` (and cannot be recognised, see
-            :func:`algo_of`) or a non-numeric ``lam``.
-    """
-    algo = algo_of(config)
-    name = algo.upper()
-    if algo == "ddpg-per":  # the CLI alias; config.json records ddpg + prioritized_replay
-        name = "DDPG"
-    if config.get("prioritized_replay", False) or algo == "ddpg-per":
-        name += "+PER"
-    lam = _lam(config)
-    if lam == 0.0:
-        return name
-    parts = [f"K={config.get('k', '?')}", f"lam={format_lam(lam)}"]
-    norm = config.get("h_reward_norm", "none")
-    gamma, h_gamma = config.get("gamma"), config.get("h_gamma")
-    own_gamma = (h_gamma is not None and isinstance(h_gamma, int | float) and
-                 not (isinstance(gamma, int | float) and math.isclose(h_gamma, gamma)))
-    authors = norm == "minmax" and own_gamma and math.isclose(float(h_gamma), 0.8)
-    if norm not in (None, "none"):
-        parts.append(str(norm))
-    if own_gamma:
-        parts.append(f"h_gamma {float(h_gamma):g}")
-    d2 = config.get("d2_capacity", _D2_DEFAULT)
-    if d2 != _D2_DEFAULT:
-        parts.append(f"D2 {d2}")
-    variant = " authors' variant" if authors else ""
-    return f"{name}+H{variant} ({', '.join(parts)})"
 
 
 def comparison_key(config: Mapping[str, Any]) -> tuple[tuple[str, str], ...]:
@@ -438,7 +383,7 @@ def comparison_key(config: Mapping[str, Any]) -> tuple[tuple[str, str], ...]:
     :data:`HTERM_KEYS`), with values as JSON text, sorted by key: two runs with equal keys
     are the same training setup on different seeds.
     """
-    skip = BOOKKEEPING_KEYS | (HTERM_KEYS if _lam(config) == 0.0 else frozenset())
+    skip = BOOKKEEPING_KEYS | (HTERM_KEYS if lam_of(config) == 0.0 else frozenset())
     config = {**ADDED_FIELDS, **config}  # an archived run without a later key has its default
     return tuple((k, json.dumps(v, sort_keys=True)) for k, v in sorted(config.items())
                  if k not in skip)
@@ -503,26 +448,18 @@ def curve_band(values: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return mean, std, n
 
 
-def arm_sort_key(config: Mapping[str, Any]) -> tuple[Any, ...]:
-    """Order of arms within a task: PPO family, then DDPG family, then others by name; within
-    a family the baseline first, then PER, then the H-term arms by K and lam."""
-    algo = algo_of(config)
-    family = {"ppo": 0, "ddpg": 1, "ddpg-per": 1}.get(algo, 2)
-    lam = _lam(config)
-    k = config.get("k", 0) if lam > 0 else 0
-    return (family, algo if family == 2 else "", lam > 0,
-            bool(config.get("prioritized_replay", False)),
-            k if isinstance(k, int | float) else 0, lam)
-
-
-def group_arms(records: Iterable[RunRecord]) -> dict[tuple[str, str], list[RunRecord]]:
-    """Pool runs into arms: ``(env_id, label) -> [records]``, sorted by env id, then
-    :func:`arm_sort_key`, the records of an arm by path.
+def group_arms(records: Iterable[RunRecord], label: Callable[[Mapping[str, Any]], str],
+               sort_key: Callable[[Mapping[str, Any]], Any] | None = None
+               ) -> dict[tuple[str, str], list[RunRecord]]:
+    """Pool runs into arms: ``(env_id, name) -> [records]``, sorted by env id, then
+    ``sort_key`` of the arm's config (when given), then the name; the records of an arm by
+    path.
 
     Runs of one task whose :func:`comparison_key` is equal are one arm (the same setup on
-    other seeds), labelled :func:`arm_label`. Where two different setups of a task get the
-    same label (e.g. two ``total_steps``), each label is extended by the keys in which they
-    differ: ``PPO [total_steps=200000]``.
+    other seeds), named ``label(config)`` (e.g. ``paper_figs/arms.py``'s ``arm_label``).
+    Where two different setups of a task get the same label (e.g. two ``total_steps``),
+    each name is the label extended by the keys in which they differ: ``PPO
+    [total_steps=200000]``.
     """
     by_setup: dict[tuple[str, tuple[tuple[str, str], ...]], list[RunRecord]] = {}
     for rec in records:
@@ -533,20 +470,21 @@ def group_arms(records: Iterable[RunRecord]) -> dict[tuple[str, str], list[RunRe
     Setup = tuple[tuple[str, str], ...]
     labelled: dict[tuple[str, str], list[tuple[Setup, list[RunRecord]]]] = {}
     for (env, key), recs in by_setup.items():
-        labelled.setdefault((env, arm_label(recs[0].config)), []).append((key, recs))
+        labelled.setdefault((env, label(recs[0].config)), []).append((key, recs))
     out: list[tuple[tuple[Any, ...], tuple[str, str], list[RunRecord]]] = []
-    for (env, label), setups in labelled.items():
+    for (env, lab), setups in labelled.items():
         if len(setups) == 1:
-            names = [label]
+            names = [lab]
         else:
             dicts = [dict(key) for key, _ in setups]
             keys = sorted({k for d in dicts for k in d})
             differ = [k for k in keys if len({d.get(k, "<absent>") for d in dicts}) > 1]
-            names = [label + " [" + ", ".join(f"{k}={d.get(k, '<absent>')}" for k in differ)
+            names = [lab + " [" + ", ".join(f"{k}={d.get(k, '<absent>')}" for k in differ)
                      + "]" for d in dicts]
         for name, (_, recs) in zip(names, setups, strict=True):
             recs = sorted(recs, key=lambda r: str(r.path))
-            out.append(((env, arm_sort_key(recs[0].config), name), (env, name), recs))
+            order = () if sort_key is None else sort_key(recs[0].config)
+            out.append(((env, order, name), (env, name), recs))
     out.sort(key=lambda t: t[0])
     return {key: recs for _, key, recs in out}
 
