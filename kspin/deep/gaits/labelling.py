@@ -1,0 +1,122 @@
+"""Labelling a run's seeds: the test episodes of a seed, a finished run's eval.json.
+
+:func:`label_seed` records and classifies the test episodes of one seed's policy and takes
+the majority; :func:`label_run` does it for every seed of a finished run directory and
+writes each seed's record to ``eval["seeds"][str(seed)]["gait"]``; :func:`relabel_record`
+recomputes a stored record's labels from its stored features by today's rules.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from kspin.deep.checkpoint import EVAL, POLICY, atomic_write_json
+from kspin.deep.envs import STREAM_EVAL, derive_seed
+from kspin.deep.gaits.rules import GaitLabel, classify, label_features, majority, task_of
+from kspin.deep.gaits.trace import FORMAT, record_trace
+from kspin.deep.policy import load_policy
+from kspin.deep.registry import read_config
+from kspin.validation import invalid
+
+__all__ = ["label_run", "label_seed", "relabel_record"]
+
+
+def label_seed(
+    env_id: str,
+    act: Callable[[np.ndarray], np.ndarray],
+    reset_seeds: Sequence[int],
+    env_kwargs: dict[str, Any] | None = None,
+    max_steps: int | None = None,
+) -> dict[str, Any]:
+    """Record and classify the test episodes ``reset_seeds`` of one seed's policy ``act``.
+
+    Returns:
+        ``{"label": majority label (:func:`majority`), "episodes": [label per episode],
+        "margins": [...], "rules": [deciding condition per episode], "features": [dict per
+        episode], "counts": {label: episodes}, "reset_seeds": [...], "returns": [...],
+        "lengths": [...], "format": FORMAT}``: JSON-ready, the value of
+        ``eval["seeds"][str(seed)]["gait"]``.
+    """
+    task_of(env_id)
+    if len(reset_seeds) < 1:
+        raise invalid("reset_seeds", list(reset_seeds), "at least one reset seed")
+    labels, returns, lengths = [], [], []
+    for s in reset_seeds:
+        trace = record_trace(env_id, act, int(s), env_kwargs, max_steps)
+        labels.append(classify(env_id, trace))
+        returns.append(trace.episode_return)
+        lengths.append(trace.steps)
+    out = _label_fields(labels)
+    out.update(features=[{k: float(v) for k, v in g.features.items()} for g in labels],
+               reset_seeds=[int(s) for s in reset_seeds], returns=returns, lengths=lengths)
+    return out
+
+
+def _label_fields(labels: Sequence[GaitLabel]) -> dict[str, Any]:
+    """The parts of a seed's gait record that its episodes' labels decide."""
+    episodes = [g.label for g in labels]
+    return {"episodes": episodes, "margins": [float(g.margin) for g in labels],
+            "rules": [g.rule for g in labels], "label": majority(episodes),
+            "counts": dict(Counter(episodes)), "format": FORMAT}
+
+
+def relabel_record(env_id: str, record: dict[str, Any]) -> dict[str, Any]:
+    """A seed's gait record (:func:`label_seed`'s result, as eval.json stores it) with its
+    labels recomputed from its stored episode ``features`` by today's rules
+    (:func:`label_features`): how a revised rule set relabels a finished run without its
+    policy."""
+    labels = [label_features(env_id, f) for f in record["features"]]
+    return {**record, **_label_fields(labels)}
+
+
+
+def label_run(run_dir: str | Path, episodes: int = 10,
+              seeds: Sequence[int] | None = None) -> dict[str, Any]:
+    """Label the seeds of a finished run and write them into its ``eval.json``.
+
+    Episode ``j`` of seed ``s`` starts from ``derive_seed(s, 4, j)`` (the run's test
+    episodes). Each seed's :func:`label_seed` result goes to
+    ``eval["seeds"][str(s)]["gait"]``; the file is replaced atomically. A seed whose
+    training diverged (eval.json's ``diverged``) gets no label.
+
+    Returns:
+        The updated eval dict.
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise invalid("run_dir", str(run_dir), "an existing kspin.deep run directory")
+    cfg = read_config(run_dir)
+    task_of(cfg.env_id)
+    if not (run_dir / POLICY).exists():
+        raise invalid("run_dir", str(run_dir), f"a finished run directory with {POLICY} "
+                      "(this one has none: the run has not finished)")
+    if not (run_dir / EVAL).exists():
+        raise invalid("run_dir", str(run_dir), f"a finished run directory with {EVAL}")
+    if int(episodes) < 1:
+        raise invalid("episodes", episodes, "a positive int")
+    chosen = list(cfg.seeds) if seeds is None else [int(s) for s in seeds]
+    for s in chosen:
+        if s not in cfg.seeds:
+            raise invalid("seeds", s, f"seeds of the run {list(cfg.seeds)}")
+    torch.set_num_threads(1)
+    ev = json.loads((run_dir / EVAL).read_text())
+    max_steps = cfg.resolved_max_episode_steps()
+    for s in chosen:
+        if "diverged" in ev.get("seeds", {}).get(str(s), {}):
+            if seeds is not None:  # asked for by name: say why there is no label
+                raise invalid("seeds", s, "seeds that finished (this one diverged: "
+                              "eval.json records it)")
+            continue  # no gait for a seed whose training diverged
+        policy = load_policy(run_dir, s)
+        resets = [derive_seed(s, STREAM_EVAL, j) for j in range(int(episodes))]
+        gait = label_seed(cfg.env_id, policy, resets, cfg.env_kwargs, max_steps)
+        ev.setdefault("seeds", {}).setdefault(str(s), {})["gait"] = gait
+    atomic_write_json(run_dir / EVAL, ev)
+    return ev
