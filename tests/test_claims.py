@@ -1,4 +1,5 @@
-"""The audit (kspin.exact.claims, paper_figs/claims.py) in quick mode: files and verdicts."""
+"""The audit (paper_figs/claims.py: claims_theory, empirical_claims, claims_report) in quick mode:
+files and verdicts."""
 
 from __future__ import annotations
 
