@@ -92,7 +92,7 @@ class RunConfig(FieldChecks):
     """Deterministic test episodes per seed at the end (paper: 100)."""
     gait_episodes: int = 3
     """Test episodes per seed (the first ones) recorded at the end and labelled with the
-    gait classifier (``kspin/deep/gaits.py``; tasks with gait rules only); 0 = none."""
+    gait classifier (:mod:`kspin.deep.gaits`; tasks with gait rules only); 0 = none."""
     checkpoint_every: int = 10
     """Write a checkpoint every N iterations (and always after the last); 0 = only at the end."""
     tensorboard: bool = False
