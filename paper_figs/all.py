@@ -74,7 +74,7 @@ def quick(out: Path) -> int:
     for name, grid in QUICK_GRIDS.items():
         spec = out / f"quick_{name}.toml"
         spec.write_text(QUICK_SPEC.format(out=out / name, grid=grid))
-        rc = sweep_main([str(spec), "--jobs", "2", "--quiet"])
+        rc = sweep_main([str(spec), "--backend", "serial", "--quiet"])  # points of seconds
         if rc != 0:
             print(f"error: the quick sweep {name} did not finish (exit status {rc})",
                   file=sys.stderr)

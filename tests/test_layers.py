@@ -24,10 +24,15 @@ def test_the_layer_contracts_hold() -> None:
 
 
 def _private_imports(path: Path, root: Path = ROOT) -> list[str]:
+    """``file:line: module.name`` for each private name imported from a kspin module,
+    absolute (``from kspin.x import _y``) or relative (``from .x import _y``)."""
     out = []
     for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("kspin"):
-            out += [f"{path.relative_to(root)}:{node.lineno}: {node.module}.{a.name}"
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        module = "." * node.level + (node.module or "")
+        if node.level or module.startswith("kspin"):
+            out += [f"{path.relative_to(root)}:{node.lineno}: {module}.{a.name}"
                     for a in node.names if a.name.startswith("_") and a.name != "__version__"]
     return out
 
@@ -39,5 +44,7 @@ def test_no_module_imports_a_private_name_of_another() -> None:
 
 def test_the_private_name_check_sees_one(tmp_path: Path) -> None:
     p = tmp_path / "probe.py"
-    p.write_text("import os\n\n\ndef f():\n    from kspin.deep.run import _tensors\n")
-    assert _private_imports(p, tmp_path) == ["probe.py:5: kspin.deep.run._tensors"]
+    p.write_text("import os\nfrom .values import _x, y\n\n\ndef f():\n"
+                 "    from kspin.deep.run import _tensors\n")
+    assert _private_imports(p, tmp_path) == ["probe.py:2: .values._x",
+                                             "probe.py:6: kspin.deep.run._tensors"]

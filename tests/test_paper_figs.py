@@ -12,7 +12,6 @@ import json
 import math
 import os
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -20,6 +19,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 
+from kspin.deep.cli import main as train_main
 from kspin.deep.results import (
     RunRecord,
     algo_of,
@@ -59,11 +59,8 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     dirs = {"ppo": root / "pendulum-ppo", "pph": root / "pendulum-pph",
             "ddpg_h": root / "pendulum-ddpg-h"}
     args = {"ppo": PPO + ["--lam", "0"], "pph": PPO + ["--lam", "0.125"], "ddpg_h": DDPG}
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    for key, out in dirs.items():
-        subprocess.run([sys.executable, "-m", "kspin.deep.train", *TINY, *args[key],
-                        "--out", str(out)], check=True, cwd=ROOT, env=env,
-                       capture_output=True, timeout=120)
+    for key, out in dirs.items():  # kspin-train's main, in this process
+        assert train_main([*TINY, *args[key], "--out", str(out)]) == 0
     dirs["root"] = root
     return dirs
 

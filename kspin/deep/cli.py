@@ -84,14 +84,15 @@ def build_parser(algo: str = "ppo") -> argparse.ArgumentParser:
         prog="python -m kspin.deep.train",
         description=f"--algo {algo}: {_first_line(algo_cls.__doc__ or cfg_cls.__doc__)} "
         "All seeds train as one batched computation. Unset flags take the preset's value "
-        "(default preset: paper).",
+        f"(default preset: {cfg_cls.DEFAULT_PRESET}).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     # SUPPRESS: an unset flag leaves no attribute, so --resume can tell it was not given
     p.add_argument("--algo", choices=algo_names(), default=argparse.SUPPRESS,
                    help="the algorithm (default: ppo); `--algo NAME --help` lists its flags")
     p.add_argument("--preset", choices=sorted(cfg_cls.PRESETS), default=argparse.SUPPRESS,
-                   help=f"base set of hyperparameters of {algo} (default: paper)")
+                   help=f"base set of hyperparameters of {algo} (default: "
+                        f"{cfg_cls.DEFAULT_PRESET})")
     p.add_argument("--resume", metavar="RUN_DIR", default=None,
                    help="continue the run in RUN_DIR from its last checkpoint "
                    "(takes its config.json; no other config flags allowed)")
@@ -101,8 +102,8 @@ def build_parser(algo: str = "ppo") -> argparse.ArgumentParser:
     for f in dataclasses.fields(cfg_cls):
         tp, optional = _base_type(hints[f.name])
         default = getattr(defaults, f.name)
-        help_text = (f"{docs.get(f.name, '')} [field {f.name}; paper preset: {default!r}]"
-                     .replace("%", "%%"))
+        help_text = (f"{docs.get(f.name, '')} [field {f.name}; {cfg_cls.DEFAULT_PRESET} "
+                     f"preset: {default!r}]".replace("%", "%%"))
         flag = _flag(f.name)
         if f.name == "env_kwargs":
             p.add_argument(flag, dest=f.name, type=parse_key_value, nargs="+",
@@ -134,7 +135,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[RunConfig, dict[str, Any
         elif isinstance(v, list):
             v = tuple(v)
         given[f.name] = v
-    preset = getattr(args, "preset", "paper")
+    preset = getattr(args, "preset", None)
     return cfg_cls.preset(preset, **{**overrides, **given}), given
 
 

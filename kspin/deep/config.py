@@ -63,10 +63,13 @@ class RunConfig(FieldChecks):
     algo: ClassVar[str] = ""
     """Name of the algorithm (``--algo``); set by each config class."""
     PRESETS: ClassVar[dict[str, dict[str, Any]]] = {"paper": {}}
+    """Preset name -> field overrides; :attr:`DEFAULT_PRESET` (the class defaults) first."""
+    DEFAULT_PRESET: ClassVar[str] = "paper"
+    """The preset a config without ``--preset`` takes (the class defaults): ``paper`` where
+    the paper gives the algorithm's settings."""
     SEED_GROUPS: ClassVar[bool] = True
     """Whether the algorithm's seeds may train in groups of processes (``seed_groups > 1``):
     false where its final evaluation needs every seed in one process."""
-    """Preset name -> field overrides; ``paper`` (the class defaults) first."""
     BF16: ClassVar[bool] = False
     """Whether the algorithm's updates take ``precision = "bf16"``."""
 
@@ -356,8 +359,10 @@ class RunConfig(FieldChecks):
         return dataclasses.replace(self, **self._resolved_fields(), out=out)
 
     @classmethod
-    def preset(cls, name: str, **overrides: Any) -> RunConfig:
-        """A config from one of the class's named presets plus overrides."""
+    def preset(cls, name: str | None = None, **overrides: Any) -> RunConfig:
+        """A config from one of the class's named presets (``None``: the default) plus
+        overrides."""
+        name = cls.DEFAULT_PRESET if name is None else name
         if name not in cls.PRESETS:
             raise invalid("preset", name, f"one of {sorted(cls.PRESETS)}")
         return cls(**{**cls.PRESETS[name], **overrides})

@@ -163,7 +163,7 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
                           "a field that is not also in [grid]")
         merged = {**base, **arm_fields, **values}
         algo = merged.pop("algo", "ppo")
-        preset = merged.pop("preset", "paper")
+        preset = merged.pop("preset", None)
         try:
             cfg_cls, overrides = resolve_algo(algo)
         except ValueError:
@@ -175,7 +175,7 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
                 raise invalid(f"{where}.{key}", merged[key],
                               f"a field of {cfg_cls.__name__} (--algo {algo}): "
                               f"{sorted(names)}")
-        if preset not in cfg_cls.PRESETS:
+        if preset is not None and preset not in cfg_cls.PRESETS:
             raise invalid("preset", preset, f"one of {sorted(cfg_cls.PRESETS)}")
         parts = ([arm["name"]] if arm.get("name") else []) + [
             f"{k}={_value_name(v)}" for k, v in values.items()]

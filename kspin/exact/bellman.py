@@ -47,7 +47,9 @@ __all__ = [
 ]
 
 
-def _check_V(mdp: TabularMDP, V: object, name: str = "V") -> np.ndarray:
+def check_values(mdp: TabularMDP, V: object, name: str = "V") -> np.ndarray:
+    """``V`` as a float64 value vector of shape (S,) (a number: every state that value);
+    anything else is a ``ValueError`` naming ``name`` and the accepted shape."""
     arr = np.asarray(V, dtype=np.float64)
     if arr.ndim == 0:
         arr = np.full(mdp.n_states, float(arr))
@@ -82,7 +84,7 @@ def greedy_policy(Q: np.ndarray, atol: float = 1e-12) -> np.ndarray:
 
 def bellman_optimality(mdp: TabularMDP, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One application of eq. (4): ``(T V, greedy policy of V)``; shapes (S,), (S, A)."""
-    V = _check_V(mdp, V)
+    V = check_values(mdp, V)
     Q = bellman_q(mdp, np.where(mdp.terminal, 0.0, V))
     TV = np.where(mdp.terminal, 0.0, Q.max(axis=1))
     return TV, greedy_policy(Q)
@@ -124,7 +126,7 @@ def value_iteration(
     whose iterates blow up, returns ``converged=False`` with the reason in ``message``; its
     ``V`` is the last iterate, not a fixed point.
     """
-    V = _check_V(mdp, V0, "V0")
+    V = check_values(mdp, V0, "V0")
     if not tol > 0:
         raise invalid("tol", tol, "a number > 0")
     max_iter = check_positive_int("max_iter", max_iter)
@@ -270,7 +272,7 @@ class FixedPointSet:
         }
 
 
-def _starts(mdp: TabularMDP, V0_grid: object) -> list[np.ndarray]:
+def start_values(mdp: TabularMDP, V0_grid: object) -> list[np.ndarray]:
     """Parse a start grid: a 2-d array (n, S) gives rows; anything else is a sequence whose
     items are numbers (every state starts there) or arrays of shape (S,)."""
     if isinstance(V0_grid, np.ndarray) and V0_grid.ndim == 2:
@@ -286,7 +288,7 @@ def _starts(mdp: TabularMDP, V0_grid: object) -> list[np.ndarray]:
                                    f"({mdp.n_states},), or an array (n, S)") from None
     if not items:
         raise invalid("V0_grid", got="no starts", accepted="at least one start")
-    return [_check_V(mdp, v, f"V0_grid[{i}]") for i, v in enumerate(items)]
+    return [check_values(mdp, v, f"V0_grid[{i}]") for i, v in enumerate(items)]
 
 
 def group_limits(
@@ -346,7 +348,7 @@ def fixed_points(
     limits: list[np.ndarray | None] = []
     greedy: list[tuple[tuple[int, ...], ...] | None] = []
     msgs: list[str] = []
-    for V0 in _starts(mdp, V0_grid):
+    for V0 in start_values(mdp, V0_grid):
         res = value_iteration(mdp, V0, tol=tol, max_iter=max_iter)
         msgs.append(res.message)
         if res.converged:

@@ -21,13 +21,12 @@ import numpy as np
 
 from .hamiltonian import (
     DEFAULT_MAX_PATHS,
-    _check_K,
-    _policy_product,
     check_path_budget,
     densities,
+    policy_product,
 )
 from .hamiltonian import hamiltonian as _hamiltonian
-from .mdp import TabularMDP, invalid, softmax_policy, validate_logits
+from .mdp import TabularMDP, check_positive_int, invalid, softmax_policy, validate_logits
 from .values import occupancy, q_value
 
 __all__ = ["grad_hamiltonian", "policy_gradient", "corollary1_tail_bound", "GRAD_METHODS"]
@@ -89,7 +88,7 @@ def _score_enumerate(mdp: TabularMDP, theta: np.ndarray, K: int, max_paths: int)
     pi = softmax_policy(theta)
     out = np.zeros_like(theta)
     for k in range(K):
-        W = densities(mdp, k, max_paths=max_paths) * _policy_product(pi, k)
+        W = densities(mdp, k, max_paths=max_paths) * policy_product(pi, k)
         axes = tuple(range(W.ndim))
         for j in range(k + 1):
             M = W.sum(axis=tuple(a for a in axes if a not in (2 * j, 2 * j + 1)))
@@ -133,7 +132,7 @@ def grad_hamiltonian(
         Central differences of ``hamiltonian(method="dp")`` with step ``fd_step``.
     """
     theta = validate_logits(mdp, theta)
-    K = _check_K(K)
+    K = check_positive_int("K", K)
     if method == "autodiff":
         return _autodiff(mdp, theta, K)
     if method == "score":
@@ -185,7 +184,7 @@ def corollary1_tail_bound(mdp: TabularMDP, K: int) -> float:
 
     It decays like ``K gamma^K``. ``R_max = max |R[s, a]|``.
     """
-    K = _check_K(K)
+    K = check_positive_int("K", K)
     g = mdp.gamma
     if g >= 1.0:
         return math.inf

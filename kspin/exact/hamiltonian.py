@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 from .mdp import TabularMDP, check_positive_int, invalid, validate_policy
-from .values import _raise_undefined, policy_matrix, undiscounted_value, value
+from .values import check_defined, policy_matrix, undiscounted_value, value
 
 __all__ = [
     "densities",
@@ -89,8 +89,10 @@ def densities(mdp: TabularMDP, k: int, *, max_paths: int = DEFAULT_MAX_PATHS) ->
     return T * (mdp.gamma**k) * mdp.R.reshape((1,) * (2 * k) + (S, A))
 
 
-def _policy_product(pi: np.ndarray, k: int) -> np.ndarray:
-    """``pi(mu_0) ... pi(mu_k)`` as a tensor of shape ``(S, A) * (k + 1)``."""
+def policy_product(pi: np.ndarray, k: int) -> np.ndarray:
+    """The policy factor of eq. (7)'s path weight, ``pi(mu_0) pi(mu_1) ... pi(mu_k)`` for
+    every path of ``k + 1`` spins, as a tensor of shape ``(S, A) * (k + 1)`` (``pi``: (S, A),
+    rows summing to 1)."""
     out = pi
     for _ in range(k):
         out = out[..., None, None] * pi
@@ -135,7 +137,7 @@ def hamiltonian(
     if method == "enumerate":
         check_path_budget(mdp, K, max_paths, "hamiltonian(method='enumerate')", "method='dp'")
         return -sum(
-            float(np.sum(densities(mdp, k, max_paths=max_paths) * _policy_product(pi, k)))
+            float(np.sum(densities(mdp, k, max_paths=max_paths) * policy_product(pi, k)))
             for k in range(K)
         )
     raise invalid("method", method, "'dp' or 'enumerate'")
@@ -177,7 +179,7 @@ def hamiltonian_limit(mdp: TabularMDP, pi: np.ndarray) -> float:
     else:
         P_pi, r_pi = policy_matrix(mdp, pi)
         V, why = undiscounted_value(P_pi, r_pi, mdp.terminal)
-        _raise_undefined(why, set(np.flatnonzero(support).tolist()))
+        check_defined(why, set(np.flatnonzero(support).tolist()))
         vs = V[support]
         if np.any(np.isposinf(vs)) and np.any(np.isneginf(vs)):
             raise invalid("gamma",

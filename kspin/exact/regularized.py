@@ -44,16 +44,16 @@ import numpy as np
 from .bellman import (
     TIE_TOL,
     FixedPointSet,
-    _check_V,
-    _starts,
     bellman_q,
+    check_values,
     greedy_mask,
     group_limits,
+    start_values,
     value_iteration,
 )
-from .hamiltonian import _check_K, state_hamiltonian
+from .hamiltonian import state_hamiltonian
 from .mdp import TabularMDP, check_positive_int, invalid, validate_policy
-from .values import _expect_next, value
+from .values import expect_next, value
 
 __all__ = [
     "H_READINGS",
@@ -79,7 +79,7 @@ def optimal_state_hamiltonian(mdp: TabularMDP, K: int | None) -> np.ndarray:
                                      "(K=None needs gamma < 1)")
         res = value_iteration(mdp, 0.0, tol=1e-13, max_iter=1_000_000)
         return -res.V
-    K = _check_K(K)
+    K = check_positive_int("K", K)
     V = np.zeros(mdp.n_states)
     for _ in range(K):
         V = np.where(mdp.terminal, 0.0, bellman_q(mdp, V).max(axis=1))
@@ -93,7 +93,7 @@ def regularized_q(mdp: TabularMDP, V: np.ndarray, H: np.ndarray, lam: float) -> 
     successor contributes 0.
     """
     W = np.where(mdp.terminal, 0.0, V + lam * np.where(mdp.terminal, 0.0, H))
-    return mdp.R + mdp.gamma * _expect_next(mdp.P, W)
+    return mdp.R + mdp.gamma * expect_next(mdp.P, W)
 
 
 @dataclass(frozen=True)
@@ -177,7 +177,7 @@ def regularized_value_iteration(
     """
     lam = _check_lam(lam)
     if K is not None:
-        K = _check_K(K)
+        K = check_positive_int("K", K)
     if h not in H_READINGS:
         raise invalid("h", h, f"one of {H_READINGS}")
     if not tol > 0:
@@ -200,7 +200,7 @@ def regularized_value_iteration(
                           accepted=f"shape (S,) = ({S},) without NaN")
         if np.any(np.isnan(H_const)):
             raise invalid("H_given", got="NaN entries", accepted=f"shape (S,) = ({S},) without NaN")
-    V = np.where(mdp.terminal, 0.0, _check_V(mdp, V0, "V0"))
+    V = np.where(mdp.terminal, 0.0, check_values(mdp, V0, "V0"))
     mask = greedy_mask(bellman_q(mdp, V), tie_tol)
     hist = [V.copy()] if record else None
     recent: list[bytes] = []
@@ -292,7 +292,7 @@ def regularized_fixed_points(
     limits: list[np.ndarray | None] = []
     greedy: list[tuple[tuple[int, ...], ...] | None] = []
     msgs: list[str] = []
-    for V0 in _starts(mdp, V0_grid):
+    for V0 in start_values(mdp, V0_grid):
         res = regularized_value_iteration(mdp, lam, K, V0, **kwargs)  # type: ignore[arg-type]
         msgs.append(res.message)
         limits.append(res.V if res.converged else None)

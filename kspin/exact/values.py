@@ -187,7 +187,7 @@ def undiscounted_value(
     return V, why
 
 
-def _raise_undefined(why: dict[str, list[int]], states: set[int] | None = None) -> None:
+def check_defined(why: dict[str, list[int]], states: set[int] | None = None) -> None:
     """Raise if any state (of ``states``, default all) is undefined; name the whole classes."""
     if states is not None and not any(set(ss) & states for ss in why.values()):
         return
@@ -217,11 +217,11 @@ def value(mdp: TabularMDP, pi: np.ndarray) -> np.ndarray:
     if mdp.gamma < 1.0:
         return np.linalg.solve(np.eye(mdp.n_states) - mdp.gamma * P_pi, r_pi)
     V, why = undiscounted_value(P_pi, r_pi, mdp.terminal)
-    _raise_undefined(why)
+    check_defined(why)
     return V
 
 
-def _expect_next(P: np.ndarray, V: np.ndarray) -> np.ndarray:
+def expect_next(P: np.ndarray, V: np.ndarray) -> np.ndarray:
     """``sum_s' P[s, a, s'] V[s']`` where a zero probability times ``inf`` counts as 0."""
     if np.all(np.isfinite(V)):
         return P @ V
@@ -232,7 +232,7 @@ def _expect_next(P: np.ndarray, V: np.ndarray) -> np.ndarray:
 def q_value(mdp: TabularMDP, pi: np.ndarray) -> np.ndarray:
     """``Q^pi[s, a] = R[s, a] + gamma sum_s' P[s, a, s'] V^pi[s']``, eq. (3), shape (S, A)."""
     V = value(mdp, pi)
-    return mdp.R + mdp.gamma * _expect_next(mdp.P, V)
+    return mdp.R + mdp.gamma * expect_next(mdp.P, V)
 
 
 def occupancy(mdp: TabularMDP, pi: np.ndarray) -> np.ndarray:

@@ -251,12 +251,27 @@ def test_contacts_are_recorded():
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("gaits") / "run"
-    cmd = [sys.executable, "-m", "kspin.deep.train", "--env", "Hopper-v5", "--algo", "ppo",
-           "--seeds", "0", "--total-steps", "128", "--n-steps", "64", "--minibatch-size", "32",
-           "--update-epochs", "1", "--hidden-sizes", "8", "--k", "4", "--eval-episodes", "1",
-           "--quiet", "--out", str(out)]
-    subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=120)
+    from kspin.deep.cli import main  # kspin-train, in this process
+
+    assert main(["--env", "Hopper-v5", "--algo", "ppo", "--seeds", "0", "--total-steps", "128",
+                 "--n-steps", "64", "--minibatch-size", "32", "--update-epochs", "1",
+                 "--hidden-sizes", "8", "--k", "4", "--eval-episodes", "1", "--quiet",
+                 "--out", str(out)]) == 0
     return out
+
+
+def _gaits_cli(capsys, *argv: str) -> subprocess.CompletedProcess:
+    """``kspin-gaits ARGV`` in this process (its console script runs as a process in
+    tests/deep/test_entrypoints.py): exit status, stdout, stderr."""
+    from kspin.deep.gaits import main
+
+    capsys.readouterr()
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 2
+    out = capsys.readouterr()
+    return subprocess.CompletedProcess(argv, code, out.out, out.err)
 
 
 def _module(*args: str, timeout: int = 120) -> subprocess.CompletedProcess:
@@ -264,11 +279,11 @@ def _module(*args: str, timeout: int = 120) -> subprocess.CompletedProcess:
                           timeout=timeout)
 
 
-def test_gaits_cli_writes_labels_into_eval_json(tiny_run, tmp_path):
+def test_gaits_cli_writes_labels_into_eval_json(tiny_run, tmp_path, capsys):
     run = tmp_path / "run"
     shutil.copytree(tiny_run, run)
     before = json.loads((run / "eval.json").read_text())
-    r = _module("kspin.deep.gaits", str(run), "--episodes", "2")
+    r = _gaits_cli(capsys, str(run), "--episodes", "2")
     assert r.returncode == 0, r.stderr
     ev = json.loads((run / "eval.json").read_text())
     gait = ev["seeds"]["0"]["gait"]
@@ -281,11 +296,11 @@ def test_gaits_cli_writes_labels_into_eval_json(tiny_run, tmp_path):
     assert "hopping" in r.stdout and gait["label"] in r.stdout
 
 
-def test_gaits_cli_bad_input(tiny_run, tmp_path):
+def test_gaits_cli_bad_input(tiny_run, tmp_path, capsys):
     unfinished = tmp_path / "unfinished"
     unfinished.mkdir()
     shutil.copy(tiny_run / "config.json", unfinished / "config.json")
-    r = _module("kspin.deep.gaits", str(unfinished))
+    r = _gaits_cli(capsys, str(unfinished))
     assert r.returncode == 2
     assert r.stderr.startswith("error: run_dir:") and "policy.pt" in r.stderr
     with pytest.raises(ValueError, match="run_dir: .* has no config.json"):
@@ -322,6 +337,7 @@ def test_render_cli_writes_gif_and_filmstrip(tiny_run, tmp_path):
     assert r.returncode == 2 and r.stderr.startswith("error: seed: got 5")
 
 
+@pytest.mark.slow  # renders in a process of its own; the render CLI's default test is above
 def test_blind_filmstrip_has_rows_a_burst_and_no_label(tiny_run, tmp_path):
     from PIL import Image
 
@@ -339,6 +355,7 @@ def test_blind_filmstrip_has_rows_a_burst_and_no_label(tiny_run, tmp_path):
         assert im.size[1] > 3 * (48 + 2)  # 2 rows of the overview + 1 row of the burst
 
 
+@pytest.mark.slow  # a benchmark script that renders strips (processes of its own)
 def test_gait_validation_strips_then_report(tiny_run, tmp_path):
     """benchmarks/gait_validation.py: blind strips with a key, then the confusion table of
     the eye's labels against the rules' (relabelled from the stored features)."""
