@@ -102,6 +102,13 @@ class StackedMLP(nn.Module):
         self.layers[-1].init_seed_uniform(s, final_bound, generator)
 
 
+    def init_seed_torch_default(self, s: int, generator: torch.Generator) -> None:
+        """PyTorch's own ``nn.Linear`` initialisation (SB3's and CleanRL's SAC): every
+        layer's weights and biases uniform in ``+-1/sqrt(fan_in)``."""
+        for layer in self.layers:
+            layer.init_seed_uniform(s, 1.0 / math.sqrt(layer.weight.shape[1]), generator)
+
+
 class StackedActorCritic(nn.Module):
     """Gaussian actor with state-independent log-std (CleanRL) and a separate critic.
 
@@ -222,6 +229,122 @@ class StackedQCritic(nn.Module):
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """``obs [S, B, obs_dim], act [S, B, act_dim] -> Q [S, B]``."""
         return self.net(torch.cat([obs, act], dim=-1)).squeeze(-1)
+
+
+LOG_STD_SQUASHES = ("clip", "tanh")
+"""How SAC's actor bounds its log std: ``clip`` to ``[min, max]`` (SB3) or ``tanh`` mapped onto
+it (CleanRL)."""
+
+
+class StackedSquashedGaussianActor(nn.Module):
+    """SAC's actor (Haarnoja et al. 2018, App. C): ``a = bias + scale * tanh(u)``,
+    ``u ~ N(mu(s), diag(std(s))^2)``, in the env's action space (``scale = (high - low) /
+    2``, ``bias = (high + low) / 2``), stacked over seeds. ``mu`` and ``log std`` are two
+    heads on one MLP (SB3, CleanRL: here one output layer of ``2 * act_dim``), PyTorch's
+    default initialisation.
+
+    The density of an action (eq. (26) of Haarnoja et al. with the affine map to the bounds):
+    ``log pi(a|s) = log N(u; mu, std^2) - sum_i log(scale_i (1 - tanh(u_i)^2) + 1e-6 scale_i)``
+    (SB3's ``1e-6`` inside the log, which keeps it finite at the bounds).
+
+    Args:
+        n_seeds: ``S``.
+        obs_dim: observation size.
+        act_dim: action size.
+        hidden: hidden layer sizes (SB3, CleanRL: (256, 256)).
+        activation: ``relu`` or ``tanh``.
+        low: finite action lower bounds ``[act_dim]``.
+        high: finite action upper bounds ``[act_dim]``.
+        log_std_bounds: ``(min, max)`` of the log std (SB3: (-20, 2); CleanRL: (-5, 2)).
+        log_std_squash: ``clip`` (SB3) or ``tanh`` (CleanRL), :data:`LOG_STD_SQUASHES`.
+        init_seeds: one integer per seed for the init generator.
+    """
+
+    EPS = 1e-6
+
+    def __init__(self, n_seeds: int, obs_dim: int, act_dim: int, hidden: tuple[int, ...],
+                 activation: str, low: torch.Tensor, high: torch.Tensor,
+                 log_std_bounds: tuple[float, float], log_std_squash: str,
+                 init_seeds: list[int]) -> None:
+        super().__init__()
+        self.act_dim = act_dim
+        self.net = StackedMLP(n_seeds, obs_dim, hidden, 2 * act_dim, activation, out_gain=1.0)
+        self.register_buffer("action_scale", ((high - low) / 2).to(torch.float32))
+        self.register_buffer("action_bias", ((high + low) / 2).to(torch.float32))
+        self.log_std_min, self.log_std_max = (float(b) for b in log_std_bounds)
+        self.log_std_squash = log_std_squash
+        for s, init_seed in enumerate(init_seeds):
+            self.net.init_seed_torch_default(s, torch.Generator().manual_seed(int(init_seed)))
+
+    def mean_logstd(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``obs [S, B, obs_dim] -> (mu, log std)``, each ``[S, B, act_dim]``, the log std
+        within its bounds."""
+        out = self.net(obs)
+        mu, log_std = out[..., :self.act_dim], out[..., self.act_dim:]
+        lo, hi = self.log_std_min, self.log_std_max
+        if self.log_std_squash == "tanh":
+            log_std = lo + 0.5 * (hi - lo) * (torch.tanh(log_std) + 1.0)
+        else:
+            log_std = log_std.clamp(lo, hi)
+        return mu, log_std
+
+    def _squash_log_det(self, y: torch.Tensor) -> torch.Tensor:
+        """``sum_i log(scale_i (1 - y_i^2 + eps))`` for ``y = tanh(u)``: ``[S, B]``."""
+        return (torch.log(1.0 - y.pow(2) + self.EPS) + torch.log(self.action_scale)).sum(-1)
+
+    def sample(self, mu: torch.Tensor, log_std: torch.Tensor,
+               noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """A reparameterised sample ``u = mu + std * noise`` (``noise [S, B, act_dim]``
+        standard normal): ``(a [S, B, act_dim], log pi(a|s) [S, B])``."""
+        u = mu + torch.exp(log_std) * noise
+        y = torch.tanh(u)
+        logp = (-0.5 * noise.pow(2) - log_std - 0.5 * LOG_2PI).sum(-1)  # log N(u; mu, std^2)
+        return self.action_bias + self.action_scale * y, logp - self._squash_log_det(y)
+
+    def log_prob(self, mu: torch.Tensor, log_std: torch.Tensor,
+                 action: torch.Tensor) -> torch.Tensor:
+        """``log pi(action | s)`` of given actions ``[S, B, act_dim]`` in the env's space
+        (the H-term's stored actions): ``[S, B]``. Actions on the bounds are moved inside by
+        ``1e-6`` of the half-range before ``atanh``."""
+        y = ((action - self.action_bias) / self.action_scale).clamp(-1 + self.EPS, 1 - self.EPS)
+        u = torch.atanh(y)
+        return gaussian_log_prob(mu, log_std, u) - self._squash_log_det(y)
+
+    def deterministic(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic action ``bias + scale * tanh(mu(s))`` (SB3's
+        ``deterministic=True``): ``[S, B, act_dim]``."""
+        mu, _ = self.mean_logstd(obs)
+        return self.action_bias + self.action_scale * torch.tanh(mu)
+
+
+class StackedTwinQ(nn.Module):
+    """SAC's (and TD3's) two critics ``Q_1, Q_2`` on ``[s, a]``, stacked as ``2 S`` networks
+    (``Q_1`` of every seed, then ``Q_2``) so that both run in one batched matmul per layer;
+    PyTorch's default initialisation (SB3, CleanRL).
+
+    Args:
+        n_seeds: ``S``.
+        obs_dim: observation size.
+        act_dim: action size.
+        hidden: hidden layer sizes.
+        activation: ``relu`` or ``tanh``.
+        init_seeds: ``2 S`` integers for the init generators (``Q_1``'s, then ``Q_2``'s).
+    """
+
+    def __init__(self, n_seeds: int, obs_dim: int, act_dim: int, hidden: tuple[int, ...],
+                 activation: str, init_seeds: list[int]) -> None:
+        super().__init__()
+        assert len(init_seeds) == 2 * n_seeds
+        self.n_seeds = n_seeds
+        self.net = StackedMLP(2 * n_seeds, obs_dim + act_dim, hidden, 1, activation,
+                              out_gain=1.0)
+        for s, init_seed in enumerate(init_seeds):
+            self.net.init_seed_torch_default(s, torch.Generator().manual_seed(int(init_seed)))
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """``obs [S, B, obs_dim], act [S, B, act_dim] -> Q [2, S, B]``."""
+        x = torch.cat([obs, act], dim=-1)
+        return self.net(torch.cat([x, x], dim=0)).view(2, self.n_seeds, -1)
 
 
 PRECISION_DTYPES: dict[str, torch.dtype | None] = {"fp32": None, "bf16": torch.bfloat16}

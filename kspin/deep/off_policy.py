@@ -182,6 +182,12 @@ class OffPolicyAlgorithm(Algorithm):
     that matters to training.
     """
 
+    scalar_metrics: ClassVar[tuple[str, ...]] = ("charts/replay_size", "charts/per_beta")
+    ROLLOUT_METRICS: ClassVar[tuple[str, ...]] = (
+        "charts/episodic_return", "charts/episodic_length", "charts/episodes",
+        "charts/hvalue", "charts/d2_size")
+    """The per-seed metrics of the step loop; an algorithm's ``per_seed_metrics`` are these
+    and its losses."""
     update_stats: ClassVar[tuple[str, ...]] = ()
     """Per-seed accumulators ``[S]`` that :meth:`update` adds to, zeroed each iteration."""
 
@@ -358,6 +364,17 @@ class OffPolicyAlgorithm(Algorithm):
         beta = (beta_schedule(self.t, cfg.run_steps, cfg.per_beta0)
                 if self.per is not None else float("nan"))
         return {"charts/replay_size": float(self.replay.size), "charts/per_beta": beta}, per_seed
+
+
+def module_state(m: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """A network's state dict as CPU copies (for a checkpoint or policy.pt)."""
+    return {k: v.detach().cpu().clone() for k, v in m.state_dict().items()}
+
+
+def seed_slice(state: dict[str, torch.Tensor], s: int) -> dict[str, torch.Tensor]:
+    """Seed ``s``'s slice of a stacked actor's state dict (a 1-seed actor loads it); the
+    action bounds (``action_*`` buffers) are shared by every seed."""
+    return {k: (v if k.startswith("action_") else v[s : s + 1].clone()) for k, v in state.items()}
 
 
 def mean_per_update(total: torch.Tensor, n: np.ndarray) -> np.ndarray:

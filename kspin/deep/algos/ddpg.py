@@ -54,7 +54,13 @@ from kspin.deep.networks import (
     gaussian_log_prob,
     soft_update,
 )
-from kspin.deep.off_policy import OffPolicyAlgorithm, OffPolicyConfig, mean_per_update
+from kspin.deep.off_policy import (
+    OffPolicyAlgorithm,
+    OffPolicyConfig,
+    mean_per_update,
+    module_state,
+    seed_slice,
+)
 
 
 @dataclass
@@ -129,13 +135,8 @@ class DDPG(OffPolicyAlgorithm):
 
     config_class = DDPGConfig
     policy_description = "deterministic (the actor's output)"
-    scalar_metrics = ("charts/replay_size", "charts/per_beta")
     per_seed_metrics = (
-        "charts/episodic_return",
-        "charts/episodic_length",
-        "charts/episodes",
-        "charts/hvalue",
-        "charts/d2_size",
+        *OffPolicyAlgorithm.ROLLOUT_METRICS,
         "losses/qf_loss",
         "losses/qf_values",
         "losses/actor_loss",
@@ -177,14 +178,11 @@ class DDPG(OffPolicyAlgorithm):
 
     # ------------------------------------------------------------------------------ state
     def learner_state(self) -> dict[str, Any]:
-        def params(m: torch.nn.Module) -> dict[str, torch.Tensor]:
-            return {k: v.detach().cpu().clone() for k, v in m.state_dict().items()}
-
         return {
-            "actor": params(self.actor),
-            "critic": params(self.critic),
-            "actor_target": params(self.actor_target),
-            "critic_target": params(self.critic_target),
+            "actor": module_state(self.actor),
+            "critic": module_state(self.critic),
+            "actor_target": module_state(self.actor_target),
+            "critic_target": module_state(self.critic_target),
             "actor_opt": copy.deepcopy(self.actor_opt.state_dict()),
             "critic_opt": copy.deepcopy(self.critic_opt.state_dict()),
         }
@@ -288,8 +286,7 @@ class DDPG(OffPolicyAlgorithm):
         return self.actor(obs).cpu().numpy().astype(np.float64)
 
     def policy_state(self) -> dict[str, Any]:
-        return {"actor": {k: v.detach().cpu().clone()
-                          for k, v in self.actor.state_dict().items()}}
+        return {"actor": module_state(self.actor)}
 
     @classmethod
     def policy_act(cls, cfg: RunConfig, state: dict[str, Any], seed_index: int,
@@ -300,8 +297,7 @@ class DDPG(OffPolicyAlgorithm):
         actor = StackedDeterministicActor(1, obs_dim, act_dim, cfg.hidden_sizes,
                                           cfg.activation, torch.zeros(act_dim),
                                           torch.zeros(act_dim), [0])
-        actor.load_state_dict({k: (v if k.startswith("action_") else v[s : s + 1].clone())
-                               for k, v in sd.items()})
+        actor.load_state_dict(seed_slice(sd, s))
         actor.eval()
 
         @torch.no_grad()
