@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from harness import machine
+from harness import machine, seed_results
 
 from kspin.deep import PPOConfig, train
 from kspin.deep.checkpoint import atomic_write_json
@@ -124,26 +124,12 @@ def run_kspin(arm: str, seeds: tuple[int, ...], steps: int, out: Path,
         {"train_and_eval_wall_s": time.perf_counter() - t0}))
 
 
-def _sb3_means(root: Path, arm: str) -> tuple[list[int], np.ndarray, list[float], int]:
-    seeds, means, walls, steps = [], [], [], 0
-    for d in sorted((root / "sb3" / arm).glob("seed_*")):
-        if not (d / "eval.json").is_file():
-            continue
-        ev = json.loads((d / "eval.json").read_text())
-        (s,), (m,) = seed_means(ev)
-        seeds.append(s)
-        means.append(m)
-        walls.append(ev["train_wall_s"])
-        steps = ev["steps_per_seed"]
-    return seeds, np.array(means), walls, steps
-
-
 def report(root: Path, out: Path) -> dict[str, Any]:
     rows: dict[str, Any] = {}
     for arm in ARMS:
         kdir = root / "kspin" / arm
         k_seeds, k_means = seed_means(json.loads((kdir / "eval.json").read_text()))
-        s_seeds, s_means, s_walls, s_steps = _sb3_means(root, arm)
+        s_seeds, s_means, s_walls, s_steps = seed_results(root / "sb3" / arm)
         if sorted(s_seeds) != sorted(k_seeds):
             raise SystemExit(f"{arm}: SB3 seeds {s_seeds} are not kspin's {k_seeds}")
         c = compare(k_means, s_means, rng=0).to_dict()

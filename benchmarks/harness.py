@@ -17,6 +17,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -157,3 +158,24 @@ def ratio_table(rows: list[dict], seed_counts: list[int], repeats: int,
                 if (h := pick("kspin", h_seeds, h_lam, i)) is not None
                 and (k := pick("kspin", h_seeds, 0.0, i)) is not None]
     return table, h_ratios
+
+
+def seed_results(root: Path) -> tuple[list[int], Any, list[float], int]:
+    """The one-seed runs under ``root/seed_*`` (each an ``eval.json`` with ``train_wall_s``
+    and ``steps_per_seed``, as the SB3 sides of the equivalence benchmarks write them):
+    their seeds, mean test returns, training wall times and env steps per seed."""
+    import numpy as np
+
+    from kspin.deep.stats import seed_means
+
+    seeds, means, walls, steps = [], [], [], 0
+    for d in sorted(Path(root).glob("seed_*")):
+        if not (d / "eval.json").is_file():
+            continue
+        ev = json.loads((d / "eval.json").read_text())
+        (s,), (m,) = seed_means(ev)
+        seeds.append(s)
+        means.append(m)
+        walls.append(ev["train_wall_s"])
+        steps = ev["steps_per_seed"]
+    return seeds, np.array(means), walls, steps

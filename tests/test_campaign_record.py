@@ -1,5 +1,5 @@
-"""The record of the Table 2 campaign and the paper-preset stages (benchmarks/campaign/,
-benchmarks/paper_preset/): every spec still parses, its archive agrees with it (a spec
+"""The record of the Table 2 campaign, the paper-preset stages and the SAC stages
+(benchmarks/campaign/, benchmarks/paper_preset/, benchmarks/sac/): every spec still parses, its archive agrees with it (a spec
 edited after its points finished is refused by the parser), the halves that are pooled
 into one arm share its setup, and the pinned stack is the one the archived points recorded."""
 
@@ -14,8 +14,8 @@ from kspin.deep.results import comparison_key
 from kspin.deep.sweep import parse_spec
 
 ROOT = Path(__file__).resolve().parents[1]
-SPECS = sorted((ROOT / "benchmarks/campaign").glob("*.toml")) + sorted(
-    (ROOT / "benchmarks/paper_preset").glob("*.toml"))
+SPECS = [p for d in ("campaign", "paper_preset", "sac")
+         for p in sorted((ROOT / "benchmarks" / d).glob("*.toml"))]
 
 
 @pytest.fixture(autouse=True)
@@ -26,7 +26,7 @@ def _at_root(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_every_spec_parses_against_its_archive() -> None:
     names = {p.stem for p in SPECS}
     assert {"stage1_hopper", "stage3_tasks", "stage3_ant_pph", "stage5a_ddpg",
-            "stage5b_ddpg", "p1_hopper"} <= names
+            "stage5b_ddpg", "p1_hopper", "s1_halfcheetah"} <= names
     for path in SPECS:
         spec = parse_spec(path)  # checks each archived point's setup and seeds
         assert spec.points, path
