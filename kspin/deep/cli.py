@@ -139,7 +139,8 @@ def config_from_args(args: argparse.Namespace) -> tuple[RunConfig, dict[str, Any
     return cfg_cls.preset(preset, **{**overrides, **given}), given
 
 
-def _algo_of(argv: list[str]) -> str | None:
+def algo_flag(argv: list[str]) -> str | None:
+    """The value of ``--algo`` in a kspin-train command line, or None where it has none."""
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument("--algo", default=None)
     known, _ = pre.parse_known_args(argv)
@@ -150,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (2 with a one-line message on bad input; 3 when
     the run finished but seeds of it diverged, docs/deep.md)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    algo = _algo_of(argv)
+    algo = algo_flag(argv)
     if algo is not None and algo not in algo_names():
         print(f"error: algo: got {algo!r}, accepted: one of {algo_names()}", file=sys.stderr)
         return 2

@@ -108,7 +108,7 @@ h_gamma = 0.8
     ('out = "o"\n[grid]\nlamda = [0.1]', r"grid.lamda: got 0.1, accepted: a field of"),
     ('out = "o"\n[grid]\nlam = 0.1', r"grid.lam: got 0.1, accepted: a non-empty list"),
     ('out = "o"\n[grid]\nlam = [0.1, -1.0]', r"point lam=-1.0: lam: got -1.0, accepted: a float"),
-    ('out = "o"\n[base]\nalgo = "sac"', r"algo: got 'sac', accepted: one of the --algo names"),
+    ('out = "o"\n[base]\nalgo = "nosuch"', r"algo: got 'nosuch', accepted: one of the --algo names"),
     ('out = "o"\n[base]\npreset = "x"', r"preset: got 'x', accepted: one of \['cleanrl', "),
     ('out = "o"\n[base]\nalgo = "ddpg"\nclip_coef = 0.1', r"base.clip_coef: got 0.1, "
                                                           r"accepted: a field of DDPGConfig"),
