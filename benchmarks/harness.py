@@ -62,14 +62,16 @@ def barrier(ready: Path, go: Path) -> float:
 
 
 def run_workers(script: str, kind: str, seeds: int, steps: int, lam: float = 0.0,
-                threads: int = 1, groups: int = 1, precision: str = "fp32") -> dict:
+                threads: int = 1, groups: int = 1, precision: str = "fp32",
+                extra: tuple[str, ...] = ()) -> dict:
     """Start the workers of one measurement, release the barrier, return the timing: wall
     time and aggregate env steps/s.
 
     Kinds: ``kspin`` (one process for all seeds, ``threads`` update threads),
     ``kspin-groups`` (what ``seed_groups = groups`` runs: the seeds cut into ``groups``
     contiguous groups, one process each with ``max(1, threads // groups)`` threads), any
-    other (one process per seed with one torch thread)."""
+    other (one process per seed with one torch thread). ``extra``: more arguments for the
+    workers (the script's own, e.g. ``("--algo", "sac")``)."""
     if kind == "kspin-groups":
         import numpy as np
 
@@ -90,7 +92,7 @@ def run_workers(script: str, kind: str, seeds: int, steps: int, lam: float = 0.0
                     "kspin" if kind.startswith("kspin") else kind, "--seeds", str(size),
                     "--steps", str(steps), "--lam", str(lam), "--seed", str(first),
                     "--kspin-threads", str(w_threads), "--precision", precision,
-                    "--ready", str(ready), "--go", str(go), "--result", str(res)]
+                    "--ready", str(ready), "--go", str(go), "--result", str(res), *extra]
             env = {**os.environ, "PYTHONPATH": str(ROOT)}
             env.pop("OMP_NUM_THREADS", None)
             if w_threads > 0:

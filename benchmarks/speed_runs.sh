@@ -5,7 +5,7 @@ set -ex
 cd "$(dirname "$0")/.."
 P=.venv/bin/python
 $P benchmarks/bench_ppo_throughput.py --seed-counts 8 20 --steps 4096 --repeats 2 --kspin-groups 2 --out docs/results/throughput_groups.json
-$P benchmarks/bench_ddpg_throughput.py --seed-counts 8 20 --steps 1000 --repeats 2 --kspin-groups 2 --out docs/results/throughput_ddpg_groups.json
+$P benchmarks/bench_offpolicy_throughput.py --seed-counts 8 20 --steps 1000 --repeats 2 --kspin-groups 2 --out docs/results/throughput_ddpg_groups.json
 R=docs/results/profile
 $P benchmarks/profile_iteration.py --algo ppo --seeds 20 --threads 2 --out $R/ppo_20seeds_one_process.json > $R/ppo_20seeds_one_process.txt 2>&1
 taskset -c 0 $P benchmarks/profile_iteration.py --algo ppo --seeds 10 --threads 1 --out $R/ppo_20seeds_group0.json > $R/ppo_20seeds_group0.txt 2>&1 &
