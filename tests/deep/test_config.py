@@ -167,7 +167,10 @@ def test_cli_help_and_bad_input_exit_code(tmp_path: Path, _cli) -> None:
 
 
 def test_minibatch_of_one_is_accepted_without_advantage_normalisation() -> None:
-    PPOConfig(minibatch_size=1, norm_adv=False).validate()
+    cfg = PPOConfig(minibatch_size=1, norm_adv=False)
+    assert cfg.validate() is cfg  # accepted: validate returns the config
+    with pytest.raises(ValueError, match="minibatch_size"):  # normalising one sample is 0/0
+        PPOConfig(minibatch_size=1, norm_adv=True).validate()
 
 
 def test_out_that_is_a_file_or_holds_a_run_is_refused(tmp_path: Path) -> None:
