@@ -4,7 +4,9 @@
 lam=2^-3)``, ``DDPG+PER``, ...), :func:`arm_sort_key` orders the arms of a task (PPO family,
 then DDPG family; the baseline first), :func:`is_baseline` tells the arms that Table 2's
 std reductions are taken against, :func:`paper_arms` pools runs into arms under these names
-(:func:`kspin.deep.results.group_arms` with them). Used by ``table2.py``,
+(:func:`kspin.deep.results.group_arms` with them); :data:`PPO_H` is the arm the audit
+calls "PPO+H" and :func:`matches_arm` finds it (or any arm given as a partial config).
+Used by ``table2.py``,
 ``fig4_returns.py``, ``fig7_k_ablation.py`` and ``empirical_claims.py``::
 
     from arms import arm_label, paper_arms
@@ -23,10 +25,34 @@ from typing import Any
 
 from kspin.deep.results import RunRecord, algo_of, group_arms, lam_of
 
-__all__ = ["D2_DEFAULT", "arm_label", "arm_sort_key", "format_lam", "is_baseline", "paper_arms"]
+__all__ = ["D2_DEFAULT", "PPO_H", "arm_label", "arm_sort_key", "format_lam", "is_baseline",
+           "matches_arm", "paper_arms"]
 
 #: Default D2 capacity (Sec. 5.5: 1000); another value is named in the arm label.
 D2_DEFAULT = 1000
+
+#: "PPO+H" in the audit's verdicts and Table 2's family-wise view: the arm stage 2's rule
+#: picked from stage 1 (the authors' variant at lam = 2^-9: min-max rewards, H discount 0.8,
+#: K = 16), carried to every task unchanged (``benchmarks/campaign/README.md``).
+PPO_H: dict[str, Any] = {"algo": "ppo", "lam": 2.0 ** -9, "h_reward_norm": "minmax",
+                         "h_gamma": 0.8, "k": 16}
+
+
+def matches_arm(config: Mapping[str, Any], want: Mapping[str, Any]) -> bool:
+    """Whether a run's config has every key of the partial config ``want``: ``algo`` as
+    :func:`kspin.deep.results.algo_of` reads it, floats to ``math.isclose``,
+    ``prioritized_replay`` as a bool (absent: off), other keys equal. Pure."""
+    for key, val in want.items():
+        got = algo_of(config) if key == "algo" else config.get(key)
+        if key == "prioritized_replay":
+            if bool(got) != val:
+                return False
+        elif isinstance(val, float):
+            if not isinstance(got, int | float) or not math.isclose(float(got), val):
+                return False
+        elif got != val:
+            return False
+    return True
 
 
 def format_lam(lam: float) -> str:

@@ -4,7 +4,7 @@ A row is a dict::
 
     {"id", "section", "paper", "computed", "numbers" (JSON-ready dict), "summary" (short
      text of the numbers), "verdict" ("holds" | "does not hold" | "holds only when ..." |
-     "not shown ..."), "status" ("computed" | "not computed: ..."), "kind" (optional:
+     "not shown ..." | "not tested in the paper's regime ..."), "status" ("computed" | "not computed: ..."), "kind" (optional:
      "empirical")}
 
 :func:`claim_row` builds one (``claims_theory.py``'s theoretical rows,
@@ -25,10 +25,14 @@ from kspin.validation import invalid
 
 __all__ = ["VERDICTS", "claim_row", "write_reports"]
 
-VERDICTS = ("holds", "does not hold", "holds only when", "not shown")
+VERDICTS = ("holds", "does not hold", "holds only when", "not shown",
+            "not tested in the paper's regime")
 """How a verdict starts. "not shown": the data neither confirm nor exclude the claim (an
 empirical row whose confidence interval contains no effect, and the claimed effect where
-the paper gives one, or is undefined)."""
+the paper gives one, or is undefined). "not tested in the paper's regime": the runs are too
+far from the paper's to test its claim there (``empirical_claims.PAPER_REGIME_SHARE``: this
+project's PPO under half of the paper's PPO return on the task); the row says what the data
+show all the same."""
 
 
 def claim_row(cid: str, section: str, paper: str, computed: str, numbers: dict, summary: str,
@@ -101,8 +105,14 @@ def write_reports(result: dict, md_path: str | Path, json_path: str | Path,
             "above (its module docstring gives each rule; the per-arm numbers are "
             "`paper_figs/table2.py`'s on the same runs). A verdict starting 'not shown' "
             "means the data neither confirm nor refute the claim: an interval that contains "
-            "no effect (and, where the paper gives one, its effect), or is undefined. Where "
-            "runs are missing the row says so.",
+            "no effect (and, where the paper gives one, its effect), or is undefined. A "
+            "verdict starting 'not tested in the paper's regime' means this project's PPO "
+            "reaches under half of the paper's PPO return on that task, so its runs do not "
+            "test the claim where the paper made it (the row says what they show all the "
+            "same). Table 2's spread rows give each task's verdict (its 95% interval) and "
+            "the family-wise one over the tasks (Bonferroni-adjusted intervals, "
+            "`docs/results/table2.md`); 'holds only per task' is a per-task reduction the "
+            "family-wise interval does not confirm. Where runs are missing the row says so.",
             "",
             "| # | Section / eq. | The paper says | Computed | Numbers | Verdict |",
             "|---|---|---|---|---|---|",

@@ -12,10 +12,16 @@ The claims (the paper's words in each row's "paper" cell):
 
 * ``table2_std_<task>`` (Sec. 5.3, Table 2): PPO+H (K = 16) reduces the across-seed std of
   the test return against PPO (by 65.2-85.6% over six tasks). "PPO+H" is the arm
-  :data:`PPO_H` (stage 2's pick, ``benchmarks/campaign/README.md``). The verdict reads the
+  ``arms.PPO_H`` (stage 2's pick, ``benchmarks/campaign/README.md``). The verdict reads the
   std ratio's BCa 95% CI: below 1 -> a reduction; above 1 -> the spread grows; containing 1
   -> no reduction shown, and whether the paper's own ratio is inside the CI says whether
-  the data exclude the paper's size of effect.
+  the data exclude the paper's size of effect. Then the family-wise reading of the same
+  test over the tasks (``table2.std_family``: Bonferroni-adjusted CIs at ``1 - 0.05 / m``
+  for m tasks, the same bootstrap); a per-task reduction that the family-wise CI does not
+  confirm "holds only per task".
+* The regime rule (both Table 2 rows of a task): where this project's PPO mean is under
+  :data:`PAPER_REGIME_SHARE` of the paper's PPO mean on the task, the verdict is "not
+  tested in the paper's regime", with that share and what the data show.
 * ``table2_gaits_<task>`` (Sec. 5.4, Table 2): PPO+H converges to the task's stationary
   gait in "a substantially higher ratio" of seeds than PPO (the paper's K = 16 counts: 20,
   20, 16, 20, 20, 16 of 20): a one-sided Fisher exact test of the two shares, alpha 0.05;
@@ -48,7 +54,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # arms, claims_report, paper_numbers, table2
 
-from arms import arm_label, paper_arms  # noqa: E402
+from arms import PPO_H, arm_label, matches_arm, paper_arms  # noqa: E402
 from claims_report import claim_row  # noqa: E402
 from paper_numbers import (  # noqa: E402
     GYM_IDS,
@@ -59,37 +65,25 @@ from paper_numbers import (  # noqa: E402
     paper_task,
 )
 from scipy.stats import fisher_exact  # noqa: E402
-from table2 import CONFIDENCE, NOT_CLASSIFIED, RNG, build_table  # noqa: E402
+from table2 import CONFIDENCE, NOT_CLASSIFIED, RNG, build_table, ci_side  # noqa: E402
 
 from kspin.deep.results import RunRecord, algo_of, curves  # noqa: E402
 from kspin.deep.stats import DEFAULT_RESAMPLES, compare  # noqa: E402
 
-#: "PPO+H" in the verdicts: the arm stage 2's rule picked from stage 1 (the authors' variant
-#: at lam = 2^-9: min-max rewards, H discount 0.8, K = 16), carried to every task unchanged.
-PPO_H: dict[str, Any] = {"algo": "ppo", "lam": 2.0 ** -9, "h_reward_norm": "minmax",
-                         "h_gamma": 0.8, "k": 16}
 #: "DDPG+H" in the verdicts: Table 7's DDPG (no PER) with the H-term at the paper's lam =
 #: 2^-3, K = 16, in whichever readings of the H-term's rewards were run (each judged).
 DDPG_H: dict[str, Any] = {"algo": "ddpg", "lam": 0.125, "k": 16, "prioritized_replay": False}
+#: The regime rule of Table 2's rows: where this project's PPO mean test return on a task is
+#: under this fraction of the paper's PPO mean (Table 2), the runs do not test the paper's
+#: claim on that task (the policies there are not the ones the paper compares: e.g. Ant's
+#: PPO at 17%, Humanoid's at 7%, falling early in every episode), and the row's verdict is
+#: "not tested in the paper's regime" rather than "holds" / "does not hold".
+PAPER_REGIME_SHARE = 0.5
 #: The fraction of logged iterations (with a finite H value) averaged at each end.
 H_END_FRACTION = 0.1
 #: The significance level of the one-sided gait test and (Bonferroni-split) of the H tests.
 ALPHA = 0.05
 DDPG_TASKS = ("HalfCheetah", "Hopper")  # the DDPG family's stage of the campaign
-
-
-def _matches(config: Mapping[str, Any], want: Mapping[str, Any]) -> bool:
-    for key, val in want.items():
-        got = algo_of(config) if key == "algo" else config.get(key)
-        if key == "prioritized_replay":
-            if bool(got) != val:
-                return False
-        elif isinstance(val, float):
-            if not isinstance(got, int | float) or not math.isclose(float(got), val):
-                return False
-        elif got != val:
-            return False
-    return True
 
 
 def _lam(config: Mapping[str, Any]) -> float:
@@ -145,11 +139,43 @@ def _find(rows: list[dict[str, Any]], env: str, pred: Any, what: str
 # Table 2: spread and gaits
 
 
-def std_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """``table2_std_<task>``: PPO+H's across-seed std against PPO's (Sec. 5.3, Table 2)."""
+def _regime(task: str, ppo: Mapping[str, Any]) -> tuple[float | None, str | None]:
+    """PPO's mean over the paper's PPO mean on ``task``, and the verdict's opening where it
+    is under :data:`PAPER_REGIME_SHARE` (None where the claim is tested in the regime)."""
+    paper = paper_entry(task, None)
+    if paper is None or ppo.get("mean") is None:
+        return None, None
+    share = float(ppo["mean"]) / paper["mean"]
+    if share >= PAPER_REGIME_SHARE:
+        return share, None
+    return share, (f"not tested in the paper's regime: PPO here reaches {share:.0%} of the "
+                   f"paper's PPO return ({_f(ppo['mean'])} against {paper['mean']:.1f}; the "
+                   f"rule: under {PAPER_REGIME_SHARE:.0%})")
+
+
+_READING = {"below": "a reduction", "above": "the spread grows",
+            "contains": "no reduction shown", "undefined": "undefined"}
+
+
+def _family_clause(pph: Mapping[str, Any], family: Mapping[str, Any] | None) -> str:
+    """The family-wise reading of PPO+H's std ratio (``table2.std_family``)."""
+    fci = pph.get("std_ratio_ci_familywise")
+    if family is None or fci is None:
+        return "family-wise: not computed"
+    m = family["n_tests"]
+    return (f"family-wise (Bonferroni over the {m} task{'s' if m != 1 else ''}, "
+            f"{100 * family['per_test_confidence']:.2f}% CI {_fmt_ci(fci)}): "
+            f"{_READING[ci_side(fci)]}")
+
+
+
+def std_row(task: str, rows: list[dict[str, Any]], family: Mapping[str, Any] | None = None
+            ) -> dict[str, Any]:
+    """``table2_std_<task>``: PPO+H's across-seed std against PPO's (Sec. 5.3, Table 2);
+    ``family``: ``table2.std_family``'s result on the same rows (the family-wise clause)."""
     env = GYM_IDS[task]
     ppo, why_ppo = _find(rows, env, lambda c: _is_plain(c, "ppo"), "PPO")
-    pph, why_pph = _find(rows, env, lambda c: _matches(c, PPO_H), f"PPO+H ({arm_label(PPO_H)})")
+    pph, why_pph = _find(rows, env, lambda c: matches_arm(c, PPO_H), f"PPO+H ({arm_label(PPO_H)})")
     paper = pph["paper"] if pph is not None else None
     lo_q, hi_q = STD_REDUCTION_QUOTED
     t2 = paper_entry(task, 16)
@@ -166,9 +192,15 @@ def std_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     p_ratio = t2["std"] / paper_entry(task, None)["std"] if t2 else None
     others = [r for r in rows if r["env"] == env and not r["is_baseline"]
               and algo_of(r["config"]) == "ppo" and r is not pph]
+    share, regime = _regime(task, ppo)
+    fci = pph.get("std_ratio_ci_familywise")
     summ = (f"{env}, {pph['n_seeds']} vs {ppo['n_seeds']} seeds: PPO {_f(ppo['mean'])} ± "
-            f"{_f(ppo['std'])}; PPO+H {_f(pph['mean'])} ± {_f(pph['std'])}; std ratio "
-            f"{_f(ratio, 2)} (95% CI {_fmt_ci(ci)})"
+            f"{_f(ppo['std'])}"
+            + (f" ({share:.0%} of the paper's PPO mean)" if share is not None else "")
+            + f"; PPO+H {_f(pph['mean'])} ± {_f(pph['std'])}; std ratio "
+            f"{_f(ratio, 2)} (95% CI {_fmt_ci(ci)}"
+            + (f"; Bonferroni {100 * family['per_test_confidence']:.2f}% CI {_fmt_ci(fci)}"
+               if family is not None and fci is not None else "") + ")"
             + (f", the paper's {p_ratio:.2f}" if p_ratio is not None else "")
             + f"; mean difference {_f(pph['mean_diff'], sign=True)} (CI "
             f"{_fmt_ci(pph['mean_diff_ci'], 1)})"
@@ -178,31 +210,47 @@ def std_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     if b is None or ratio is None:
         verdict = "not shown: the std ratio or its interval is undefined (too few seeds, or a zero std)"
     elif b[1] < 1.0:
-        verdict = ("holds" if p_ratio is None or b[0] <= p_ratio else
+        verdict = (f"holds (ratio {ratio:.2f}, 95% CI {_fmt_ci(ci)})"
+                   if p_ratio is None or b[0] <= p_ratio else
                    f"holds only when read as 'a smaller spread': the ratio {ratio:.2f} "
-                   f"(CI {_fmt_ci(ci)}) is above the paper's {p_ratio:.2f}")
+                   f"(95% CI {_fmt_ci(ci)}) is above the paper's {p_ratio:.2f}")
     elif b[0] > 1.0:
-        verdict = f"does not hold: the spread grows (ratio {ratio:.2f}, CI {_fmt_ci(ci)})"
+        verdict = f"does not hold: the spread grows (ratio {ratio:.2f}, 95% CI {_fmt_ci(ci)})"
     elif p_ratio is not None and p_ratio < b[0]:
-        verdict = (f"does not hold: no reduction shown (ratio {ratio:.2f}, CI "
+        verdict = (f"does not hold: no reduction shown (ratio {ratio:.2f}, 95% CI "
                    f"{_fmt_ci(ci)} contains 1), and the paper's ratio {p_ratio:.2f} is below "
                    "the interval")
     else:
-        verdict = (f"not shown: the ratio's CI {_fmt_ci(ci)} contains 1"
+        verdict = (f"not shown: the ratio's 95% CI {_fmt_ci(ci)} contains 1"
                    + (f" and the paper's {p_ratio:.2f}" if p_ratio is not None else ""))
+    side = ci_side(ci)
+    if regime is not None:
+        verdict = (f"{regime}; per task the ratio {_f(ratio, 2)} (95% CI {_fmt_ci(ci)}): "
+                   f"{_READING[side]}")
+    elif side == "below" and ci_side(fci) != "below":
+        verdict = "holds only per task" + verdict[len("holds"):].replace(
+            " only when read as", " and when read as", 1)
+    verdict += "; " + _family_clause(pph, family)
     if paper is not None and not paper.get("same_h_setting", False):
         verdict += f" (PPO+H here: {pph['arm']}, not the paper's H setting)"
     nums = {"env": env, "ppo": {k: ppo[k] for k in ("n_seeds", "mean", "std")},
             "ppo_h": {k: pph[k] for k in ("arm", "n_seeds", "mean", "std", "std_ratio_vs_ppo",
                                           "std_ratio_ci", "mean_diff", "mean_diff_ci")},
             "paper_std_ratio": p_ratio,
+            "ppo_share_of_paper": share, "paper_regime_share": PAPER_REGIME_SHARE,
+            "std_ratio_ci_familywise": fci,
+            "familywise": None if family is None else {
+                k: family[k] for k in ("method", "confidence", "per_test_confidence",
+                                       "n_tests")},
             "other_arms": {r["arm"]: {"std_ratio_vs_ppo": r["std_ratio_vs_ppo"],
                                       "std_ratio_ci": r["std_ratio_ci"]} for r in others}}
     hid = "x".join(str(h) for h in pph["config"].get("hidden_sizes", []))
     computed = (f"{pph['n_seeds']} seeds x {pph['config'].get('total_steps')} steps, "
                 f"{hid} {pph['config'].get('activation')} networks; PPO+H = {pph['arm']} "
                 "(stage 2's pick); std ddof 1, BCa bootstrap CI over seeds (the numbers of "
-                "paper_figs/table2.py on the same runs)")
+                "paper_figs/table2.py on the same runs); family-wise: Bonferroni over the "
+                "tasks' std ratios (the same bootstrap); 'not tested in the paper's regime' "
+                f"where PPO's mean is under {PAPER_REGIME_SHARE:.0%} of the paper's")
     return claim_row(cid, sec, says, computed, nums, summ, verdict)
 
 
@@ -212,7 +260,7 @@ def gait_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     env = GYM_IDS[task]
     stationary = POLICIES[task][0]
     ppo, why_ppo = _find(rows, env, lambda c: _is_plain(c, "ppo"), "PPO")
-    pph, why_pph = _find(rows, env, lambda c: _matches(c, PPO_H), f"PPO+H ({arm_label(PPO_H)})")
+    pph, why_pph = _find(rows, env, lambda c: matches_arm(c, PPO_H), f"PPO+H ({arm_label(PPO_H)})")
     t2, t0 = paper_entry(task, 16), paper_entry(task, None)
     says = (f"PPO+H (K = 16) converges to the stationary gait '{stationary}' in a "
             f"substantially higher share of seeds than PPO on {task}"
@@ -241,14 +289,19 @@ def gait_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
         verdict = f"not shown: {share}, p = {p:.3g}"
     if k_h == n_h:
         verdict += "; every PPO+H seed is stationary"
+    share, regime = _regime(task, ppo)
+    if regime is not None:
+        verdict = f"{regime}; on these runs: {verdict}"
     nums = {"env": env, "stationary": stationary, "ppo_h": pph["gait_counts"],
             "ppo": ppo["gait_counts"], "fisher_p_one_sided": p,
+            "ppo_share_of_paper": share, "paper_regime_share": PAPER_REGIME_SHARE,
             "paper": ({"ppo_h_k16": dict(zip(t2["policies"], t2["counts"], strict=True)),
                        "ppo": dict(zip(t0["policies"], t0["counts"], strict=True))}
                       if t2 and t0 else None)}
     return claim_row(cid, sec, says, "gait of each seed's test episodes (kspin.deep.gaits, "
-                     f"majority label); one-sided Fisher exact test, alpha {ALPHA}", nums,
-                     summ, verdict)
+                     f"majority label); one-sided Fisher exact test, alpha {ALPHA}; 'not "
+                     "tested in the paper's regime' where PPO's mean is under "
+                     f"{PAPER_REGIME_SHARE:.0%} of the paper's", nums, summ, verdict)
 
 
 def ddpg_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -259,7 +312,7 @@ def ddpg_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     cid, sec = f"fig4_ddpg_{task.lower()}", "Sec. 5.3, Fig. 4"
     ddpg, why_d = _find(rows, env, lambda c: _is_plain(c, "ddpg"), "DDPG")
     per, why_p = _find(rows, env, _is_per, "DDPG+PER")
-    dh = [r for r in rows if r["env"] == env and _matches(r["config"], DDPG_H)]
+    dh = [r for r in rows if r["env"] == env and matches_arm(r["config"], DDPG_H)]
     if ddpg is None or per is None or not dh:
         why = why_d or why_p or f"no finished {env} run of DDPG+H (lam 2^-3, K 16) yet"
         return claim_row(cid, sec, says, "-", {}, "-", "-", status=f"not computed: {why}")
@@ -467,8 +520,9 @@ def _stationary_row(per_arm: dict[tuple[str, str], dict[str, Any]]) -> dict[str,
 def empirical_rows(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPLES
                    ) -> list[dict[str, Any]]:
     """Every empirical row, Table 2's task order; rows without runs marked not computed."""
-    rows = build_table(records, n_resamples)["rows"] if records else []
-    out = [std_row(t, rows) for t in TASKS]
+    table = build_table(records, n_resamples) if records else {"rows": []}
+    rows, family = table["rows"], table.get("std_ratio_family")
+    out = [std_row(t, rows, family) for t in TASKS]
     out += [gait_row(t, rows) for t in TASKS]
     out += [ddpg_row(t, rows) for t in DDPG_TASKS]
     out += hvalue_rows(records)

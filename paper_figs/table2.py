@@ -23,6 +23,17 @@ or Table 8 for runs with D2 capacity 800. Each row names the ``--preset`` its ru
 with fewer seeds than its baseline (half of a split point finished, say) says so in its
 seeds cell ("10 of the baseline's 20") and in ``baseline_n_seeds``: its comparisons are
 interim. Unfinished runs (no ``eval.json``) are listed separately. The JSON is strict (no NaN: null).
+
+Family-wise view (:func:`std_family`): the arm ``arms.PPO_H`` (the audit's "PPO+H") against
+PPO on every paper task that has both is one family of std-ratio tests (does the ratio's
+CI exclude 1?). Besides each task's 95% CI it gets a Bonferroni-adjusted CI at level
+``1 - 0.05 / m`` for the family's m tasks (``kspin.deep.stats.bonferroni_confidence``), from
+the same BCa bootstrap (same rng, so the same resamples: only the quantiles move): read
+together, the m adjusted intervals miss with probability at most 5%. Bonferroni rather
+than Holm, which needs a p-value per task that the BCa intervals do not give; Bonferroni is
+the more conservative of the two. The rows of the family carry the adjusted CI in
+``std_ratio_ci_familywise`` (``null`` in every other row), the JSON's ``std_ratio_family``
+has the family, and the Markdown a section with one line per task and one for the family.
 """
 
 from __future__ import annotations
@@ -39,7 +50,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # arms, paper_numbers, as a script
 
-from arms import arm_label, is_baseline, paper_arms  # noqa: E402
+from arms import PPO_H, arm_label, is_baseline, matches_arm, paper_arms  # noqa: E402
 from paper_numbers import (  # noqa: E402
     PAPER_GYM_VERSION,
     PAPER_LAM,
@@ -69,6 +80,7 @@ from kspin.deep.stats import (  # noqa: E402
     STD_DDOF,
     Comparison,
     Interval,
+    bonferroni_confidence,
     compare,
     seed_means,
     summarize,
@@ -215,6 +227,62 @@ def _shown(path: Path) -> str:
         return str(path)
 
 
+def ci_side(ci: dict[str, Any] | None, value: float = 1.0) -> str:
+    """Where an interval (``Interval.to_dict()``, a null bound infinite) lies against
+    ``value``: ``"below"``, ``"above"``, ``"contains"``, or ``"undefined"`` (no interval)."""
+    if not ci or ci.get("method") is None:
+        return "undefined"
+    lo = -math.inf if ci.get("low") is None else float(ci["low"])
+    hi = math.inf if ci.get("high") is None else float(ci["high"])
+    return "below" if hi < value else "above" if lo > value else "contains"
+
+
+def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
+               ) -> dict[str, Any]:
+    """The family-wise view of PPO+H's std ratio (the module docstring): one entry per
+    paper task with an ``arms.PPO_H`` row and a PPO baseline row, in Table 2's task order.
+
+    Sets ``std_ratio_ci_familywise`` of those rows; returns ``{"arm", "method",
+    "confidence", "per_test_confidence", "n_tests", "tasks": [...], "n_below",
+    "n_below_familywise", "n_above", "n_above_familywise", "chance_one_by_chance"}``, each
+    task ``{"env", "task", "n_seeds", "baseline_n_seeds", "std_ratio", "std_ratio_ci",
+    "per_task", "std_ratio_ci_familywise", "familywise", "ppo_mean", "paper_ppo_mean",
+    "ppo_share_of_paper"}`` (``per_task`` and ``familywise``: :func:`ci_side` against 1).
+    """
+    by_key = {(r["env"], r["arm"]): r for r in rows}
+    members = [r for r in rows if paper_task(r["env"]) is not None
+               and r["baseline"] is not None and algo_of(r["config"]) == "ppo"
+               and matches_arm(r["config"], PPO_H)]
+    m = len(members)
+    conf = bonferroni_confidence(CONFIDENCE, max(m, 1))
+    tasks = []
+    for r in members:
+        base = by_key[(r["env"], r["baseline"])]
+        c = compare(base["per_seed_means"], r["per_seed_means"], conf, n_resamples, rng=RNG)
+        r["std_ratio_ci_familywise"] = _ci(c.std_ratio_ci)
+        task = paper_task(r["env"])
+        assert task is not None
+        paper_ppo = paper_entry(task, None)
+        share = (None if paper_ppo is None or base["mean"] is None
+                 else base["mean"] / paper_ppo["mean"])
+        tasks.append({
+            "env": r["env"], "task": task, "n_seeds": r["n_seeds"],
+            "baseline_n_seeds": base["n_seeds"], "std_ratio": r["std_ratio_vs_ppo"],
+            "std_ratio_ci": r["std_ratio_ci"], "per_task": ci_side(r["std_ratio_ci"]),
+            "std_ratio_ci_familywise": r["std_ratio_ci_familywise"],
+            "familywise": ci_side(r["std_ratio_ci_familywise"]), "ppo_mean": base["mean"],
+            "paper_ppo_mean": None if paper_ppo is None else paper_ppo["mean"],
+            "ppo_share_of_paper": share})
+    count = lambda key, side: sum(t[key] == side for t in tasks)  # noqa: E731
+    return {"arm": arm_label(PPO_H), "method": "Bonferroni", "confidence": CONFIDENCE,
+            "per_test_confidence": conf, "n_tests": m, "tasks": tasks,
+            "n_below": count("per_task", "below"),
+            "n_below_familywise": count("familywise", "below"),
+            "n_above": count("per_task", "above"),
+            "n_above_familywise": count("familywise", "above"),
+            "chance_one_by_chance": 1.0 - CONFIDENCE ** m}
+
+
 def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPLES
                 ) -> dict[str, Any]:
     """Rows of Table 2 from run records (see the module docstring); JSON-ready (strict)."""
@@ -269,8 +337,10 @@ def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPL
             "std_reduction_ci": None if cmp_ is None else _ci(cmp_.std_reduction_pct_ci),
             "mean_diff": None if cmp_ is None else _finite(cmp_.mean_diff),
             "mean_diff_ci": None if cmp_ is None else _ci(cmp_.mean_diff_ci),
+            "std_ratio_ci_familywise": None,  # set by std_family for PPO+H's rows
             "paper": _paper_for(env, config),
         })
+    family = std_family(rows, n_resamples)
     unf = [{
         "path": _shown(r.path),
         "env": r.env_id,
@@ -281,6 +351,7 @@ def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPL
     } for r in unfinished]
     return {
         "rows": rows,
+        "std_ratio_family": family,
         "unfinished": unf,
         "statistic": ("per seed: mean undiscounted return of its deterministic test episodes "
                       "(eval.json); mean and std over seeds (std ddof = "
@@ -340,6 +411,52 @@ def _preset_cell(preset: dict[str, Any]) -> str:
     return f"{CUSTOM} (vs {preset['closest']}: {', '.join(preset['differs'])})"
 
 
+_SIDE = {"below": "below 1: smaller spread", "above": "above 1: larger spread",
+         "contains": "contains 1", "undefined": "undefined"}
+
+
+def family_line(fam: dict[str, Any]) -> str:
+    """One sentence on the family-wise view (:func:`std_family`'s result)."""
+    m, pct = fam["n_tests"], f"{100 * fam['per_test_confidence']:.2f}%"
+    names = lambda key, side: ", ".join(  # noqa: E731
+        t["task"] for t in fam["tasks"] if t[key] == side) or "none"
+    return (f"Family ({fam['arm']} against PPO, {m} task(s)): the 95% interval excludes 1 on "
+            f"{fam['n_below'] + fam['n_above']} of {m} (below: {names('per_task', 'below')}; "
+            f"above: {names('per_task', 'above')}); with {m} independent 95% intervals the "
+            f"chance that at least one excludes 1 by chance alone is "
+            f"{100 * fam['chance_one_by_chance']:.0f}% (1 - 0.95^{m}). Family-wise "
+            f"(Bonferroni, {pct} per task, at most 5% chance of any false exclusion): it "
+            f"excludes 1 on {fam['n_below_familywise'] + fam['n_above_familywise']} of {m} "
+            f"(below: {names('familywise', 'below')}; above: "
+            f"{names('familywise', 'above')}). The family-wise view is the one to read "
+            "for \"PPO+H reduces the spread over the six tasks\".")
+
+
+def _family_markdown(fam: dict[str, Any]) -> list[str]:
+    pct = f"{100 * fam['per_test_confidence']:.2f}%"
+    out = [f"## Family-wise: {fam['arm']}'s std ratio against PPO over the paper's tasks", "",
+           f"One test per task (does the std ratio's CI exclude 1?), {fam['n_tests']} in "
+           f"all. Per task: the BCa 95% CI of the tables above. Family-wise: "
+           f"{fam['method']}, each task's CI at 1 - 0.05 / {fam['n_tests']} = {pct} from "
+           "the same bootstrap (same resamples, rng 0), so that all of them hold together "
+           "with probability >= 95% (Bonferroni rather than Holm: Holm needs per-task "
+           "p-values, which BCa intervals do not give; Bonferroni is the more "
+           "conservative). PPO / paper: our PPO mean over the paper's PPO mean (Table 2).",
+           ""]
+    if not fam["tasks"]:
+        return out + ["No task has both PPO and this arm.", ""]
+    out += [f"| task | seeds (PPO+H / PPO) | std ratio | 95% CI | per task | {pct} CI "
+            "(Bonferroni) | family-wise | PPO / paper |", "|---|---|---|---|---|---|---|---|"]
+    for t in fam["tasks"]:
+        share = "n/a" if t["ppo_share_of_paper"] is None \
+            else f"{100 * t['ppo_share_of_paper']:.0f}%"
+        out.append(f"| {t['env']} | {t['n_seeds']} / {t['baseline_n_seeds']} "
+                   f"| {_num(t['std_ratio'], 2)} | {_civ(t['std_ratio_ci'], 2)} "
+                   f"| {_SIDE[t['per_task']]} | {_civ(t['std_ratio_ci_familywise'], 2)} "
+                   f"| {_SIDE[t['familywise']]} | {share} |")
+    return out + ["", family_line(fam), ""]
+
+
 def render_markdown(result: dict[str, Any], command: str) -> str:
     """``table2.md`` from :func:`build_table`'s result."""
     out = ["# Table 2 / Table 8 regenerated from run directories", "",
@@ -396,6 +513,7 @@ def render_markdown(result: dict[str, Any], command: str) -> str:
                        f"| {_num(r['mean'])} ± {_num(r['std'])} | {ratio} | {red} | {diff} "
                        f"| {pp} | {pm} | {pr} |")
         out.append("")
+    out += _family_markdown(result["std_ratio_family"])
     out += ["## Unfinished runs (no eval.json)", ""]
     if result["unfinished"]:
         out += ["| run | env | arm | seeds | steps done / total |", "|---|---|---|---|---|"]
@@ -477,6 +595,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{r['env']:<16} {r['arm']:<48} n={r['n_seeds']:<3} "
               f"{_num(r['mean'])} ± {_num(r['std'])}"
               + ("" if red is None else f"  std reduction {_num(red)}%"))
+    print(family_line(result["std_ratio_family"]))
     for u in result["unfinished"]:
         print(f"unfinished: {u['path']} ({u['last_step']} / {u['total_steps']} steps)")
     print(f"wrote {md} and {js} in {time.perf_counter() - t0:.1f} s")

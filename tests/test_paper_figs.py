@@ -18,6 +18,7 @@ from types import ModuleType
 
 import numpy as np
 import pytest
+from scipy.stats import norm
 
 from kspin.deep.cli import main as train_main
 from kspin.deep.results import (
@@ -439,8 +440,10 @@ def test_empirical_claims_verdicts_follow_the_intervals(tmp_path: Path) -> None:
     rows = _rows_by_id([tmp_path / "a"])
     r = rows["table2_std_hopper"]
     assert r["status"] == "computed"
-    assert r["verdict"] == ("holds (PPO+H here: PPO+H authors' variant (K=16, lam=2^-9, "
-                            "minmax, h_gamma 0.8), not the paper's H setting)")
+    assert r["verdict"].startswith("holds (ratio 0."), r["verdict"]
+    assert "; family-wise (Bonferroni over the 1 task, 95.00% CI " in r["verdict"]
+    assert r["verdict"].endswith("): a reduction (PPO+H here: PPO+H authors' variant (K=16, "
+                                 "lam=2^-9, minmax, h_gamma 0.8), not the paper's H setting)")
     assert r["numbers"]["ppo_h"]["std_ratio_ci"]["high"] < 1
     g = rows["table2_gaits_hopper"]  # 20/20 against 10/20: Fisher p = 0.0002
     assert g["verdict"].startswith("holds (20/20 hopping against PPO's 10/20, p = 0.000")
@@ -476,6 +479,75 @@ def test_empirical_claims_verdicts_follow_the_intervals(tmp_path: Path) -> None:
     assert rows["fig6_hvalue"]["verdict"] == ("not shown: as many seeds rise as fall in "
                                               "Hopper-v5 PPO+H authors' variant (K=16, "
                                               "lam=2^-9, minmax, h_gamma 0.8) (min-max rewards)")
+
+
+def _six_tasks(root: Path, ppo_share: dict[str, float], swimmer_scale: float) -> None:
+    """PPO and PPO+H on the six tasks, 20 seeds each at normal quantiles: PPO's mean at
+    ``ppo_share`` (default 0.9) of the paper's PPO mean; PPO+H with the same seeds' spread
+    (std ratio 1) except on Swimmer (std ratio ``swimmer_scale``)."""
+    pn = _script("paper_numbers")
+    q = norm.ppf((np.arange(20) + 0.5) / 20)
+    for task in pn.TASKS:
+        mean = ppo_share.get(task, 0.9) * pn.TABLE2[task]["PPO"]["mean"]
+        sd = 0.3 * mean
+        cfg = {**PPO_CFG, "env_id": pn.GYM_IDS[task]}
+        gait = [pn.POLICIES[task][0]] * 20
+        h = ([-1.0] * 20, [-2.0] * 20)
+        _fake_run(root / task / "ppo", cfg, (mean + sd * q).tolist(), gait, *h)
+        scale = swimmer_scale if task == "Swimmer" else 1.0
+        _fake_run(root / task / "pph", {**PPH_CFG, "env_id": pn.GYM_IDS[task]},
+                  (mean + scale * sd * q).tolist(), gait, *h)
+
+
+def test_std_ratio_family_wise_and_the_regime_rule(tmp_path: Path) -> None:
+    # Swimmer's std ratio 0.62: its 95% CI excludes 1, its Bonferroni CI (99.17%) does not;
+    # Ant's PPO at 30% of the paper's PPO mean: under half, not the paper's regime
+    _six_tasks(tmp_path / "f", {"Ant": 0.3}, 0.62)
+    table2 = _script("table2")
+    tasks = sorted((tmp_path / "f").iterdir())
+    res = table2.build_table(find_runs(tasks), n_resamples=999)
+    fam = res["std_ratio_family"]
+    assert fam["n_tests"] == 6 and fam["method"] == "Bonferroni"
+    assert fam["per_test_confidence"] == pytest.approx(1 - 0.05 / 6)
+    assert fam["chance_one_by_chance"] == pytest.approx(1 - 0.95 ** 6)
+    sides = {t["task"]: (t["per_task"], t["familywise"]) for t in fam["tasks"]}
+    assert sides == {t: ("below", "contains") if t == "Swimmer" else ("contains", "contains")
+                     for t in ("HalfCheetah", "Ant", "Humanoid", "Hopper", "Swimmer", "Walker")}
+    assert (fam["n_below"], fam["n_below_familywise"]) == (1, 0)
+    sw = next(t for t in fam["tasks"] if t["task"] == "Swimmer")
+    assert sw["std_ratio"] == pytest.approx(0.62)
+    assert sw["std_ratio_ci"]["high"] < 1 < sw["std_ratio_ci_familywise"]["high"]
+    assert next(t for t in fam["tasks"] if t["task"] == "Ant")["ppo_share_of_paper"] == \
+        pytest.approx(0.3)
+    pph_rows = [r for r in res["rows"] if not r["is_baseline"]]
+    assert all(r["std_ratio_ci_familywise"] is not None for r in pph_rows)
+    assert all(r["std_ratio_ci_familywise"] is None for r in res["rows"] if r["is_baseline"])
+    md = table2.render_markdown(res, "cmd")
+    assert "## Family-wise: PPO+H authors' variant" in md
+    assert "| Swimmer-v5 | 20 / 20 | 0.62 |" in md and "| below 1: smaller spread |" in md
+    assert "excludes 1 on 1 of 6 (below: Swimmer; above: none)" in md
+    assert "26% (1 - 0.95^6)" in md and "it excludes 1 on 0 of 6" in md
+
+    rows = _rows_by_id(tasks)
+    v = rows["table2_std_swimmer"]["verdict"]
+    assert v.startswith("holds only per task (ratio 0.62, 95% CI 0."), v  # the paper's 0.52 in it
+    assert "; family-wise (Bonferroni over the 6 tasks, 99.17% CI 0." in v
+    assert v.endswith("): no reduction shown (PPO+H here: PPO+H authors' variant (K=16, "
+                      "lam=2^-9, minmax, h_gamma 0.8), not the paper's H setting)")
+    assert rows["table2_std_walker"]["verdict"].startswith("does not hold: no reduction shown")
+    for cid in ("table2_std_ant", "table2_gaits_ant"):
+        v = rows[cid]["verdict"]
+        assert v.startswith("not tested in the paper's regime: PPO here reaches 30% of the "
+                            "paper's PPO return (1249.2 against 4164.0; the rule: under "
+                            "50%); "), v
+        assert rows[cid]["numbers"]["ppo_share_of_paper"] == pytest.approx(0.3)
+    assert "per task the ratio 1.00 (95% CI " in rows["table2_std_ant"]["verdict"]
+    assert rows["table2_gaits_ant"]["verdict"].endswith(
+        "on these runs: does not hold: 20/20 running against PPO's 20/20; every PPO+H seed "
+        "is stationary")
+    for task in ("halfcheetah", "humanoid", "hopper", "swimmer", "walker"):  # at 90%
+        assert "regime" not in rows[f"table2_std_{task}"]["verdict"]
+        assert "regime" not in rows[f"table2_gaits_{task}"]["verdict"]
 
 
 def task_env(task: str) -> str:

@@ -83,6 +83,7 @@ __all__ = [
     "Comparison",
     "Interval",
     "Summary",
+    "bonferroni_confidence",
     "compare",
     "compare_agreement",
     "iqm",
@@ -301,10 +302,14 @@ def _sample(x: Any, name: str) -> np.ndarray:
     return arr
 
 
-def _options(confidence: float, n_resamples: int, rng: Rng) -> np.random.Generator:
+def _check_confidence(confidence: float) -> None:
     if isinstance(confidence, bool) or not isinstance(confidence, int | float | np.floating) \
             or not 0.0 < float(confidence) < 1.0:
         raise invalid("confidence", confidence, "a float in (0, 1)")
+
+
+def _options(confidence: float, n_resamples: int, rng: Rng) -> np.random.Generator:
+    _check_confidence(confidence)
     if isinstance(n_resamples, bool) or not isinstance(n_resamples, int | np.integer) \
             or n_resamples < 1:
         raise invalid("n_resamples", n_resamples, "an int >= 1")
@@ -489,6 +494,32 @@ def compare(
         confidence=conf,
         n_resamples=nres,
     )
+
+
+def bonferroni_confidence(confidence: float, n_tests: int) -> float:
+    """The per-interval confidence level that makes ``n_tests`` intervals hold jointly.
+
+    Bonferroni: ``1 - (1 - confidence) / n_tests``. With that level for each of ``n_tests``
+    two-sided intervals, the chance that any of them misses its true value is at most
+    ``1 - confidence``, whatever the dependence between the tests (for six tasks at 0.95:
+    ``1 - 0.05 / 6 = 0.99167`` per interval). Pass the result as ``confidence`` to
+    :func:`compare` or :func:`summarize` (same bootstrap, same ``rng``: the same resamples,
+    wider quantiles); an interval that excludes a value at this level rejects it with a
+    family-wise error rate of at most ``1 - confidence``. Simpler and more conservative
+    than Holm's step-down, which needs a p-value per test. Pure.
+
+    Args:
+        confidence: the family-wise confidence level, in (0, 1).
+        n_tests: the number of intervals in the family, an int >= 1 (1 gives
+            ``confidence`` itself).
+
+    Raises:
+        ValueError: naming ``confidence`` or ``n_tests``.
+    """
+    _check_confidence(confidence)
+    if isinstance(n_tests, bool) or not isinstance(n_tests, int | np.integer) or n_tests < 1:
+        raise invalid("n_tests", n_tests, "an int >= 1")
+    return 1.0 - (1.0 - float(confidence)) / int(n_tests)
 
 
 # ---------------------------------------------------------------------------------------

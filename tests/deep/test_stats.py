@@ -7,12 +7,14 @@ import math
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from kspin.deep.stats import (
     STD_DDOF,
     Comparison,
     Interval,
     Summary,
+    bonferroni_confidence,
     compare,
     iqm,
     seed_means,
@@ -111,6 +113,30 @@ def test_compare_independent_samples_of_different_sizes() -> None:
 
 
 @pytest.mark.filterwarnings("error")
+def test_bonferroni_confidence_known_answers_and_errors() -> None:
+    assert bonferroni_confidence(0.95, 1) == 0.95
+    assert bonferroni_confidence(0.95, 6) == pytest.approx(1 - 0.05 / 6)
+    assert bonferroni_confidence(0.9, 4) == pytest.approx(0.975)
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="n_tests"):
+            bonferroni_confidence(0.95, bad)
+    for bad in (0.0, 1.0, "0.95", True):
+        with pytest.raises(ValueError, match="confidence"):
+            bonferroni_confidence(bad, 6)
+
+
+def test_bonferroni_interval_widens_the_same_bootstrap() -> None:
+    # a std ratio of exactly 0.62 over 20 seeds: its 95% interval excludes 1, the
+    # Bonferroni-adjusted one for six tests (99.17%, the same resamples) does not
+    z = stats.norm.ppf((np.arange(20) + 0.5) / 20)
+    a, b = 1000 + 300 * z, 1000 + 186 * z
+    per_task = compare(a, b, 0.95, R, rng=0).std_ratio_ci
+    family = compare(a, b, bonferroni_confidence(0.95, 6), R, rng=0).std_ratio_ci
+    assert per_task.high < 1 < family.high
+    assert family.low < per_task.low and family.method == per_task.method == "BCa"
+    assert per_task.contains(0.62) and family.contains(0.62)
+
+
 def test_one_seed_gives_nan_std_and_cis() -> None:
     s = summarize([5.0], rng=0)
     c = compare([5.0], [1.0, 2.0], n_resamples=R, rng=0)
