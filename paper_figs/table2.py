@@ -23,6 +23,11 @@ or Table 8 for runs with D2 capacity 800. Each row names the ``--preset`` its ru
 with fewer seeds than its baseline (half of a split point finished, say) says so in its
 seeds cell ("10 of the baseline's 20") and in ``baseline_n_seeds``: its comparisons are
 interim. Unfinished runs (no ``eval.json``) are listed separately. The JSON is strict (no NaN: null).
+
+An arm pooled from archived runs whose setups differ in MuJoCo version or torch threads (as
+the provenance file beside their stage folders says, ``docs/results/table2/provenance.json``,
+``benchmarks/provenance.py``) gets a footnote (†) under its task's table naming each run's
+seeds and setup, and so do the comparisons made against it (``pooled_setups`` in the JSON).
 """
 
 from __future__ import annotations
@@ -89,6 +94,48 @@ _PRESET_FREE = BOOKKEEPING_KEYS | HTERM_KEYS | {
     "algo", "env_id", "env_kwargs", "max_episode_steps", "total_steps", "eval_episodes",
     "gait_episodes", "prioritized_replay", "steps_per_iteration"}
 CUSTOM = "custom"
+# the provenance file beside an archive's stage folders (benchmarks/provenance.py) and the
+# setup facts in it that make runs pooled into one arm differ in more than round-off
+PROVENANCE = "provenance.json"
+PROVENANCE_SCHEMA = "kspin-campaign-provenance/"
+MIXED = "†"
+
+
+def _setup_of(path: Path, cache: dict[Path, dict[str, Any] | None]) -> dict[str, Any] | None:
+    """MuJoCo version and torch threads of an archived run (``<archive>/<stage>/<point>``)
+    from ``<archive>/provenance.json``; None where there is no such file or entry, or a value
+    is unknown."""
+    file = path.parent.parent / PROVENANCE
+    if file not in cache:
+        data = json.loads(file.read_text()) if file.is_file() else None
+        ok = isinstance(data, dict) and str(data.get("schema", "")).startswith(PROVENANCE_SCHEMA)
+        cache[file] = data if ok else None
+    data = cache[file]
+    point = None if data is None else \
+        data["stages"].get(path.parent.name, {}).get("points", {}).get(path.name)
+    if point is None:
+        return None
+    setup = {"mujoco": point["stack"]["mujoco"]["value"],
+             "torch_threads": point["run"]["torch_threads"]["value"]}
+    if any(v is None for v in setup.values()):
+        return None
+    return {**setup, "provenance": _shown(file)}
+
+
+def _pooled_setups(arms: dict[tuple[str, str], list[RunRecord]]) -> list[dict[str, Any]]:
+    """The arms pooled from runs of different setups (MuJoCo version, torch threads)."""
+    cache: dict[Path, dict[str, Any] | None] = {}
+    out = []
+    for (env, label), recs in arms.items():
+        setups = [_setup_of(r.path, cache) for r in recs]
+        if len(recs) < 2 or any(s is None for s in setups):
+            continue
+        if len({(s["mujoco"], s["torch_threads"]) for s in setups if s}) < 2:
+            continue
+        out.append({"env": env, "arm": label, "runs": [
+            {"run": _shown(r.path), "seeds": r.seeds, **(s or {})}
+            for r, s in sorted(zip(recs, setups, strict=True), key=lambda rs: rs[0].seeds)]})
+    return out
 
 
 # ---------------------------------------------------------------------------------------
@@ -286,6 +333,7 @@ def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPL
                       "(eval.json); mean and std over seeds (std ddof = "
                       f"{STD_DDOF}); CIs: BCa bootstrap over seeds, {CONFIDENCE:.0%}, "
                       f"{n_resamples} resamples, rng {RNG} (kspin.deep.stats)"),
+        "pooled_setups": _pooled_setups(arms),
         "paper_std_reduction_quoted_pct": list(STD_REDUCTION_QUOTED),
         "paper_std_reduction_recomputed_pct": {"table2_k16": std_reductions("table2", 16)},
     }
@@ -340,6 +388,25 @@ def _preset_cell(preset: dict[str, Any]) -> str:
     return f"{CUSTOM} (vs {preset['closest']}: {', '.join(preset['differs'])})"
 
 
+def _seed_range(seeds: list[int]) -> str:
+    if seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else str(seeds[0])
+    return ", ".join(map(str, seeds))
+
+
+def _pooled_note(note: dict[str, Any], rows: list[dict[str, Any]]) -> str:
+    """The footnote of an arm pooled from runs of different setups."""
+    parts = [f"seeds {_seed_range(r['seeds'])} (`{Path(r['run']).name}` of "
+             f"`{Path(r['run']).parent.name}`) under MuJoCo {r['mujoco']} and "
+             f"{r['torch_threads']} torch thread{'s' if r['torch_threads'] != 1 else ''}"
+             for r in note["runs"]]
+    against = [r["arm"] for r in rows if r["env"] == note["env"] and r["baseline"] == note["arm"]]
+    files = ", ".join(dict.fromkeys(f"`{r['provenance']}`" for r in note["runs"]))
+    return (f"{MIXED} {note['arm']}: pooled from runs of different setups, " + ", ".join(parts)
+            + f" ({files})" + (f"; the comparisons of {', '.join(against)} are against this "
+                               "pool" if against else "") + ".")
+
+
 def render_markdown(result: dict[str, Any], command: str) -> str:
     """``table2.md`` from :func:`build_table`'s result."""
     out = ["# Table 2 / Table 8 regenerated from run directories", "",
@@ -373,6 +440,8 @@ def render_markdown(result: dict[str, Any], command: str) -> str:
                 "| std reduction % [95% CI] | mean diff [95% CI] | paper: policy types "
                 "| paper: mean ± std | paper: std reduction % |",
                 "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        notes = [n for n in result.get("pooled_setups", []) if n["env"] == env]
+        mixed = {n["arm"] for n in notes}
         for r in (x for x in rows if x["env"] == env):
             p = r["paper"]
             if r["baseline"] is None:
@@ -381,6 +450,8 @@ def render_markdown(result: dict[str, Any], command: str) -> str:
                 ratio = f"{_num(r['std_ratio_vs_ppo'], 2)} {_civ(r['std_ratio_ci'], 2)}"
                 red = f"{_num(r['std_reduction_pct'])} {_civ(r['std_reduction_ci'])}"
                 diff = f"{_num(r['mean_diff'])} {_civ(r['mean_diff_ci'])}"
+                if r["baseline"] in mixed:  # compared against a pool of setups
+                    ratio, diff = f"{ratio} {MIXED}", f"{diff} {MIXED}"
             if p is None:
                 pp = pm = pr = "n/a"
             else:
@@ -393,9 +464,12 @@ def render_markdown(result: dict[str, Any], command: str) -> str:
             out.append(f"| {r['arm']} | {_preset_cell(r['preset'])} "
                        f"| {r['config'].get('total_steps', 'n/a')} "
                        f"| {_seeds_cell(r)} | {_policies_ours(r['gait_counts'])} "
-                       f"| {_num(r['mean'])} ± {_num(r['std'])} | {ratio} | {red} | {diff} "
+                       f"| {_num(r['mean'])} ± {_num(r['std'])}"
+                       f"{f' {MIXED}' if r['arm'] in mixed else ''} | {ratio} | {red} | {diff} "
                        f"| {pp} | {pm} | {pr} |")
         out.append("")
+        if notes:
+            out += [_pooled_note(n, rows) for n in notes] + [""]
     out += ["## Unfinished runs (no eval.json)", ""]
     if result["unfinished"]:
         out += ["| run | env | arm | seeds | steps done / total |", "|---|---|---|---|---|"]

@@ -108,3 +108,19 @@ def test_the_pooled_halfcheetah_ddpg_baseline_mixes_two_setups() -> None:
                                              "seeds": [0, 1, 2, 3, 4]}
     assert _setup("stage5b_ddpg", point) == {"mujoco": "4.1.0", "threads": 2,
                                              "seeds": [5, 6, 7, 8, 9]}
+
+
+def test_table2_names_the_pooled_setups() -> None:
+    """docs/results/table2.md/.json (paper_figs/table2.py) footnote the pooled DDPG arm with
+    the setups provenance.json gives its runs."""
+    table = json.loads((ROOT / "docs/results/table2.json").read_text())
+    (note,) = table["pooled_setups"]
+    assert (note["env"], note["arm"]) == ("HalfCheetah-v5", "DDPG")
+    for run in note["runs"]:
+        stage, point = Path(run["run"]).parts[-2:]
+        want = _setup(stage, point)
+        assert (run["mujoco"], run["torch_threads"], run["seeds"]) == (
+            want["mujoco"], want["threads"], want["seeds"])
+    md = (ROOT / "docs/results/table2.md").read_text()
+    assert "† DDPG: pooled from runs of different setups, seeds 0-4" in md
+    assert "7691.7 ± 987.6 †" in md
