@@ -4,7 +4,7 @@
     python paper_figs/claims.py            # full run of the theoretical checks
     python paper_figs/claims.py --quick    # smaller grids, under a minute
     python paper_figs/claims.py --out DIR  # write DIR/claims.md and DIR/claims.json
-    python paper_figs/claims.py --results docs/results/table2/*   # and the empirical rows
+    python paper_figs/claims.py --results docs/results/table2/stage*   # and the empirical rows
 
 The theoretical checks are in ``paper_figs/claims_theory.py`` (each computed with
 kspin.exact), the empirical rows (Table 2's spread and gaits per task, Fig. 4's DDPG family,
@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     ap.add_argument("--results", nargs="+", type=Path, default=None, metavar="PATH",
                     help="run or sweep directories (or folders of them) for the empirical "
-                         "rows, e.g. docs/results/table2/* (default: theoretical rows only)")
+                         "rows, e.g. docs/results/table2/stage* (default: theoretical rows only)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     records = find_runs(args.results) if args.results else None  # bad paths fail first
