@@ -550,8 +550,9 @@ def render_readme(data: dict[str, Any]) -> str:
         "before its last segment started). Started: `system.json`'s first entry; finished: "
         "no file records it (at the latest, the archive commit); archived: the commit that "
         "added its `eval.json`.", "",
-        "Points without a `system.json` (13): stage 1's five and stage 3's seven ran before "
-        "runs recorded their stack (commit fba5180, 2026-12-16 23:00 UTC); stage 5a's "
+        "Points without a `system.json` (13): stage 1's five and stage 3's seven started "
+        "before runs recorded their stack (the code of commit fba5180, 2026-12-16 23:00 "
+        "UTC); stage 5a's "
         "`ddpg,env_id=HalfCheetah-v5` is the DDPG quality benchmark's run of 2026-12-15, "
         "adopted (its `provenance.json`). Their stack and CPU are inferred from "
         "docs/results.md, except the adopted run's MuJoCo (4.0.1), CPU and commit (c98ddd3), "
