@@ -7,7 +7,7 @@ sweep, started there, resumes each interrupted point from its checkpoint::
     python -m kspin.deep.sweep SPEC.toml                           # B resumes the points
 
 **What is packed.** Every point of the spec that has a run directory with progress: finished
-(``done``), interrupted and failed points, each with every file of its directory (config,
+(``done``, unless the spec's archive holds its copy), interrupted and failed points, each with every file of its directory (config,
 checkpoints, metrics, ``system.json``, TensorBoard files, seed groups, a DDPG point's replay
 files, the final policy and ``eval.json`` of a finished one), except its ``sweep.lock`` and
 temporary files. Pending points have nothing to move and archived ones are in the repository
@@ -58,6 +58,7 @@ from kspin.deep.sweep_spec import (
     POINT,
     Point,
     Spec,
+    archived_dir,
     held_lock,
     setup_differences,
     spec_point_status,
@@ -122,12 +123,17 @@ def _check_zip(path: Path) -> None:
 
 
 def _to_move(spec: Spec) -> list[tuple[Point, str]]:
-    """The spec's points that have progress in their directories, with their status."""
+    """The spec's points that have progress in their directories, with their status; a
+    finished point whose copy is in the spec's archive is left out (the archive carries it,
+    and counts as finished on the other machine)."""
     out = []
     for p in spec.points:
         status, _ = spec_point_status(spec, p)
-        if status not in ("pending", "archived") and p.dir.is_dir():
-            out.append((p, status))
+        if status in ("pending", "archived") or not p.dir.is_dir():
+            continue
+        if status == "done" and archived_dir(spec, p) is not None:
+            continue
+        out.append((p, status))
     return out
 
 

@@ -208,7 +208,7 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
     return spec
 
 
-def _archived_dir(spec: Spec, point: Point) -> Path | None:
+def archived_dir(spec: Spec, point: Point) -> Path | None:
     """The point's finished copy in the spec's archive (``<archive>/<name>`` with eval.json
     and config.json), or None."""
     if spec.archive is None:
@@ -234,7 +234,7 @@ def setup_differences(got: dict[str, Any], point: Point) -> list[tuple[str, Any,
 def _check_archived(spec: Spec, point: Point) -> None:
     """Refuse a spec whose archive holds the point with another setup or other seeds: the
     spec was edited after the point finished, and the archived result is not this point's."""
-    d = _archived_dir(spec, point)
+    d = archived_dir(spec, point)
     if d is None:
         return
     try:
@@ -364,7 +364,7 @@ def write_index(spec: Spec) -> dict[str, Any]:
     points = []
     for p in spec.points:
         status, err = spec_point_status(spec, p)
-        where = _archived_dir(spec, p) if status == "archived" else p.dir
+        where = archived_dir(spec, p) if status == "archived" else p.dir
         points.append({"name": p.name, "dir": p.dir.name, "grid": p.grid_values,
                        "config": p.config.to_dict(), "status": status, "error": err,
                        "archived_dir": str(where.resolve()) if status == "archived" else None,
@@ -380,7 +380,7 @@ def spec_point_status(spec: Spec, point: Point, lock: bool = True) -> tuple[str,
     """:func:`point_status` of the point's directory, except that a point not finished
     there but finished in the spec's archive is ``archived`` (done: not run again)."""
     status, err = point_status(point.dir, lock)
-    if status != "done" and _archived_dir(spec, point) is not None:
+    if status != "done" and archived_dir(spec, point) is not None:
         return "archived", None
     return status, err
 
@@ -414,7 +414,7 @@ def archive_points(spec: Spec, dest: Path | None = None) -> list[str]:
         elif status == "archived" and dest.resolve() == spec.archive.resolve():
             lines.append(f"archived    {p.name} (kept: {dest / p.name})")
         elif status == "archived":
-            lines.append(f"archived    {p.name} (only in {_archived_dir(spec, p)}; not copied)")
+            lines.append(f"archived    {p.name} (only in {archived_dir(spec, p)}; not copied)")
         else:
             lines.append(f"{status:<11s} {p.name} (not archived)")
     return lines

@@ -245,3 +245,18 @@ def test_the_cli_packs_and_unpacks_and_refuses_misused_flags(
     ]:
         assert main([str(spec_path), *argv]) == 2
         assert message in capsys.readouterr().err
+
+
+def test_a_finished_point_in_the_specs_archive_is_not_packed(tmp_path: Path) -> None:
+    from kspin.deep.sweep import archive_points
+
+    path = tmp_path / "spec.toml"
+    path.write_text(SPEC.replace("{out}", str(tmp_path / "a")).replace(
+        "seeds = [0, 1]", f'archive = "{tmp_path / "kept"}"\nseeds = [0, 1]'))
+    spec = parse_spec(path, jobs=1)
+    run_in_process(spec, upto=1)
+    archive_points(spec)
+    spec.points[1].dir.mkdir(parents=True)
+    train(spec.points[1].config.resolved(str(spec.points[1].dir)), callback=lambda p: False)
+    out = pack(spec, tmp_path / "m.tar")
+    assert [ln.split()[:2] for ln in out[:-1]] == [["packed", "lam=0.125"]]
