@@ -57,13 +57,15 @@ def fingerprint(cpu_flags_sha256: str | None = None) -> dict[str, str]:
 
 
 def system_info() -> dict[str, Any]:
-    """:func:`fingerprint` plus the CPU model, Python, Gymnasium, the OS and the UTC time."""
+    """:func:`fingerprint` plus the CPU model, Python, Gymnasium, the OS, the UTC time and
+    kspin's version and code commit (``kspin``: :func:`code_version`)."""
     import gymnasium
 
     model, flags = _cpu()
     return {**fingerprint(flags), "cpu": model, "python": sys.version.split()[0],
             "gymnasium": gymnasium.__version__, "platform": platform.platform(),
-            "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+            "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "kspin": code_version()}
 
 
 def code_version() -> dict[str, Any]:

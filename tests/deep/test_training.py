@@ -389,6 +389,7 @@ def test_system_json_records_each_segment_and_a_changed_stack_warns(
     assert first["global_step"] == 0
     assert {k: first[k] for k in system_mod.FINGERPRINT_KEYS} == system_mod.fingerprint()
     assert first["python"] and first["gymnasium"] and first["time_utc"].endswith("Z")
+    assert first["kspin"]["version"] and set(first["kspin"]) == {"version", "commit", "modified"}
     # killed at the end: the final checkpoint written, the evaluation not yet
     state = torch.load(out / "checkpoint.pt", weights_only=False)
     assert state["finished"]
