@@ -263,7 +263,9 @@ def run_ray(spec: Spec | Sequence[Spec], address: str | None, retry_failed: bool
         return
     started_here = not ray.is_initialized()
     if started_here:
-        ray.init(address=address, **(init_kwargs or {}))
+        # no address: a new local Ray ('local'), never a cluster that a
+        # ray_current_cluster file left on this machine points at
+        ray.init(address=address if address is not None else "local", **(init_kwargs or {}))
     try:
         remote = ray.remote(_ray_point)
         refs = {}

@@ -398,7 +398,9 @@ def test_the_ray_backend_runs_a_tiny_grid_on_a_local_ray(tmp_path: Path) -> None
     from kspin.deep.sweep import run_ray
 
     spec = parse_spec(write_spec(tmp_path, TINY.format(out=tmp_path / "o", steps=128)))
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    # address="local": a new local Ray, never a cluster left running on this machine (a
+    # ray_current_cluster file, e.g. from tests/deep/test_ray_cluster.py's killed nodes)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         run_ray(spec, address=None, quiet=True)
     finally:
