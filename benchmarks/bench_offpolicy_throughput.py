@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import sys
@@ -150,7 +151,7 @@ def main() -> None:
 
     table, h_ratios = ratio_table(rows, a.seed_counts, a.repeats)
     out = {
-        "command": " ".join([sys.executable, *sys.argv]),
+        "command": " ".join([os.path.relpath(sys.executable, ROOT), *sys.argv]),
         "machine": machine(),
         "versions": {"torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
                      "python": platform.python_version()},

@@ -5,8 +5,8 @@ with import-linter), imports nothing of the package itself, so it can measure an
 checkout too::
 
     python benchmarks/import_graph.py kspin.deep                # this checkout
-    git worktree add --detach /tmp/old a4992f6^ && \\
-        PYTHONPATH=/tmp/old python benchmarks/import_graph.py kspin.deep --root /tmp/old
+    git worktree add --detach ../old a4992f6^ && \\
+        PYTHONPATH=../old python benchmarks/import_graph.py kspin.deep --root ../old
 
 Prints one summary line, each cycle's modules, and each function-local import (``--all``:
 every edge too).

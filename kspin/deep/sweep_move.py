@@ -12,7 +12,8 @@ checkpoints, metrics, ``system.json``, TensorBoard files, seed groups, a DDPG po
 files, the final policy and ``eval.json`` of a finished one), except its ``sweep.lock`` and
 temporary files. Pending points have nothing to move and archived ones are in the repository
 already. The archive's first member, ``sweep_pack.json``, lists each point's status and each
-file's size and SHA-256, with the machine, software stack and kspin code that packed it.
+file's size and SHA-256, with the machine, software stack and kspin commit that packed it
+(``system``: :func:`kspin.deep.system.system_info`).
 
 **Locks.** ``--pack`` takes the ``sweep.lock`` of every point it packs before reading any
 file and holds them until the archive is written: a point that a sweep is running (its lock
@@ -64,7 +65,7 @@ from kspin.deep.sweep_spec import (
     spec_point_status,
     write_index,
 )
-from kspin.deep.system import code_version, system_info
+from kspin.deep.system import system_info
 from kspin.validation import invalid
 
 PACK_FORMAT = 1
@@ -162,7 +163,7 @@ def pack(spec: Spec, dest: str | os.PathLike[str], max_mb: float | None = None) 
         manifest: dict[str, Any] = {
             "format": PACK_FORMAT, "spec": str(spec.path), "out": str(spec.out),
             "packed_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-            "system": system_info(), "code": code_version(), "points": {}}
+            "system": system_info(), "points": {}}
         for p, status in points:
             status, _ = spec_point_status(spec, p, lock=False)  # under the lock: final
             files = _point_files(p.dir)
@@ -287,7 +288,9 @@ def unpack(spec: Spec, source: str | os.PathLike[str], replace: bool = False,
             lines.append(f"note     packed on {m['system'].get('cpu')!r}, here "
                          f"{here.get('cpu')!r}: a resumed run warns that it does not "
                          "continue bit for bit")
-        theirs, ours = (m.get("code") or {}).get("commit"), code_version()["commit"]
+        # the packing code: system.json's "kspin" entry (packs written before it: "code")
+        theirs = (m["system"].get("kspin") or m.get("code") or {}).get("commit")
+        ours = here["kspin"]["commit"]
         if theirs and ours and theirs != ours:
             lines.append(f"note     packed by kspin at commit {theirs[:12]}, resumed by "
                          f"{ours[:12]}")
