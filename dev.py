@@ -4,6 +4,7 @@
     python3 dev.py demo    # python examples/blackmailer.py
     python3 dev.py test    # ruff, import-linter, the default (fast) pytest suite on every core
     python3 dev.py slow    # the slow tests (benchmarks-sized, not run in CI)
+    python3 dev.py docs    # the documentation site, mkdocs build --strict into site/
     python3 dev.py shell   # print the path of the environment's python
 
 The environment lives in ``.venv`` and is re-installed when ``pyproject.toml`` changes.
@@ -45,7 +46,7 @@ def run(*cmd: str) -> int:
 def main(argv: list[str]) -> int:
     task = argv[0] if argv else "test"
     rest = argv[1:]
-    if task not in {"demo", "test", "slow", "shell"}:
+    if task not in {"demo", "test", "slow", "shell", "docs"}:
         print(__doc__)
         return 2
     ensure_env()
@@ -54,6 +55,10 @@ def main(argv: list[str]) -> int:
         return 0
     if task == "demo":
         return run("examples/blackmailer.py", *rest)
+    if task == "docs":
+        # broken links, missing anchors and docstring warnings fail the build (mkdocs.yml)
+        os.environ.setdefault("NO_MKDOCS_2_WARNING", "1")
+        return run("-m", "mkdocs", "build", "--strict", *rest)
     if task == "test":
         rc = run("-m", "ruff", "check", ".")
         if rc != 0:

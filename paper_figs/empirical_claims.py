@@ -65,7 +65,14 @@ from paper_numbers import (  # noqa: E402
     paper_task,
 )
 from scipy.stats import fisher_exact  # noqa: E402
-from table2 import CONFIDENCE, NOT_CLASSIFIED, RNG, build_table, ci_side  # noqa: E402
+from table2 import (  # noqa: E402
+    CONFIDENCE,
+    NOT_CLASSIFIED,
+    RNG,
+    build_table,
+    ci_side,
+    seed_range,
+)
 
 from kspin.deep.results import RunRecord, algo_of, curves  # noqa: E402
 from kspin.deep.stats import DEFAULT_RESAMPLES, compare  # noqa: E402
@@ -304,8 +311,24 @@ def gait_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
                      f"{PAPER_REGIME_SHARE:.0%} of the paper's", nums, summ, verdict)
 
 
-def ddpg_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """``fig4_ddpg_<task>``: DDPG+H highest return and smallest spread of the DDPG family."""
+def _setup_mix(arm: str, env: str, pooled: list[dict[str, Any]]) -> str:
+    """``"pooled from runs of different setups: seeds 0-4 under MuJoCo 4.0.1 and 1 torch
+    thread, ..."`` for an arm so pooled (``table2.pooled_setups``), else ``""``."""
+    for note in pooled:
+        if note["env"] == env and note["arm"] == arm:
+            return "pooled from runs of different setups: " + ", ".join(
+                f"seeds {seed_range(r['seeds'])} under MuJoCo {r['mujoco']} and "
+                f"{r['torch_threads']} torch thread{'s' if r['torch_threads'] != 1 else ''}"
+                for r in note["runs"]) + f" ({note['runs'][0]['provenance']})"
+    return ""
+
+
+def ddpg_row(task: str, rows: list[dict[str, Any]],
+             pooled: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """``fig4_ddpg_<task>``: DDPG+H highest return and smallest spread of the DDPG family.
+    ``pooled``: ``table2.build_table``'s ``pooled_setups``; an arm pooled from runs of
+    different setups says so beside its numbers."""
+    pooled = pooled or []
     env = GYM_IDS[task]
     says = ("DDPG+H achieves the highest cumulative rewards (of DDPG, DDPG+PER, DDPG+H) with "
             f"variances much smaller than DDPG's and DDPG+PER's (Fig. 4; {task})")
@@ -320,7 +343,9 @@ def ddpg_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     outcome: dict[str, str] = {}
     nums: dict[str, Any] = {"env": env, "ddpg_h": {}}
     for key, name, r in (("ddpg", "DDPG", ddpg), ("ddpg_per", "DDPG+PER", per)):
-        parts.append(f"{name} {_f(r['mean'])} ± {_f(r['std'])} ({r['n_seeds']} seeds)")
+        mix = _setup_mix(r["arm"], env, pooled)
+        parts.append(f"{name} {_f(r['mean'])} ± {_f(r['std'])} ({r['n_seeds']} seeds"
+                     + (f"; {mix})" if mix else ")"))
         nums[key] = {k: r[k] for k in ("mean", "std", "n_seeds")}
     for r in dh:
         vs = {}
@@ -331,7 +356,9 @@ def ddpg_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
                         "std_ratio": c.std_ratio, "std_ratio_ci": c.std_ratio_ci.to_dict()}
         nums["ddpg_h"][r["arm"]] = {"mean": r["mean"], "std": r["std"],
                                     "n_seeds": r["n_seeds"], "against": vs}
-        parts.append(f"{r['arm']} {_f(r['mean'])} ± {_f(r['std'])}: " + "; ".join(
+        mix = _setup_mix(r["arm"], env, pooled)
+        parts.append(f"{r['arm']} {_f(r['mean'])} ± {_f(r['std'])}"
+                     + (f" ({mix})" if mix else "") + ": " + "; ".join(
             f"vs {n} mean {_f(v['mean_diff'], sign=True)} (CI {_fmt_ci(v['mean_diff_ci'], 1)}),"
             f" std ratio {_f(v['std_ratio'], 2)} (CI {_fmt_ci(v['std_ratio_ci'])})"
             for n, v in vs.items()))
@@ -524,6 +551,6 @@ def empirical_rows(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESA
     rows, family = table["rows"], table.get("std_ratio_family")
     out = [std_row(t, rows, family) for t in TASKS]
     out += [gait_row(t, rows) for t in TASKS]
-    out += [ddpg_row(t, rows) for t in DDPG_TASKS]
+    out += [ddpg_row(t, rows, table.get("pooled_setups")) for t in DDPG_TASKS]
     out += hvalue_rows(records)
     return out

@@ -39,6 +39,7 @@ from kspin.validation import invalid  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # arms, paper_numbers, as a script
 from arms import arm_sort_key, paper_arms  # noqa: E402
 from paper_numbers import TASKS, paper_task  # noqa: E402
+from table2 import MIXED, pooled_setups  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 COLUMN = "charts/episodic_return"
@@ -55,6 +56,7 @@ class ArmCurve:
     values: np.ndarray  # [S, T], NaN where a seed has no value
     seeds: list[int]
     unfinished: int  # runs of the arm without eval.json
+    mixed_setups: bool = False  # pooled from runs of different setups (table2.pooled_setups)
 
 
 def smooth_trailing(values: np.ndarray, window: int) -> np.ndarray:
@@ -88,7 +90,9 @@ def collect(records: Sequence[RunRecord], column: str, smooth: int = 1,
     if isinstance(smooth, bool) or not isinstance(smooth, int) or smooth < 1:
         raise invalid("smooth", smooth, "an int >= 1 (iterations)")
     arms = []
-    for (env, label), recs in paper_arms(records).items():
+    grouped = paper_arms(records)
+    mixed = {(n["env"], n["arm"]) for n in pooled_setups(grouped)}
+    for (env, label), recs in grouped.items():
         if select is not None and not select(recs[0].config):
             continue
         steps, values, seeds = pooled_curves(recs, column)
@@ -96,7 +100,8 @@ def collect(records: Sequence[RunRecord], column: str, smooth: int = 1,
             continue
         arms.append(ArmCurve(env=env, label=label, config=recs[0].config, steps=steps,
                              values=smooth_trailing(values, smooth), seeds=seeds,
-                             unfinished=sum(not r.finished for r in recs)))
+                             unfinished=sum(not r.finished for r in recs),
+                             mixed_setups=(env, label) in mixed))
     return arms
 
 
@@ -111,6 +116,8 @@ def _legend_text(label: str, arms: list[ArmCurve]) -> str:
     ns = sorted({len(a.seeds) for a in mine})
     n = f"{ns[0]}" if len(ns) == 1 else f"{ns[0]}-{ns[-1]}"
     tail = ", unfinished" if any(a.unfinished for a in mine) else ""
+    mixed = sorted({a.env for a in mine if a.mixed_setups}, key=_env_order)
+    tail += f", {MIXED} pooled setups on {', '.join(mixed)}" if mixed else ""
     return f"{label} ({n} seed{'s' if ns[-1] != 1 else ''}{tail})"
 
 
@@ -166,8 +173,11 @@ def plot(arms: list[ArmCurve], out: Path, *, ylabel: str, title: str, per_seed: 
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[len(envs):]:
         ax.set_visible(False)
+    mixed_note = (f"\n{MIXED} pooled from runs of different setups (MuJoCo version, torch "
+                  "threads; the archive's provenance.json)" if any(a.mixed_setups for a in arms)
+                  else "")
     fig.suptitle(title + "\nlines: mean over seeds; bands: ± one std over seeds (ddof 1)"
-                 + ("; thin: each seed" if per_seed else ""), fontsize=11)
+                 + ("; thin: each seed" if per_seed else "") + mixed_note, fontsize=11)
     shown = [lab for lab in labels if lab in handles]
     fig.legend([handles[lab] for lab in shown], [texts[lab] for lab in shown],
                loc="outside lower center", ncol=leg_cols, fontsize=8, frameon=False)

@@ -134,7 +134,7 @@ def _setup_of(path: Path, cache: dict[Path, dict[str, Any] | None]) -> dict[str,
     return {**setup, "provenance": _shown(file)}
 
 
-def _pooled_setups(arms: dict[tuple[str, str], list[RunRecord]]) -> list[dict[str, Any]]:
+def pooled_setups(arms: dict[tuple[str, str], list[RunRecord]]) -> list[dict[str, Any]]:
     """The arms pooled from runs of different setups (MuJoCo version, torch threads)."""
     cache: dict[Path, dict[str, Any] | None] = {}
     out = []
@@ -404,7 +404,7 @@ def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPL
                       "(eval.json); mean and std over seeds (std ddof = "
                       f"{STD_DDOF}); CIs: BCa bootstrap over seeds, {CONFIDENCE:.0%}, "
                       f"{n_resamples} resamples, rng {RNG} (kspin.deep.stats)"),
-        "pooled_setups": _pooled_setups(arms),
+        "pooled_setups": pooled_setups(arms),
         "paper_std_reduction_quoted_pct": list(STD_REDUCTION_QUOTED),
         "paper_std_reduction_recomputed_pct": {"table2_k16": std_reductions("table2", 16)},
     }
@@ -505,7 +505,7 @@ def _family_markdown(fam: dict[str, Any]) -> list[str]:
     return out + ["", family_line(fam), ""]
 
 
-def _seed_range(seeds: list[int]) -> str:
+def seed_range(seeds: list[int]) -> str:
     if seeds == list(range(seeds[0], seeds[-1] + 1)):
         return f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else str(seeds[0])
     return ", ".join(map(str, seeds))
@@ -513,7 +513,7 @@ def _seed_range(seeds: list[int]) -> str:
 
 def _pooled_note(note: dict[str, Any], rows: list[dict[str, Any]]) -> str:
     """The footnote of an arm pooled from runs of different setups."""
-    parts = [f"seeds {_seed_range(r['seeds'])} (`{Path(r['run']).name}` of "
+    parts = [f"seeds {seed_range(r['seeds'])} (`{Path(r['run']).name}` of "
              f"`{Path(r['run']).parent.name}`) under MuJoCo {r['mujoco']} and "
              f"{r['torch_threads']} torch thread{'s' if r['torch_threads'] != 1 else ''}"
              for r in note["runs"]]

@@ -69,3 +69,32 @@ def test_a_documented_training_command_parses_and_validates(where: str, cmd: str
         cfg.validate(env=False)
     except ValueError as exc:
         pytest.fail(f"{where}: {exc}: {cmd}")
+
+
+SWEEP = re.compile(r"(?:kspin-sweep|python -m kspin\.deep\.sweep) ((?:examples|benchmarks)/\S+\.toml)")
+
+
+def documented_specs() -> list[tuple[str, str]]:
+    """``(where, spec)`` for every sweep spec of the repository that README.md or docs/ run."""
+    out = {}
+    for path in DOCS:
+        for i, line in enumerate(path.read_text().splitlines()):
+            for m in SWEEP.finditer(line):
+                out.setdefault(m.group(1), f"{path.relative_to(ROOT)}:{i + 1}")
+    return [(w, s) for s, w in sorted(out.items())]
+
+
+SPECS = documented_specs()
+
+
+@pytest.mark.parametrize(("where", "spec"), SPECS, ids=[s for _, s in SPECS])
+def test_a_documented_sweep_spec_parses(where: str, spec: str) -> None:
+    """The spec exists and every point's config validates (kspin.deep.sweep_spec)."""
+    from kspin.deep.sweep_spec import parse_spec
+
+    assert (ROOT / spec).is_file(), f"{where}: {spec} does not exist"
+    assert parse_spec(ROOT / spec).points, f"{where}: {spec} has no points"
+
+
+def test_the_readme_sweep_is_documented() -> None:
+    assert "examples/sweep_hopper.toml" in {s for _, s in SPECS}

@@ -124,3 +124,23 @@ def test_table2_names_the_pooled_setups() -> None:
     md = (ROOT / "docs/results/table2.md").read_text()
     assert "† DDPG: pooled from runs of different setups, seeds 0-4" in md
     assert "7691.7 ± 987.6 †" in md
+
+
+def test_claims_and_fig4_name_the_pooled_setups() -> None:
+    """The claims row of Fig. 4's DDPG family on HalfCheetah (docs/claims.json, written by
+    paper_figs/claims.py) states the pooled baseline's setups beside its numbers, and Fig. 4's
+    curves (paper_figs/fig4_returns.py) mark that arm, and only that arm, as pooled."""
+    rows = {r["id"]: r for r in json.loads((ROOT / "docs/claims.json").read_text())["rows"]}
+    summary = rows["fig4_ddpg_halfcheetah"]["summary"]
+    assert ("DDPG 7691.7 ± 987.6 (10 seeds; pooled from runs of different setups: seeds 0-4 "
+            "under MuJoCo 4.0.1 and 1 torch thread, seeds 5-9 under MuJoCo 4.1.0 and 2 torch "
+            "threads") in summary
+    assert "pooled" not in rows["fig4_ddpg_hopper"]["summary"]
+    import sys
+    sys.path.insert(0, str(ROOT / "paper_figs"))
+    from fig4_returns import collect
+
+    from kspin.deep.results import find_runs
+    arms = collect(find_runs([ARCHIVE / "stage5a_ddpg", ARCHIVE / "stage5b_ddpg"]),
+                   "charts/episodic_return")
+    assert {(a.env, a.label) for a in arms if a.mixed_setups} == {("HalfCheetah-v5", "DDPG")}

@@ -3,10 +3,10 @@
 All seeds of a run train in one process as one batched computation. Entry points:
 
 - ``kspin-train --env Hopper-v5 --algo ppo --lam 0.125 --k 16 --seeds 0 1 ...`` (or
-  ``python -m kspin.deep.train ...``; ``--algo ppo | ddpg | ddpg-per | dqn | dhn``);
+  ``python -m kspin.deep.train ...``; ``--algo ppo | ddpg | ddpg-per | sac | dqn | dhn``);
 - :func:`train` (``train(PPOConfig(...))``, ``train(DDPGConfig(...))``), :func:`load_policy`,
   the configs :class:`PPOConfig`, :class:`DDPGConfig`, :class:`DQNConfig`,
-  :class:`DHNConfig`, :func:`hterm_objective`, :func:`tabular_policy` (DQN / DHN).
+  :class:`SACConfig`, :class:`DHNConfig`, :func:`hterm_objective`, :func:`tabular_policy` (DQN / DHN).
 
 The names are imported when first used (PEP 562), so that ``import kspin.deep.stats`` or
 ``python -m kspin.deep.gaits`` does not first import the whole run driver.
@@ -22,6 +22,7 @@ _WHERE = {
     "DHNConfig": "kspin.deep.algos",
     "DQNConfig": "kspin.deep.algos",
     "PPOConfig": "kspin.deep.algos",
+    "SACConfig": "kspin.deep.algos",
     "hterm_objective": "kspin.deep.hterm",
     "load_policy": "kspin.deep.policy",
     "tabular_policy": "kspin.deep.policy",

@@ -341,6 +341,8 @@ def fixed_points(
     dist_tol : two limits are the same point when ``max|V - W| <= dist_tol * max(1, |V|)``.
     tie_tol : tolerance of :func:`greedy_sets` at each limit.
 
+    Notes
+    -----
     At ``gamma < 1`` the operator is a ``gamma``-contraction in the max norm, so every start
     reaches the same point (Banach); at ``gamma = 1`` it is only non-expansive and the
     examples of Fig. 1 have a continuum of fixed points.
