@@ -67,8 +67,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .frozenlake import frozenlake
 from .gradients import grad_hamiltonian, policy_gradient
-from .mdp import TabularMDP, check_positive_int, invalid, softmax_policy, validate_logits
+from .mdp import (
+    TabularMDP,
+    check_positive_int,
+    invalid,
+    random_mdp,
+    softmax_policy,
+    validate_logits,
+)
 from .values import value
 
 __all__ = [
@@ -695,9 +703,6 @@ def appendix_e_study(
     Each at every lam in ``lams`` (the estimates are shared across lam); ``cases`` selects a
     subset by name (default: all four).
     Returns ``{case: {"lam=<lam>": {"study": <variance_study dict>, "verdict": {...}}}}``."""
-    from .frozenlake import frozenlake
-    from .mdp import random_mdp
-
     rng = np.random.default_rng(seed)
     fl = frozenlake("8x8", is_slippery=True, gamma=0.99)
     th_fl = _greedyish_logits(fl, 50.0)

@@ -4,9 +4,9 @@
 hold gives the label; none -> ``other``); :func:`classify` labels a trace,
 :func:`label_features` a dict of stored features. The rules, their thresholds and the
 reasons for them are in :data:`RULES` and ``docs/gaits.md`` (:func:`rules_table` is its
-table). The thresholds are a first calibration from the physics of each task and the
-returns in Table 2; they have **not** yet been validated against labels given by eye (see
-``docs/gaits.md``).
+table). The thresholds are calibrated from the physics of each task and the returns in
+Table 2; ``docs/gaits.md`` reports how often they agree with labels given by eye on held-out
+seeds (``benchmarks/gait_validation.py``).
 
 Margin: every rule is a conjunction of conditions ``feature >= t`` or ``feature <= t``;
 a condition's margin is its signed distance to the threshold relative to the threshold,
