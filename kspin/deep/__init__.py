@@ -3,7 +3,7 @@
 All seeds of a run train in one process as one batched computation. Entry points:
 
 - ``kspin-train --env Hopper-v5 --algo ppo --lam 0.125 --k 16 --seeds 0 1 ...`` (or
-  ``python -m kspin.deep.train ...``; ``--algo ppo | ddpg | ddpg-per | dqn | dhn``);
+  ``python -m kspin.deep.train ...``; ``--algo ppo | ddpg | ddpg-per | sac | dqn | dhn``);
 - :func:`train` (``train(PPOConfig(...))``, ``train(DDPGConfig(...))``), :func:`load_policy`,
   the configs :class:`PPOConfig`, :class:`DDPGConfig`, :class:`DQNConfig`,
   :class:`DHNConfig`, :func:`hterm_objective`, :func:`tabular_policy` (DQN / DHN).

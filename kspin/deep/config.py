@@ -103,11 +103,13 @@ class RunConfig(FieldChecks):
     device: str = "cpu"
     """Torch device of the networks."""
     torch_threads: int = 1
-    """Intra-op threads of the gradient updates (``torch.set_num_threads``); the forwards
-    that pick actions always use 1. 0 = the CPUs this process may use (filled in by
-    :meth:`resolved`; a resumed run keeps the recorded count). 2 threads gave the same
-    parameters as 1 (within 1e-6) in the tests here, but reductions may round differently
-    with other counts or machines; measure with ``benchmarks/time_update_phases.py``."""
+    """Intra-op threads of the gradient updates (``torch.set_num_threads``); PPO's rollout and
+    the final evaluation use 1, the off-policy algorithms run their whole iteration with it
+    (their action forwards are too small to be split either way). 0 = the CPUs this process
+    may use (filled in by :meth:`resolved`; a resumed run keeps the recorded count). 2
+    threads gave the same parameters as 1 (within 1e-6) in the tests here, but reductions
+    may round differently with other counts or machines; measure with
+    ``benchmarks/time_update_phases.py``."""
     seed_groups: int = 1
     """Train the seeds in this many groups at once, each group a process of its own with
     ``torch_threads // seed_groups`` update threads (at least 1), so that while one group
@@ -208,7 +210,7 @@ class RunConfig(FieldChecks):
         self.need(self.precision in PRECISIONS, "precision", f"one of {list(PRECISIONS)}")
         if self.precision == "bf16":
             self.need(self.BF16, "precision", f"'fp32' for --algo {self.algo} (bf16 is an "
-                      "option of the PPO and DDPG updates)")
+                      "option of the PPO, DDPG and SAC updates)")
             why = bf16_unsupported(self.device) if env else ""
             if why:
                 raise invalid("precision", self.precision, f"'fp32' on this machine ({why})")
