@@ -179,10 +179,10 @@ def normalised(text: str) -> str:
 STACK_DOC = doc(RESULTS, "every point ran under torch 2.13.0+cpu, numpy 2.4.6, Gymnasium "
                 "1.4.0 and MuJoCo 4.1.0 (but stage 5a's adopted DDPG point on HalfCheetah, "
                 "below, which ran under MuJoCo 4.0.1)")
-FIRST_POINT = doc(RESULTS, "the first point, stage 1's PPO, wrote its config.json at 13:10")
-INTEL_FIRST = doc(RESULTS, "the points up to stage 3's Ant PPO ran on an Intel CPU with "
+FIRST_POINT = doc(CAMPAIGN, "the first point, stage 1's PPO, wrote its config.json at 13:10")
+INTEL_FIRST = doc(CAMPAIGN, "the points up to stage 3's Ant PPO ran on an Intel CPU with "
                   "AVX-512 and AMX-BF16")
-MOVED_AMD = doc(RESULTS, "On 2026-12-17 the campaign moved to a new machine with an AMD EPYC")
+MOVED_AMD = doc(CAMPAIGN, "On 2026-12-17 the campaign moved to a new machine with an AMD EPYC")
 FROZEN_STAGE1 = doc(CAMPAIGN, "Its last three points ran from commit `fa1b114` in a separate "
                     "work tree")
 STAGE3_SPEC = doc(RESULTS, "Stage 3 (`benchmarks/campaign/stage3_tasks.toml`, committed "
@@ -235,7 +235,7 @@ INFERRED: dict[str, dict[str, Any]] = {
     "stage3_tasks/ppo,env_id=Walker2d-v5": _stage3_early(),
     "stage3_tasks/ppo,env_id=Swimmer-v5": _stage3_early(),
     "stage3_tasks/ppo,env_id=Ant-v5": _stage3_early((doc(
-        RESULTS, "Ant's PPO (20 seeds in one process, one core, the other busy with another "
+        CAMPAIGN, "Ant's PPO (20 seeds in one process, one core, the other busy with another "
         "point) took 9,704 s on the Intel machine"),)),
     "stage3_tasks/pph-authors-lam2^-9,env_id=HalfCheetah-v5": _stage3_early(),
     "stage3_tasks/pph-authors-lam2^-9,env_id=Walker2d-v5": _stage3_early(),
@@ -253,7 +253,7 @@ INFERRED: dict[str, dict[str, Any]] = {
     "stage3_humanoid/pph-authors-lam2^-9": {
         "code": [_snapshot("stage3_humanoid/pph-authors-lam2^-9", "edee0c7", "753633f",
                            "2026-12-18T21:06:42Z", 349)],
-        "finished": inferred("2026-12-19", doc(RESULTS, "and finished there on 2026-12-19"),
+        "finished": inferred("2026-12-19", doc(CAMPAIGN, "and finished there on 2026-12-19"),
                              note="on the AMD EPYC")},
     "stage4_k_ablation/k=8": {"code": [
         _snapshot("stage4_k_ablation/k=8", "ca5962b", "bb914da", "2026-12-18T09:14:58Z", 22),
@@ -274,12 +274,13 @@ INFERRED: dict[str, dict[str, Any]] = {
                           "on this project's machines (2 logical CPUs each, shared with other "
                           "jobs; torch 2.13.0+cpu, gymnasium 1.4.0)")),
         "gymnasium": inferred("1.4.0", doc(RESULTS, "torch 2.13.0+cpu, gymnasium 1.4.0)")),
-        "numpy": unknown("docs/results.md's stack sentence (numpy 2.4.6) names an environment "
-                         "set up on 2026-12-16, after this run; nothing records this run's"),
+        "numpy": unknown("docs/results.md's stack sentence (numpy 2.4.6) names the environment "
+                         "set up on 2026-12-16 (benchmarks/campaign/README.md, \"One stack\"), "
+                         "after this run; nothing records this run's"),
     },
     "stage5b_ddpg/ddpgh-authors-lam2^-3,env_id=Hopper-v5": {
         "finished": inferred("2026-12-19", doc(
-            RESULTS, "1,000 steps after the warm-up, 2026-12-19 on the AMD EPYC (its "
+            CAMPAIGN, "1,000 steps after the warm-up, 2026-12-19 on the AMD EPYC (its "
             "`system.json`)"))},
 }
 
@@ -339,10 +340,10 @@ def point_dirs() -> list[Path]:
 CPU_KINDS: dict[str, dict[str, Any]] = {
     "6f160b6f367b24c29cef5fa7e8245843690061e401ce56f32753440c7f1a060e": inferred(
         "Intel Xeon at 2.00 GHz, AVX-512, no AMX", doc(
-            RESULTS, "to an Intel Xeon at 2.00 GHz with AVX-512 but no AMX")),
+            CAMPAIGN, "to an Intel Xeon at 2.00 GHz with AVX-512 but no AMX")),
     "fc7df03f53a7dec482597fb69e874eba3c2ac44fcc43e42f93c6e8c0bde93842": inferred(
         "Intel Xeon with AMX and AVX512-BF16", doc(
-            RESULTS, "an Intel Xeon with AMX and AVX512-BF16 (`system.json`: its CPU-flags "
+            CAMPAIGN, "an Intel Xeon with AMX and AVX512-BF16 (`system.json`: its CPU-flags "
             "hash differs from the earlier points')"),
         note="the flags hash of stage 5a's ddpg-per,env_id=Hopper-v5, which that sentence "
              "describes"),
@@ -555,7 +556,7 @@ def render_readme(data: dict[str, Any]) -> str:
         "UTC); stage 5a's "
         "`ddpg,env_id=HalfCheetah-v5` is the DDPG quality benchmark's run of 2026-12-15, "
         "adopted (its `provenance.json`). Their stack and CPU are inferred from "
-        "docs/results.md, except the adopted run's MuJoCo (4.0.1), CPU and commit (c98ddd3), "
+        "docs/results.md and benchmarks/campaign/README.md (quoted in `provenance.json`), except the adopted run's MuJoCo (4.0.1), CPU and commit (c98ddd3), "
         "which its `provenance.json` records. Pooled HalfCheetah DDPG (seeds 0-9) mixes two "
         "setups: seeds 0-4 under MuJoCo 4.0.1 and 1 torch thread, seeds 5-9 under 4.1.0 and "
         "2 threads.", "",
