@@ -2,7 +2,7 @@
 """Table 2 / Table 8 regenerated from run directories: per task and arm, mean ± std over seeds.
 
     python paper_figs/table2.py RUN_OR_SWEEP_DIR... [--out docs/results/table2]
-        [--n-resamples 9999]
+        [--n-resamples 9999] [--section TITLE DIR... ]...
 
 Writes ``OUT.md`` and ``OUT.json`` (``--out docs/results/table2`` -> ``docs/results/table2.md``
 and ``docs/results/table2.json``). Inputs: run directories, sweep directories (``index.json``)
@@ -34,6 +34,13 @@ than Holm, which needs a p-value per task that the BCa intervals do not give; Bo
 the more conservative of the two. The rows of the family carry the adjusted CI in
 ``std_ratio_ci_familywise`` (``null`` in every other row), the JSON's ``std_ratio_family``
 has the family, and the Markdown a section with one line per task and one for the family.
+
+``--section TITLE DIR...`` (repeatable) adds a section of its own after the main tables:
+the runs under its DIRs are built into a table of their own (:func:`build_table`: arms,
+baselines, the family-wise view), so that another stage's arms (the paper-preset stage's,
+say, whose PPO is another setup than the campaign's) are compared with their own baseline
+and keep their plain names; the JSON has them under ``sections`` (``title``, ``paths`` and
+the table's keys), the main ``rows`` are as without them.
 
 An arm pooled from archived runs whose setups differ in MuJoCo version or torch threads (as
 the provenance file beside their stage folders says, ``docs/results/table2/provenance.json``,
@@ -480,9 +487,10 @@ def family_line(fam: dict[str, Any]) -> str:
             "for \"PPO+H reduces the spread over the six tasks\".")
 
 
-def _family_markdown(fam: dict[str, Any]) -> list[str]:
+def _family_markdown(fam: dict[str, Any], level: str = "##") -> list[str]:
     pct = f"{100 * fam['per_test_confidence']:.2f}%"
-    out = [f"## Family-wise: {fam['arm']}'s std ratio against PPO over the paper's tasks", "",
+    out = [f"{level} Family-wise: {fam['arm']}'s std ratio against PPO over the paper's tasks",
+           "",
            f"One test per task (does the std ratio's CI exclude 1?), {fam['n_tests']} in "
            f"all. Per task: the BCa 95% CI of the tables above. Family-wise: "
            f"{fam['method']}, each task's CI at 1 - 0.05 / {fam['n_tests']} = {pct} from "
@@ -524,35 +532,17 @@ def _pooled_note(note: dict[str, Any], rows: list[dict[str, Any]]) -> str:
                                "pool" if against else "") + ".")
 
 
-def render_markdown(result: dict[str, Any], command: str) -> str:
-    """``table2.md`` from :func:`build_table`'s result."""
-    out = ["# Table 2 / Table 8 regenerated from run directories", "",
-           f"Written by `{command}` (`paper_figs/table2.py`).", "",
-           f"Statistic: {result['statistic']}. Std reduction = 100 * (1 - std ratio), "
-           "std ratio = std(arm) / std(baseline); positive: the arm spreads less over seeds. "
-           "Mean diff = mean(arm) - mean(baseline), reward units. Baseline: PPO (lam 0) for "
-           "PPO arms, DDPG (lam 0, no PER) for DDPG arms; an arm with fewer seeds than its "
-           "baseline says so in its seeds cell (\"10 of the baseline's 20\"): its "
-           "comparisons are interim. Paper columns: Table 2 (Table 8 for "
-           "runs with D2 = 800), 20 seeds x 100 test episodes, MuJoCo v3; `*` marks a run "
-           "whose H-term setting is not the paper's (lam = 2^-3, raw rewards, H discount = "
-           "gamma, the table's D2 size). Policy types: ours are the gait labels in eval.json "
-           "(kspin.deep.gaits: rules on the simulator state, the majority over each seed's "
-           "recorded test episodes; validated by eye in docs/gaits.md), "
-           f"\"{NOT_CLASSIFIED}\" where a seed has none; the paper's were given by eye. "
-           "Preset: the `--preset` whose hyperparameters the run has (every config key but "
-           "the task, steps, evaluation, the arm's H-term and PER switches and bookkeeping; "
-           "config.json in each run directory): `paper` is the paper's Table 6 (PPO) or "
-           "Table 7 (DDPG), `cleanrl` CleanRL's defaults where they differ (PPO: 64x64 "
-           "networks, minibatch 64; DDPG: its ddpg_continuous_action.py settings); "
-           f"`{CUSTOM}` names the keys where it differs from the closest preset.", ""]
+def _task_tables(result: dict[str, Any], level: str) -> list[str]:
+    """One table per task (env id) of :func:`build_table`'s ``result``, headings at
+    ``level``, each with the footnotes of its pooled arms."""
+    out: list[str] = []
     rows = result["rows"]
     envs = list(dict.fromkeys(r["env"] for r in rows))
     if not envs:
         out += ["No finished runs.", ""]
     for env in envs:
         task = paper_task(env)
-        out += [f"## {env}" + (f" (paper: {task}-{PAPER_GYM_VERSION})" if task else ""), "",
+        out += [f"{level} {env}" + (f" (paper: {task}-{PAPER_GYM_VERSION})" if task else ""), "",
                 "| arm | preset | steps/seed | seeds | policy types | mean ± std | std ratio [95% CI] "
                 "| std reduction % [95% CI] | mean diff [95% CI] | paper: policy types "
                 "| paper: mean ± std | paper: std reduction % |",
@@ -587,11 +577,54 @@ def render_markdown(result: dict[str, Any], command: str) -> str:
         out.append("")
         if notes:
             out += [_pooled_note(n, rows) for n in notes] + [""]
+    return out
+
+
+def _section_markdown(sec: dict[str, Any]) -> list[str]:
+    """A ``--section``'s tables: its title, its runs, its task tables and family-wise view."""
+    paths = ", ".join(f"`{p}`" for p in sec["paths"])
+    out = [f"## {sec['title']}", "", f"Runs: {paths}. The same columns and statistics as "
+           "above; each arm compared with the baseline of its own section.", ""]
+    out += _task_tables(sec, "###")
+    out += _family_markdown(sec["std_ratio_family"], "###")
+    if sec["unfinished"]:
+        out += [f"Unfinished runs of this section: {len(sec['unfinished'])} (listed below).",
+                ""]
+    return out
+
+
+def render_markdown(result: dict[str, Any], command: str) -> str:
+    """``table2.md`` from :func:`build_table`'s result."""
+    out = ["# Table 2 / Table 8 regenerated from run directories", "",
+           f"Written by `{command}` (`paper_figs/table2.py`).", "",
+           f"Statistic: {result['statistic']}. Std reduction = 100 * (1 - std ratio), "
+           "std ratio = std(arm) / std(baseline); positive: the arm spreads less over seeds. "
+           "Mean diff = mean(arm) - mean(baseline), reward units. Baseline: PPO (lam 0) for "
+           "PPO arms, DDPG (lam 0, no PER) for DDPG arms; an arm with fewer seeds than its "
+           "baseline says so in its seeds cell (\"10 of the baseline's 20\"): its "
+           "comparisons are interim. Paper columns: Table 2 (Table 8 for "
+           "runs with D2 = 800), 20 seeds x 100 test episodes, MuJoCo v3; `*` marks a run "
+           "whose H-term setting is not the paper's (lam = 2^-3, raw rewards, H discount = "
+           "gamma, the table's D2 size). Policy types: ours are the gait labels in eval.json "
+           "(kspin.deep.gaits: rules on the simulator state, the majority over each seed's "
+           "recorded test episodes; validated by eye in docs/gaits.md), "
+           f"\"{NOT_CLASSIFIED}\" where a seed has none; the paper's were given by eye. "
+           "Preset: the `--preset` whose hyperparameters the run has (every config key but "
+           "the task, steps, evaluation, the arm's H-term and PER switches and bookkeeping; "
+           "config.json in each run directory): `paper` is the paper's Table 6 (PPO) or "
+           "Table 7 (DDPG), `cleanrl` CleanRL's defaults where they differ (PPO: 64x64 "
+           "networks, minibatch 64; DDPG: its ddpg_continuous_action.py settings); "
+           f"`{CUSTOM}` names the keys where it differs from the closest preset.", ""]
+    out += _task_tables(result, "##")
     out += _family_markdown(result["std_ratio_family"])
+    for sec in result.get("sections", []):
+        out += _section_markdown(sec)
     out += ["## Unfinished runs (no eval.json)", ""]
-    if result["unfinished"]:
+    unfinished = result["unfinished"] + [u for sec in result.get("sections", [])
+                                         for u in sec["unfinished"]]
+    if unfinished:
         out += ["| run | env | arm | seeds | steps done / total |", "|---|---|---|---|---|"]
-        for u in result["unfinished"]:
+        for u in unfinished:
             out.append(f"| `{u['path']}` | {u['env']} | {u['arm']} | {len(u['seeds'])} "
                        f"| {u['last_step']} / {u['total_steps']} |")
     else:
@@ -651,16 +684,29 @@ def main(argv: list[str] | None = None) -> int:
                          "(default docs/results/table2)")
     ap.add_argument("--n-resamples", type=int, default=DEFAULT_RESAMPLES,
                     help=f"bootstrap resamples per CI (default {DEFAULT_RESAMPLES})")
+    ap.add_argument("--section", nargs="+", action="append", default=[],
+                    metavar=("TITLE", "PATH"),
+                    help="a section of its own (repeatable): a title, then the run, sweep or "
+                         "archive directories of runs whose arms are compared among "
+                         "themselves only (e.g. another preset's stage)")
     args = ap.parse_args(argv)
+    for sec in args.section:
+        if len(sec) < 2:
+            ap.error(f"--section: got {sec}, accepted: a title and at least one path")
     out = args.out.with_suffix("") if args.out.suffix in (".md", ".json") else args.out
     t0 = time.perf_counter()
     try:
         result = build_table(find_runs(args.paths), args.n_resamples)
+        result["sections"] = [
+            {"title": title, "paths": [_shown(Path(p)) for p in paths],
+             **build_table(find_runs([Path(p) for p in paths]), args.n_resamples)}
+            for title, *paths in args.section]
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     cmd = "python paper_figs/table2.py " + " ".join(shlex.quote(str(p)) for p in args.paths) \
-        + f" --out {shlex.quote(str(args.out))}"
+        + "".join(" --section " + " ".join(shlex.quote(str(x)) for x in sec)
+                  for sec in args.section) + f" --out {shlex.quote(str(args.out))}"
     if args.n_resamples != DEFAULT_RESAMPLES:
         cmd += f" --n-resamples {args.n_resamples}"
     md, js = write(result, out, cmd)
@@ -670,7 +716,10 @@ def main(argv: list[str] | None = None) -> int:
               f"{_num(r['mean'])} ± {_num(r['std'])}"
               + ("" if red is None else f"  std reduction {_num(red)}%"))
     print(family_line(result["std_ratio_family"]))
-    for u in result["unfinished"]:
+    for sec in result["sections"]:
+        print(f"section {sec['title']!r}: {len(sec['rows'])} arm(s); "
+              + family_line(sec["std_ratio_family"]))
+    for u in result["unfinished"] + [u for sec in result["sections"] for u in sec["unfinished"]]:
         print(f"unfinished: {u['path']} ({u['last_step']} / {u['total_steps']} steps)")
     print(f"wrote {md} and {js} in {time.perf_counter() - t0:.1f} s")
     return 0

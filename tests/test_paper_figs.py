@@ -621,3 +621,41 @@ def test_empirical_claims_stationary_h(tmp_path: Path) -> None:
         "does not hold (lower in 0, higher in 1, no difference shown in 0 of 1 arm(s))")
 
     # the audit's command line with --results: tests/test_claims.py (one audit run for both)
+
+
+def test_table2_section_compares_its_arms_among_themselves(runs: dict[str, Path],
+                                                          tmp_path: Path) -> None:
+    """``--section TITLE PATHS``: another stage's runs (here the same PPO and PPO+H runs with
+    another network, as a preset change would give) get their own tables, their arms
+    compared with that section's baseline only; the main table is as without it."""
+    table2 = _script("table2")
+    other = tmp_path / "other"
+    for name in ("ppo", "pph"):
+        shutil.copytree(runs[name], other / name)
+        cfg = json.loads((other / name / "config.json").read_text())
+        (other / name / "config.json").write_text(json.dumps({**cfg, "hidden_sizes": [8, 8]}))
+    # the section's PPO differs from the main one: its seed 0 scores 50 more
+    ev = json.loads((other / "ppo" / "eval.json").read_text())
+    ev["seeds"]["0"]["returns"] = [r + 50.0 for r in ev["seeds"]["0"]["returns"]]
+    (other / "ppo" / "eval.json").write_text(json.dumps(ev))
+    plain, with_sec = tmp_path / "plain", tmp_path / "sec"
+    assert table2.main([str(runs["ppo"]), str(runs["pph"]), "--out", str(plain),
+                        "--n-resamples", "99"]) == 0
+    assert table2.main([str(runs["ppo"]), str(runs["pph"]), "--section", "Small networks",
+                        str(other), "--out", str(with_sec), "--n-resamples", "99"]) == 0
+    a, b = _strict_json(plain.with_suffix(".json")), _strict_json(with_sec.with_suffix(".json"))
+    assert a["rows"] == b["rows"]
+    (sec,) = b["sections"]
+    assert sec["title"] == "Small networks" and len(sec["paths"]) == 1
+    rows = {r["arm"]: r for r in sec["rows"]}
+    assert list(rows) == ["PPO", "PPO+H (K=4, lam=2^-3)"]
+    pph = rows["PPO+H (K=4, lam=2^-3)"]
+    assert pph["baseline"] == "PPO"
+    assert pph["mean_diff"] == pytest.approx(pph["mean"] - rows["PPO"]["mean"])
+    assert rows["PPO"]["mean"] != a["rows"][0]["mean"]  # its own, shifted PPO
+    md = with_sec.with_suffix(".md").read_text()
+    assert "## Small networks" in md and md.index("## Small networks") < md.index(
+        "## Unfinished runs")
+    assert "--section 'Small networks'" in b["command"]
+    with pytest.raises(SystemExit):
+        table2.main([str(runs["ppo"]), "--section", "only a title", "--out", str(plain)])
