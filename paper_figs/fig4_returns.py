@@ -2,7 +2,7 @@
 """Fig. 4 regenerated: training return vs environment steps, one panel per task.
 
     python paper_figs/fig4_returns.py PATHS... [--out docs/figures/fig4_returns.png]
-        [--column charts/episodic_return] [--smooth 1] [--no-per-seed]
+        [--column charts/episodic_return] [--smooth 1] [--no-per-seed] [--by-preset]
 
 PATHS: run directories, sweep directories (``index.json``) or folders of run directories
 (``kspin.deep.results.find_runs``); runs of one task with the same setup are pooled into one
@@ -11,7 +11,9 @@ seeds (thick) and a band of ± one std over seeds (ddof = 1), at each logged ite
 default column is the mean raw return of the training episodes that ended in an iteration
 (``docs/deep.md``, metrics.csv columns), so an iteration in which no episode ended has no
 value for that seed; ``--smooth N`` averages each seed over its last N logged iterations
-first. The paper's Fig. 4 compares DDPG, DDPG+PER, DDPG+H, PPO and PPO+H on six MuJoCo tasks.
+first. ``--by-preset``: each task gets one panel per ``--preset`` of its runs (the arms of
+each preset pooled among themselves), so that, say, the campaign's PPO and PPO+H
+(``--preset cleanrl``) stand beside the paper-preset stage's. The paper's Fig. 4 compares DDPG, DDPG+PER, DDPG+H, PPO and PPO+H on six MuJoCo tasks.
 
 The plotting helpers here (:func:`collect`, :func:`plot`) are shared with
 ``fig6_hvalues.py`` and ``fig7_k_ablation.py``.
@@ -23,7 +25,7 @@ import argparse
 import math
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +41,7 @@ from kspin.validation import invalid  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # arms, paper_numbers, as a script
 from arms import arm_sort_key, paper_arms  # noqa: E402
 from paper_numbers import TASKS, paper_task  # noqa: E402
-from table2 import MIXED, pooled_setups  # noqa: E402
+from table2 import CUSTOM, MIXED, pooled_setups, preset_of  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 COLUMN = "charts/episodic_return"
@@ -57,6 +59,11 @@ class ArmCurve:
     seeds: list[int]
     unfinished: int  # runs of the arm without eval.json
     mixed_setups: bool = False  # pooled from runs of different setups (table2.pooled_setups)
+    panel: str = ""  # the panel it is drawn in (by_preset: "<env>, --preset <name>"); "" = env
+
+    @property
+    def where(self) -> str:
+        return self.panel or self.env
 
 
 def smooth_trailing(values: np.ndarray, window: int) -> np.ndarray:
@@ -77,9 +84,12 @@ def smooth_trailing(values: np.ndarray, window: int) -> np.ndarray:
 
 
 def collect(records: Sequence[RunRecord], column: str, smooth: int = 1,
-            select: Callable[[dict[str, Any]], bool] | None = None) -> list[ArmCurve]:
+            select: Callable[[dict[str, Any]], bool] | None = None,
+            by_preset: bool = False) -> list[ArmCurve]:
     """The arms of ``records`` (those whose config ``select`` accepts) with their curves of
-    ``column``; arms without any metrics row are left out.
+    ``column``; arms without any metrics row are left out. ``by_preset``: the runs of each
+    ``--preset`` (``table2.preset_of``) are pooled into arms among themselves and drawn in
+    a panel of their own per task, so that the same arm under two presets stands side by side.
 
     Raises:
         ValueError: ``"paths: ..."`` when no run is given, ``"column: ..."`` when a run lacks
@@ -89,6 +99,13 @@ def collect(records: Sequence[RunRecord], column: str, smooth: int = 1,
         raise invalid("paths", [], "at least one kspin.deep run directory", got="no runs")
     if isinstance(smooth, bool) or not isinstance(smooth, int) or smooth < 1:
         raise invalid("smooth", smooth, "an int >= 1 (iterations)")
+    if by_preset:
+        parts: dict[str, list[RunRecord]] = {}
+        for rec in records:
+            parts.setdefault(preset_name(rec.config), []).append(rec)
+        return [replace(a, panel=f"{a.env}, {name}")
+                for name, recs in sorted(parts.items())
+                for a in collect(recs, column, smooth, select)]
     arms = []
     grouped = paper_arms(records)
     mixed = {(n["env"], n["arm"]) for n in pooled_setups(grouped)}
@@ -103,6 +120,16 @@ def collect(records: Sequence[RunRecord], column: str, smooth: int = 1,
                              unfinished=sum(not r.finished for r in recs),
                              mixed_setups=(env, label) in mixed))
     return arms
+
+
+def preset_name(config: dict[str, Any]) -> str:
+    """``"--preset paper"``, or for a config of no preset the closest one and the values in
+    which it differs (``"cleanrl preset but hidden_sizes=[32, 32]"``; ``table2.preset_of``)."""
+    p = preset_of(config)
+    if p["name"] != CUSTOM:
+        return f"--preset {p['name']}"
+    keys = [f"{k}={config.get(k)}" for k in p["differs"]]
+    return f"{p['closest']} preset but {', '.join(keys)}"
 
 
 def _env_order(env: str) -> tuple[int, str]:
@@ -133,12 +160,15 @@ def plot(arms: list[ArmCurve], out: Path, *, ylabel: str, title: str, per_seed: 
                       got="no run with a metrics row")
     styles = styles or {}
     arms = sorted(arms, key=order or (lambda a: (arm_sort_key(a.config), a.label)))
-    envs = sorted({a.env for a in arms}, key=_env_order)
+    first_env = {}
+    for a in arms:
+        first_env.setdefault(a.where, a.env)
+    panels = sorted(first_env, key=lambda w: (_env_order(first_env[w]), w))
     labels = list(dict.fromkeys(a.label for a in arms))
     cmap = plt.get_cmap("tab10")
     colors = {lab: cmap(i % 10) for i, lab in enumerate(x for x in labels if x not in styles)}
-    ncols = min(3, len(envs))
-    nrows = math.ceil(len(envs) / ncols)
+    ncols = min(3, len(panels))
+    nrows = math.ceil(len(panels) / ncols)
     width = max(5.2 * ncols, 7.5)
     texts = {lab: _legend_text(lab, arms) for lab in labels}
     col_in = 0.058 * max(len(t) for t in texts.values()) + 0.7  # legend column, 8 pt text
@@ -149,8 +179,8 @@ def plot(arms: list[ArmCurve], out: Path, *, ylabel: str, title: str, per_seed: 
     fig, axes = plt.subplots(nrows, ncols, figsize=(width, height), squeeze=False,
                              layout="constrained")
     handles: dict[str, Any] = {}
-    for ax, env in zip(axes.flat, envs, strict=False):
-        for a in (x for x in arms if x.env == env):
+    for ax, panel in zip(axes.flat, panels, strict=False):
+        for a in (x for x in arms if x.where == panel):
             st = {"color": colors.get(a.label), "linestyle": "-", **styles.get(a.label, {})}
             mean, std, _ = curve_band(a.values)
             if per_seed:
@@ -166,12 +196,12 @@ def plot(arms: list[ArmCurve], out: Path, *, ylabel: str, title: str, per_seed: 
                 ax.fill_between(a.steps[band], (mean - std)[band], (mean + std)[band],
                                 color=st["color"], alpha=0.18, linewidth=0)
             handles.setdefault(a.label, h)
-        ax.set_title(env)
+        ax.set_title(panel)
         ax.set_xlabel("environment steps per seed")
         ax.set_ylabel(ylabel)
         ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
         ax.grid(alpha=0.3)
-    for ax in list(axes.flat)[len(envs):]:
+    for ax in list(axes.flat)[len(panels):]:
         ax.set_visible(False)
     mixed_note = (f"\n{MIXED} pooled from runs of different setups (MuJoCo version, torch "
                   "threads; the archive's provenance.json)" if any(a.mixed_setups for a in arms)
@@ -203,11 +233,16 @@ def run_cli(argv: list[str] | None, *, description: str, default_out: str, colum
                     help="average each seed over its last N logged iterations (default 1: off)")
     ap.add_argument("--per-seed", action=argparse.BooleanOptionalAction, default=per_seed,
                     help=f"draw each seed's curve too (default {'on' if per_seed else 'off'})")
+    if prepare is None:
+        ap.add_argument("--by-preset", action="store_true",
+                        help="one panel per task and --preset: the same arm under two "
+                             "presets side by side")
     args = ap.parse_args(argv)
     try:
         records = find_runs(args.paths)
         if prepare is None:
-            arms, kw = collect(records, args.column, args.smooth), {}
+            arms, kw = collect(records, args.column, args.smooth,
+                               by_preset=args.by_preset), {}
         else:
             arms, kw = prepare(records, args)
         same = args.column == column
@@ -217,7 +252,8 @@ def run_cli(argv: list[str] | None, *, description: str, default_out: str, colum
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(f"wrote {out} ({len(arms)} arm-task curves, {len({a.env for a in arms})} tasks)")
+    print(f"wrote {out} ({len(arms)} arm-task curves, {len({a.env for a in arms})} tasks, "
+          f"{len({a.where for a in arms})} panels)")
     return 0
 
 

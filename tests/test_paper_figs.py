@@ -633,7 +633,7 @@ def test_table2_section_compares_its_arms_among_themselves(runs: dict[str, Path]
     for name in ("ppo", "pph"):
         shutil.copytree(runs[name], other / name)
         cfg = json.loads((other / name / "config.json").read_text())
-        (other / name / "config.json").write_text(json.dumps({**cfg, "hidden_sizes": [8, 8]}))
+        (other / name / "config.json").write_text(json.dumps({**cfg, "hidden_sizes": [5, 7]}))
     # the section's PPO differs from the main one: its seed 0 scores 50 more
     ev = json.loads((other / "ppo" / "eval.json").read_text())
     ev["seeds"]["0"]["returns"] = [r + 50.0 for r in ev["seeds"]["0"]["returns"]]
@@ -659,3 +659,28 @@ def test_table2_section_compares_its_arms_among_themselves(runs: dict[str, Path]
     assert "--section 'Small networks'" in b["command"]
     with pytest.raises(SystemExit):
         table2.main([str(runs["ppo"]), "--section", "only a title", "--out", str(plain)])
+
+
+def test_fig4_by_preset_puts_each_preset_in_a_panel(runs: dict[str, Path],
+                                                     tmp_path: Path) -> None:
+    """``--by-preset``: the same arms under another preset get a panel of their own, with the
+    same plain arm names (not the names two setups of one task get when pooled together)."""
+    fig4 = _script("fig4_returns")
+    other = tmp_path / "other"
+    for name in ("ppo", "pph"):
+        shutil.copytree(runs[name], other / name)
+        cfg = json.loads((other / name / "config.json").read_text())
+        (other / name / "config.json").write_text(json.dumps({**cfg, "hidden_sizes": [5, 7]}))
+    recs = find_runs([runs["ppo"], runs["pph"], other])
+    names = {fig4.preset_name(r.config) for r in recs}
+    assert len(names) == 2
+    arms = fig4.collect(recs, "charts/episodic_return", by_preset=True)
+    assert sorted({a.where for a in arms}) == sorted(f"{arms[0].env}, {n}" for n in names)
+    assert sorted(a.label for a in arms) == ["PPO", "PPO", "PPO+H (K=4, lam=2^-3)",
+                                             "PPO+H (K=4, lam=2^-3)"]
+    together = fig4.collect(recs, "charts/episodic_return")
+    assert len({a.where for a in together}) == 1 and any("[" in a.label for a in together)
+    out = tmp_path / "f4.png"
+    assert fig4.main([str(runs["ppo"]), str(runs["pph"]), str(other), "--by-preset",
+                      "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
