@@ -623,17 +623,23 @@ def test_empirical_claims_stationary_h(tmp_path: Path) -> None:
     # the audit's command line with --results: tests/test_claims.py (one audit run for both)
 
 
+def _other_network(runs: dict[str, Path], dest: Path) -> Path:
+    """Copies of the PPO and PPO+H runs with another network (another setup, as another
+    preset would give)."""
+    for name in ("ppo", "pph"):
+        shutil.copytree(runs[name], dest / name)
+        cfg = json.loads((dest / name / "config.json").read_text())
+        (dest / name / "config.json").write_text(json.dumps({**cfg, "hidden_sizes": [5, 7]}))
+    return dest
+
+
 def test_table2_section_compares_its_arms_among_themselves(runs: dict[str, Path],
                                                           tmp_path: Path) -> None:
     """``--section TITLE PATHS``: another stage's runs (here the same PPO and PPO+H runs with
     another network, as a preset change would give) get their own tables, their arms
     compared with that section's baseline only; the main table is as without it."""
     table2 = _script("table2")
-    other = tmp_path / "other"
-    for name in ("ppo", "pph"):
-        shutil.copytree(runs[name], other / name)
-        cfg = json.loads((other / name / "config.json").read_text())
-        (other / name / "config.json").write_text(json.dumps({**cfg, "hidden_sizes": [5, 7]}))
+    other = _other_network(runs, tmp_path / "other")
     # the section's PPO differs from the main one: its seed 0 scores 50 more
     ev = json.loads((other / "ppo" / "eval.json").read_text())
     ev["seeds"]["0"]["returns"] = [r + 50.0 for r in ev["seeds"]["0"]["returns"]]
@@ -666,11 +672,7 @@ def test_fig4_by_preset_puts_each_preset_in_a_panel(runs: dict[str, Path],
     """``--by-preset``: the same arms under another preset get a panel of their own, with the
     same plain arm names (not the names two setups of one task get when pooled together)."""
     fig4 = _script("fig4_returns")
-    other = tmp_path / "other"
-    for name in ("ppo", "pph"):
-        shutil.copytree(runs[name], other / name)
-        cfg = json.loads((other / name / "config.json").read_text())
-        (other / name / "config.json").write_text(json.dumps({**cfg, "hidden_sizes": [5, 7]}))
+    other = _other_network(runs, tmp_path / "other")
     recs = find_runs([runs["ppo"], runs["pph"], other])
     names = {fig4.preset_name(r.config) for r in recs}
     assert len(names) == 2
