@@ -5,6 +5,7 @@
     python paper_figs/claims.py --quick    # smaller grids, under a minute
     python paper_figs/claims.py --out DIR  # write DIR/claims.md and DIR/claims.json
     python paper_figs/claims.py --results docs/results/table2/stage*   # and the empirical rows
+        [--stage paper_preset docs/results/paper_preset/p1_hopper]     # another stage's rows
 
 The theoretical checks are in ``paper_figs/claims_theory.py`` (each computed with
 kspin.exact), the empirical rows (Table 2's spread and gaits per task, Fig. 4's DDPG family,
@@ -24,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # the claims_* modules
 
 from claims_report import write_reports  # noqa: E402
 from claims_theory import run_claims  # noqa: E402
-from empirical_claims import empirical_rows  # noqa: E402
+from empirical_claims import empirical_rows, stage_rows  # noqa: E402
 
 from kspin.deep.results import find_runs  # noqa: E402
 
@@ -40,17 +41,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results", nargs="+", type=Path, default=None, metavar="PATH",
                     help="run or sweep directories (or folders of them) for the empirical "
                          "rows, e.g. docs/results/table2/stage* (default: theoretical rows only)")
+    ap.add_argument("--stage", nargs="+", action="append", default=[], metavar=("NAME", "PATH"),
+                    help="another stage's std and gait rows (repeatable), from its own table "
+                         "(ids table2_std_<task>_NAME, ...): a name, then its run or sweep "
+                         "directories, e.g. paper_preset docs/results/paper_preset/p1_hopper")
     args = ap.parse_args(argv)
+    if any(len(st) < 2 for st in args.stage):
+        ap.error("--stage: accepted: a name and at least one path")
     t0 = time.perf_counter()
     records = find_runs(args.results) if args.results else None  # bad paths fail first
+    stages = [(name, find_runs([Path(p) for p in paths])) for name, *paths in args.stage]
     result = run_claims(quick=args.quick, seed=args.seed)
     if records is not None:
         result["rows"] += [{**r, "kind": "empirical"} for r in empirical_rows(records)]
+    for name, recs in stages:
+        result["rows"] += [{**r, "kind": "empirical"} for r in stage_rows(name, recs)]
     shown = [str(p.resolve().relative_to(ROOT)) if p.resolve().is_relative_to(ROOT)
              else str(p) for p in args.results or []]
     cmd = "python paper_figs/claims.py" + (" --quick" if args.quick else "") + (
         f" --seed {args.seed}" if args.seed else "") + (
-        " --results " + " ".join(shown) if shown else "")
+        " --results " + " ".join(shown) if shown else "") + "".join(
+        " --stage " + " ".join(st) for st in args.stage)
     write_reports(result, args.out / "claims.md", args.out / "claims.json", cmd)
     for r in result["rows"]:
         v = r["verdict"] if r["status"] == "computed" else r["status"]

@@ -76,6 +76,7 @@ from table2 import (  # noqa: E402
 
 from kspin.deep.results import RunRecord, algo_of, curves  # noqa: E402
 from kspin.deep.stats import DEFAULT_RESAMPLES, compare  # noqa: E402
+from kspin.validation import invalid  # noqa: E402
 
 #: "DDPG+H" in the verdicts: Table 7's DDPG (no PER) with the H-term at the paper's lam =
 #: 2^-3, K = 16, in whichever readings of the H-term's rewards were run (each judged).
@@ -542,6 +543,23 @@ def _stationary_row(per_arm: dict[tuple[str, str], dict[str, Any]]) -> dict[str,
 
 
 # ---------------------------------------------------------------------------------------
+
+
+def stage_rows(name: str, records: Sequence[RunRecord],
+               n_resamples: int = DEFAULT_RESAMPLES) -> list[dict[str, Any]]:
+    """Table 2's std and gait rows of another stage's runs (the paper-preset stage, say),
+    from a table of their own (its arms against its own PPO; ``table2.py --section``), for
+    the tasks where that stage has a PPO run: ids ``table2_std_<task>_<name>`` and
+    ``table2_gaits_<task>_<name>``, the section naming the stage."""
+    if not name.replace("_", "").isalnum():
+        raise invalid("name", name, "letters, digits and underscores (a claim id suffix)")
+    table = build_table(records, n_resamples)
+    rows, family = table["rows"], table.get("std_ratio_family")
+    tasks = [t for t in TASKS if any(r["env"] == GYM_IDS[t] and r["is_baseline"]
+                                     and algo_of(r["config"]) == "ppo" for r in rows)]
+    out = [std_row(t, rows, family) for t in tasks] + [gait_row(t, rows) for t in tasks]
+    return [{**r, "id": f"{r['id']}_{name}", "section": f"{r['section']} (stage {name})"}
+            for r in out]
 
 
 def empirical_rows(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPLES

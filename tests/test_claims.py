@@ -28,7 +28,8 @@ def audit(tmp_path_factory) -> dict:
     _fake_run(results / "ppo", PPO_CFG, [3000.0 + s for s in range(20)], gaits, [-1.0] * 20,
               h_last)
     proc = subprocess.run([sys.executable, str(ROOT / "paper_figs/claims.py"), "--quick",
-                           "--out", str(out), "--results", str(results)], capture_output=True,
+                           "--out", str(out), "--results", str(results),
+                           "--stage", "again", str(results)], capture_output=True,
                           text=True, cwd=ROOT, timeout=600,  # a hang guard: ~12 s alone
                           env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stderr
@@ -42,7 +43,9 @@ def test_the_command_line_adds_the_empirical_claims(audit, tmp_path) -> None:
     assert "## The paper's empirical claims, against this project's runs" in md
     assert "--results" in md.splitlines()[2]
     emp = [x for x in audit["json"]["rows"] if x.get("kind") == "empirical"]
-    assert {x["id"] for x in emp} >= {"table2_std_hopper", "fig6_hvalue", "fig4_ddpg_hopper"}
+    assert {x["id"] for x in emp} >= {"table2_std_hopper", "fig6_hvalue", "fig4_ddpg_hopper",
+                                      "table2_std_hopper_again", "table2_gaits_hopper_again"}
+    assert "--stage again" in md.splitlines()[2]
     bad = subprocess.run([sys.executable, str(ROOT / "paper_figs/claims.py"), "--quick",
                           "--out", str(tmp_path), "--results", str(tmp_path / "nothing")],
                          cwd=ROOT, capture_output=True, text=True, timeout=120,

@@ -686,3 +686,24 @@ def test_fig4_by_preset_puts_each_preset_in_a_panel(runs: dict[str, Path],
     assert fig4.main([str(runs["ppo"]), str(runs["pph"]), str(other), "--by-preset",
                       "--out", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_stage_rows_are_the_stage_against_its_own_ppo(tmp_path: Path) -> None:
+    """``empirical_claims.stage_rows``: another stage's std and gait rows come from its own
+    table (its PPO+H against its own PPO) for its tasks only, under suffixed ids."""
+    ec = _script("empirical_claims")
+    rng = np.random.default_rng(1)
+    h = ([1.0] * 20, [0.5] * 20)
+    _fake_run(tmp_path / "ppo", PPO_CFG, (1500 + 800 * rng.standard_normal(20)).tolist(),
+              ["diving"] * 12 + ["hopping"] * 8, *h)
+    _fake_run(tmp_path / "pph", PPH_CFG, (1500 + 80 * rng.standard_normal(20)).tolist(),
+              ["hopping"] * 20, *h)
+    rows = {r["id"]: r for r in ec.stage_rows("paper_preset", find_runs([tmp_path]),
+                                             n_resamples=999)}
+    assert sorted(rows) == ["table2_gaits_hopper_paper_preset", "table2_std_hopper_paper_preset"]
+    std = rows["table2_std_hopper_paper_preset"]
+    assert std["section"] == "Sec. 5.3, Table 2 (stage paper_preset)"
+    assert std["numbers"]["ppo"]["n_seeds"] == 20 and std["verdict"].startswith("holds")
+    assert rows["table2_gaits_hopper_paper_preset"]["verdict"].startswith("holds")
+    with pytest.raises(ValueError, match="^name: got 'a b'"):
+        ec.stage_rows("a b", find_runs([tmp_path]))
