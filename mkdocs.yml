@@ -39,7 +39,7 @@ plugins:
         python:
           paths: [.]
           options:
-            docstring_style: numpy
+            docstring_style: auto
             show_source: false
             show_root_heading: true
             show_root_full_path: true

@@ -279,12 +279,16 @@ def render_rollout(
     """Record one episode of ``act``, label it, and write its GIF and/or filmstrip.
 
     Args:
-        env_id, act, reset_seed, env_kwargs, max_steps: as
-            :func:`kspin.deep.gaits.record_trace`.
+        env_id: as :func:`kspin.deep.gaits.record_trace`.
+        act: as :func:`kspin.deep.gaits.record_trace`.
+        reset_seed: as :func:`kspin.deep.gaits.record_trace`.
+        env_kwargs: as :func:`kspin.deep.gaits.record_trace`.
+        max_steps: as :func:`kspin.deep.gaits.record_trace`.
         gif: GIF path (``None``: none).
         strip: filmstrip PNG path (``None``: none).
         frames: filmstrip frames.
-        width, height: frame size (pixels).
+        width: frame width (pixels).
+        height: frame height (pixels).
         fps: GIF playback frames per second (about real time).
         max_gif_frames: at most this many GIF frames (the stride grows).
         title: first header line of the filmstrip.

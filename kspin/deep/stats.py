@@ -594,7 +594,8 @@ def pairwise_action_distance(actions: Any, low: Any, high: Any) -> np.ndarray:
     Args:
         actions: ``[n_seeds, P, act_dim]``, seed ``i``'s deterministic action on probe state
             ``x`` (clipped to the bounds, as it acts in the env).
-        low, high: the action bounds, ``[act_dim]`` (or scalars).
+        low: the action lower bounds, ``[act_dim]`` (or a scalar).
+        high: the action upper bounds, ``[act_dim]`` (or a scalar).
 
     Returns:
         ``[n_seeds, n_seeds]``, symmetric, zero diagonal.
@@ -678,9 +679,11 @@ def compare_agreement(
             on the probe set, at least 2 seeds.
         actions_b: ``[n_b, P, act_dim]`` of ``b``'s seeds (e.g. PPO+H) on the *same* probe
             states (the same ``P``).
-        low, high: the action bounds.
-        confidence, n_resamples: of the bootstrap CI (BCa, percentile where BCa is
-            undefined, as :func:`compare`).
+        low: the action lower bounds.
+        high: the action upper bounds.
+        confidence: of the bootstrap CI (BCa, percentile where BCa is undefined, as
+            :func:`compare`).
+        n_resamples: bootstrap resamples of the CI.
         rng: int seed or numpy Generator.
 
     Returns:

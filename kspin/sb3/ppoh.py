@@ -107,8 +107,9 @@ class PPOH(PPO):
     """Stable-Baselines3's PPO with the H-term of eq. (17) on D2 windows (module docstring).
 
     Args:
-        policy, env: as ``stable_baselines3.PPO`` (a flat ``Box`` observation space, a ``Box``
-            action space).
+        policy: as ``stable_baselines3.PPO``.
+        env: as ``stable_baselines3.PPO`` (a flat ``Box`` observation space, a ``Box`` action
+            space).
         lam: H-term temperature lambda (Table 6: 2^-3); 0 is SB3's PPO exactly.
         k: window length K (Table 6: 16); at most the env's time limit.
         h_gamma: the H-term's discount; ``None`` uses ``gamma`` (the paper), the authors'
