@@ -314,6 +314,11 @@ def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
         base = by_key[(r["env"], r["baseline"])]
         c = compare(base["per_seed_means"], r["per_seed_means"], conf, n_resamples, rng=RNG)
         r["std_ratio_ci_familywise"] = _ci(c.std_ratio_ci)
+        # the percentile intervals of the same resamples, per task and family-wise: how much
+        # the reading depends on BCa's corrections (large at 99.17% on a two-mode sample)
+        pct = {lvl: _ci(compare(base["per_seed_means"], r["per_seed_means"], lvl,
+                                n_resamples, rng=RNG, method="percentile").std_ratio_ci)
+               for lvl in (CONFIDENCE, conf)}
         task = paper_task(r["env"])
         assert task is not None
         paper_ppo = paper_entry(task, None)
@@ -324,7 +329,11 @@ def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
             "baseline_n_seeds": base["n_seeds"], "std_ratio": r["std_ratio_vs_ppo"],
             "std_ratio_ci": r["std_ratio_ci"], "per_task": ci_side(r["std_ratio_ci"]),
             "std_ratio_ci_familywise": r["std_ratio_ci_familywise"],
-            "familywise": ci_side(r["std_ratio_ci_familywise"]), "ppo_mean": base["mean"],
+            "familywise": ci_side(r["std_ratio_ci_familywise"]),
+            "std_ratio_ci_percentile": pct[CONFIDENCE],
+            "per_task_percentile": ci_side(pct[CONFIDENCE]),
+            "std_ratio_ci_familywise_percentile": pct[conf],
+            "familywise_percentile": ci_side(pct[conf]), "ppo_mean": base["mean"],
             "paper_ppo_mean": None if paper_ppo is None else paper_ppo["mean"],
             "ppo_share_of_paper": share})
     count = lambda key, side: sum(t[key] == side for t in tasks)  # noqa: E731
@@ -334,6 +343,10 @@ def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
             "n_below_familywise": count("familywise", "below"),
             "n_above": count("per_task", "above"),
             "n_above_familywise": count("familywise", "above"),
+            "n_below_percentile": count("per_task_percentile", "below"),
+            "n_above_percentile": count("per_task_percentile", "above"),
+            "n_below_familywise_percentile": count("familywise_percentile", "below"),
+            "n_above_familywise_percentile": count("familywise_percentile", "above"),
             "chance_one_by_chance": 1.0 - CONFIDENCE ** m}
 
 
@@ -429,13 +442,14 @@ def _num(x: float | None, nd: int = 1) -> str:
     return f"{x:.{nd}f}"
 
 
-def _civ(ci: dict[str, Any] | None, nd: int = 1) -> str:
+def _civ(ci: dict[str, Any] | None, nd: int = 1, shown: str = "BCa") -> str:
+    """``[low, high]``, the method named when it is not ``shown`` (the column's)."""
     if ci is None or ci.get("method") is None:
         return "n/a"
     # to_dict() writes an infinite bound as null: the only way a defined interval has one
     lo = "-inf" if ci["low"] is None else _num(ci["low"], nd)
     hi = "inf" if ci["high"] is None else _num(ci["high"], nd)
-    tag = "" if ci["method"] == "BCa" else f", {ci['method']}"
+    tag = "" if ci["method"] == shown else f", {ci['method']}"
     return f"[{lo}, {hi}{tag}]"
 
 
@@ -502,15 +516,36 @@ def _family_markdown(fam: dict[str, Any], level: str = "##") -> list[str]:
     if not fam["tasks"]:
         return out + ["No task has both PPO and this arm.", ""]
     out += [f"| task | seeds (PPO+H / PPO) | std ratio | 95% CI | per task | {pct} CI "
-            "(Bonferroni) | family-wise | PPO / paper |", "|---|---|---|---|---|---|---|---|"]
+            "(Bonferroni) | family-wise | percentile: 95% CI | percentile: "
+            f"{pct} CI | PPO / paper |", "|---|---|---|---|---|---|---|---|---|---|"]
     for t in fam["tasks"]:
         share = "n/a" if t["ppo_share_of_paper"] is None \
             else f"{100 * t['ppo_share_of_paper']:.0f}%"
         out.append(f"| {t['env']} | {t['n_seeds']} / {t['baseline_n_seeds']} "
                    f"| {_num(t['std_ratio'], 2)} | {_civ(t['std_ratio_ci'], 2)} "
                    f"| {_SIDE[t['per_task']]} | {_civ(t['std_ratio_ci_familywise'], 2)} "
-                   f"| {_SIDE[t['familywise']]} | {share} |")
-    return out + ["", family_line(fam), ""]
+                   f"| {_SIDE[t['familywise']]} "
+                   f"| {_civ(t.get('std_ratio_ci_percentile'), 2, 'percentile')} "
+                   f"| {_civ(t.get('std_ratio_ci_familywise_percentile'), 2, 'percentile')} "
+                   f"| {share} |")
+    return out + ["", family_line(fam), "", percentile_line(fam), ""]
+
+
+def percentile_line(fam: dict[str, Any]) -> str:
+    """The family-wise view's sentence for the percentile intervals of the same resamples."""
+    names = lambda key, side: ", ".join(  # noqa: E731
+        t["task"] for t in fam["tasks"] if t.get(key) == side) or "none"
+    m = fam["n_tests"]
+    n_fw = fam.get("n_below_familywise_percentile", 0) + fam.get("n_above_familywise_percentile",
+                                                                 0)
+    return ("Sensitivity: the percentile intervals of the same resamples exclude 1 on "
+            f"{fam.get('n_below_percentile', 0) + fam.get('n_above_percentile', 0)} of {m} "
+            f"tasks per task (below: {names('per_task_percentile', 'below')}; above: "
+            f"{names('per_task_percentile', 'above')}) and on {n_fw} of {m} family-wise (below: "
+            f"{names('familywise_percentile', 'below')}; above: "
+            f"{names('familywise_percentile', 'above')}). BCa is the reported method; where "
+            "the two disagree, the reading depends on the interval's construction, not only "
+            "on the data.")
 
 
 def seed_range(seeds: list[int]) -> str:

@@ -527,6 +527,14 @@ def test_std_ratio_family_wise_and_the_regime_rule(tmp_path: Path) -> None:
     assert "| Swimmer-v5 | 20 / 20 | 0.62 |" in md and "| below 1: smaller spread |" in md
     assert "excludes 1 on 1 of 6 (below: Swimmer; above: none)" in md
     assert "26% (1 - 0.95^6)" in md and "it excludes 1 on 0 of 6" in md
+    # the percentile intervals of the same resamples beside BCa's, per task and family-wise
+    for t in fam["tasks"]:
+        for key in ("std_ratio_ci_percentile", "std_ratio_ci_familywise_percentile"):
+            assert t[key]["method"] == "percentile"
+            assert t[key]["low"] < t["std_ratio"] < t[key]["high"]
+        wide, narrow = t["std_ratio_ci_familywise_percentile"], t["std_ratio_ci_percentile"]
+        assert wide["low"] <= narrow["low"] and narrow["high"] <= wide["high"]
+    assert "Sensitivity: the percentile intervals of the same resamples exclude 1 on" in md
 
     rows = _rows_by_id(tasks)
     v = rows["table2_std_swimmer"]["verdict"]

@@ -35,6 +35,9 @@ Conventions
   distribution of a std or a ratio of stds), and it handles statistics of two independent
   samples (resampling each separately, with the BCa acceleration from a jackknife over
   both). Its numbers therefore differ from the percentile intervals in ``docs/results.md``.
+  :func:`compare` takes ``method="percentile"`` for the percentile interval of the same
+  resamples (a sensitivity check: at extreme levels, a Bonferroni-adjusted one say, BCa's
+  corrections can move a bound far on a skewed or two-mode sample).
 * **Reproducibility**: every function that resamples takes a required ``rng`` (an int seed
   or a :class:`numpy.random.Generator`); an int gives the same result on every call (a
   Generator passed in is advanced). The CIs of one call are drawn one after another from
@@ -78,6 +81,7 @@ from kspin.deep.divergence import describe
 from kspin.validation import invalid
 
 __all__ = [
+    "CI_METHODS",
     "STD_DDOF",
     "AgreementComparison",
     "Comparison",
@@ -364,6 +368,9 @@ def iqm(x: Any) -> float:
     return float(_iqm(_sample(x, "x")))
 
 
+CI_METHODS = ("BCa", "percentile")
+
+
 def _ci(
     data: tuple[np.ndarray, ...],
     statistic: Callable[..., np.ndarray],
@@ -371,8 +378,10 @@ def _ci(
     confidence: float,
     n_resamples: int,
     gen: np.random.Generator,
+    method: str = "BCa",
 ) -> Interval:
-    """BCa interval of ``statistic`` over ``data`` (independent samples), see module doc."""
+    """BCa (or, with ``method="percentile"``, percentile) interval of ``statistic`` over
+    ``data`` (independent samples), see module doc."""
     if not math.isfinite(point) or any(x.size < 2 for x in data):
         return _UNDEFINED
     batch = max(1, _BATCH_CELLS // sum(x.size for x in data))
@@ -388,12 +397,12 @@ def _ci(
             return _UNDEFINED
         prev = SimpleNamespace(bootstrap_distribution=dist)
         # ... then form BCa (or, where BCa is undefined, percentile) from the kept ones
-        for method in ("BCa", "percentile"):
+        for m in CI_METHODS[CI_METHODS.index(method):]:
             r = stats.bootstrap(data, statistic, n_resamples=0, bootstrap_result=prev,
-                                method=method, **common, **{_RNG_KW: gen})
+                                method=m, **common, **{_RNG_KW: gen})
             lo, hi = float(r.confidence_interval.low), float(r.confidence_interval.high)
             if not (math.isnan(lo) or math.isnan(hi)):
-                return Interval(lo, hi, method)
+                return Interval(lo, hi, m)
     return _UNDEFINED
 
 
@@ -447,6 +456,7 @@ def compare(
     n_resamples: int = DEFAULT_RESAMPLES,
     *,
     rng: Rng,
+    method: str = "BCa",
 ) -> Comparison:
     """Configuration ``b`` against baseline ``a``: ratio and reduction of the std, mean shift.
 
@@ -460,6 +470,9 @@ def compare(
         confidence: confidence level of the two-sided CIs, in (0, 1).
         n_resamples: bootstrap resamples per CI.
         rng: int seed or numpy Generator (the ratio's CI is drawn first, then the mean's).
+        method: ``"BCa"`` (the default; percentile where BCa is undefined) or
+            ``"percentile"``: the interval formed from the resamples. The same ``rng`` gives
+            the same resamples either way, so the two can be read side by side.
 
     Returns:
         :class:`Comparison`. ``std_a == 0`` gives ``std_ratio`` ``inf`` (or NaN if
@@ -471,9 +484,11 @@ def compare(
     """
     xa, xb = _sample(a, "a"), _sample(b, "b")
     gen = _options(confidence, n_resamples, rng)
+    if method not in CI_METHODS:
+        raise invalid("method", method, f"one of {list(CI_METHODS)}")
     conf, nres = float(confidence), int(n_resamples)
     ratio = float(_std_ratio(xa, xb))
-    ratio_ci = _ci((xa, xb), _std_ratio, ratio, conf, nres, gen)
+    ratio_ci = _ci((xa, xb), _std_ratio, ratio, conf, nres, gen, method)
     red_ci = (_UNDEFINED if ratio_ci.method is None
               else Interval(100.0 * (1.0 - ratio_ci.high), 100.0 * (1.0 - ratio_ci.low),
                             ratio_ci.method))
@@ -490,7 +505,7 @@ def compare(
         std_reduction_pct=100.0 * (1.0 - ratio),
         std_reduction_pct_ci=red_ci,
         mean_diff=diff,
-        mean_diff_ci=_ci((xa, xb), _mean_diff, diff, conf, nres, gen),
+        mean_diff_ci=_ci((xa, xb), _mean_diff, diff, conf, nres, gen, method),
         confidence=conf,
         n_resamples=nres,
     )

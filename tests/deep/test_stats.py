@@ -374,3 +374,22 @@ def test_probe_states_draw_per_episode_without_replacement() -> None:
 def test_agreement_refuses_bad_input_naming_it(call, message) -> None:
     with pytest.raises(ValueError, match=message):
         call()
+
+
+def test_compare_percentile_is_the_percentile_of_the_same_resamples() -> None:
+    """``method="percentile"``: the quantiles of the bootstrap distribution BCa also uses
+    (same rng, same resamples), computed here by hand; the point values do not change."""
+    rng = np.random.default_rng(7)
+    a, b = rng.normal(0, 3, 20), np.concatenate([rng.normal(0, 1, 14), rng.normal(8, 1, 6)])
+    bca = compare(a, b, n_resamples=R, rng=3)
+    pct = compare(a, b, n_resamples=R, rng=3, method="percentile")
+    assert bca.std_ratio_ci.method == "BCa" and pct.std_ratio_ci.method == "percentile"
+    assert (pct.std_ratio, pct.mean_diff) == (bca.std_ratio, bca.mean_diff)
+    res = stats.bootstrap((a, b), lambda x, y, axis=-1: np.std(y, ddof=1, axis=axis)
+                          / np.std(x, ddof=1, axis=axis), n_resamples=R, paired=False,
+                          vectorized=True, method="percentile", rng=np.random.default_rng(3))
+    dist = np.sort(res.bootstrap_distribution)
+    assert pct.std_ratio_ci.low == pytest.approx(np.quantile(dist, 0.025), rel=0.02)
+    assert pct.std_ratio_ci.high == pytest.approx(np.quantile(dist, 0.975), rel=0.02)
+    with pytest.raises(ValueError, match="^method: got 'bca'"):
+        compare(a, b, n_resamples=R, rng=3, method="bca")
