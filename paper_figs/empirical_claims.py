@@ -38,6 +38,10 @@ The claims (the paper's words in each row's "paper" cell):
   H-values": per arm with raw-reward H values (min-max and scaled ones are relative to each
   seed's own statistics), the final H value of the seeds whose test episodes show the
   stationary gait against the other seeds, Bonferroni-corrected bootstrap CIs.
+* ``sac_std_<task>`` (not in the paper; this project's question, :func:`sac_rows`): SAC+H
+  spreads less over seeds than SAC without a lower return, per task and family-wise over
+  HalfCheetah and Hopper (stages S1 and S2, ``benchmarks/sac/``); rows appear once SAC runs
+  are given.
 
 A claim whose runs do not exist yet gets a row marked ``not computed`` naming what is missing.
 """
@@ -75,7 +79,7 @@ from table2 import (  # noqa: E402
 )
 
 from kspin.deep.results import RunRecord, algo_of, curves  # noqa: E402
-from kspin.deep.stats import DEFAULT_RESAMPLES, compare  # noqa: E402
+from kspin.deep.stats import DEFAULT_RESAMPLES, bonferroni_confidence, compare  # noqa: E402
 from kspin.validation import invalid  # noqa: E402
 
 #: "DDPG+H" in the verdicts: Table 7's DDPG (no PER) with the H-term at the paper's lam =
@@ -92,6 +96,7 @@ H_END_FRACTION = 0.1
 #: The significance level of the one-sided gait test and (Bonferroni-split) of the H tests.
 ALPHA = 0.05
 DDPG_TASKS = ("HalfCheetah", "Hopper")  # the DDPG family's stage of the campaign
+SAC_TASKS = ("HalfCheetah", "Hopper")  # stages S1 and S2 (benchmarks/sac/)
 
 
 def _lam(config: Mapping[str, Any]) -> float:
@@ -393,6 +398,96 @@ def ddpg_row(task: str, rows: list[dict[str, Any]],
 
 
 # ---------------------------------------------------------------------------------------
+# SAC and SAC+H (this project's question, not a claim of the paper; benchmarks/sac/)
+
+
+def _sac_h_arms(rows: list[dict[str, Any]], env: str) -> list[dict[str, Any]]:
+    return [r for r in rows if r["env"] == env and algo_of(r["config"]) == "sac"
+            and _lam(r["config"]) > 0.0]
+
+
+def sac_rows(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
+             ) -> list[dict[str, Any]]:
+    """``sac_std_<task>`` for the tasks of :data:`SAC_TASKS`: does SAC+H (the H-term of eq.
+    (17) on SAC's own actor) spread less over seeds than SAC, without a lower return?
+
+    Written before any SAC+H run trained (with ``benchmarks/sac/README.md``'s rule). The
+    SAC+H arm is the one every task with SAC+H runs has (stage S2's pick, which S1 has too);
+    where tasks share none, a task's only SAC+H arm. Per task: the std ratio and the mean
+    difference against SAC with BCa 95% CIs; family-wise: the same at ``1 - 0.05 / m`` over
+    the ``m`` tasks that have both arms (Bonferroni). The verdict: **holds** when the std
+    ratio's family-wise CI is below 1 and the mean difference's 95% CI is not below 0;
+    **holds only per task** when only the 95% CI is below 1; **does not hold** when the
+    spread grows (std ratio CI above 1) or the return drops (mean difference CI below 0, a
+    smaller spread at a lower return included, as DDPG+H's on Hopper); else **not shown**.
+    """
+    envs = [GYM_IDS[t] for t in SAC_TASKS]
+    labels = [{r["arm"] for r in _sac_h_arms(rows, e)} for e in envs]
+    common = set.intersection(*[x for x in labels if x]) if any(labels) else set()
+    picked: dict[str, dict[str, Any] | None] = {}
+    for env in envs:
+        arms = _sac_h_arms(rows, env)
+        mine = [r for r in arms if r["arm"] in common] if len(common) == 1 else arms
+        picked[env] = mine[0] if len(mine) == 1 else None
+    bases = {e: _find(rows, e, lambda c: _is_plain(c, "sac"), "SAC") for e in envs}
+    both = [e for e in envs if picked[e] is not None and bases[e][0] is not None]
+    conf_fw = bonferroni_confidence(CONFIDENCE, max(len(both), 1))
+    out = []
+    for task, env in zip(SAC_TASKS, envs, strict=True):
+        cid, sec = f"sac_std_{task.lower()}", "kspin: SAC+H (not in the paper)"
+        says = ("(this project's question, not a claim of the paper) SAC+H, the H-term of "
+                f"eq. (17) on SAC's stochastic actor, reduces SAC's across-seed std of the test "
+                f"return on {task} without lowering its mean, as Table 2 says of PPO+H")
+        how = ("SAC+H (the arm both tasks have) against SAC: std ratio and mean difference, "
+               "BCa bootstrap 95% CIs, seeds resampled independently per arm; family-wise: "
+               f"Bonferroni over the {len(both)} task(s) with both arms")
+        base, why = bases[env]
+        arm = picked[env]
+        if base is None or arm is None:
+            why = why or (f"no single SAC+H arm on {env} (arms: "
+                          f"{sorted(r['arm'] for r in _sac_h_arms(rows, env)) or 'none'})")
+            out.append(claim_row(cid, sec, says, how, {}, "-", "-",
+                                 status=f"not computed: {why}"))
+            continue
+        a, b = base["per_seed_means"], arm["per_seed_means"]
+        c = compare(a, b, CONFIDENCE, n_resamples, rng=RNG)
+        fw = compare(a, b, conf_fw, n_resamples, rng=RNG)
+        ci, fci, dci = (c.std_ratio_ci.to_dict(), fw.std_ratio_ci.to_dict(),
+                        c.mean_diff_ci.to_dict())
+        sb, fb, db = _bounds(ci), _bounds(fci), _bounds(dci)
+        summ = (f"{env}, {arm['n_seeds']} vs {base['n_seeds']} seeds: SAC {_f(base['mean'])} "
+                f"± {_f(base['std'])}; {arm['arm']} {_f(arm['mean'])} ± {_f(arm['std'])}; std "
+                f"ratio {_f(c.std_ratio, 2)} (95% CI {_fmt_ci(ci)}; Bonferroni "
+                f"{100 * conf_fw:.2f}% CI {_fmt_ci(fci)}); mean difference "
+                f"{_f(c.mean_diff, sign=True)} (CI {_fmt_ci(dci, 1)})")
+        if sb is None or db is None:
+            verdict = "not shown: an interval is undefined (too few seeds, or a zero std)"
+        elif db[1] < 0.0:
+            verdict = ("does not hold: the return drops (mean difference "
+                       f"{_f(c.mean_diff, sign=True)}, CI {_fmt_ci(dci, 1)})"
+                       + ("; its smaller spread is seeds held low" if sb[1] < 1.0 else ""))
+        elif sb[0] > 1.0:
+            verdict = (f"does not hold: the spread grows (ratio {c.std_ratio:.2f}, 95% CI "
+                       f"{_fmt_ci(ci)})")
+        elif fb is not None and fb[1] < 1.0:
+            verdict = (f"holds (ratio {c.std_ratio:.2f}, family-wise CI {_fmt_ci(fci)}; "
+                       f"mean difference CI {_fmt_ci(dci, 1)})")
+        elif sb[1] < 1.0:
+            verdict = (f"holds only per task (ratio {c.std_ratio:.2f}, 95% CI {_fmt_ci(ci)}); "
+                       f"family-wise ({100 * conf_fw:.2f}% CI {_fmt_ci(fci)}): no reduction shown")
+        else:
+            verdict = f"not shown: the ratio's 95% CI {_fmt_ci(ci)} contains 1"
+        nums = {"env": env, "sac": {k: base[k] for k in ("n_seeds", "mean", "std")},
+                "sac_h": {k: arm[k] for k in ("arm", "n_seeds", "mean", "std")},
+                "std_ratio": c.std_ratio, "std_ratio_ci": ci, "std_ratio_ci_familywise": fci,
+                "familywise_confidence": conf_fw, "n_tests": len(both),
+                "mean_diff": c.mean_diff, "mean_diff_ci": dci,
+                "gait_counts": {"sac": base.get("gait_counts"), "sac_h": arm.get("gait_counts")}}
+        out.append(claim_row(cid, sec, says, how, nums, summ, verdict))
+    return out
+
+
+# ---------------------------------------------------------------------------------------
 # H values (Fig. 6, Sec. 5.3)
 
 
@@ -570,5 +665,7 @@ def empirical_rows(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESA
     out = [std_row(t, rows, family) for t in TASKS]
     out += [gait_row(t, rows) for t in TASKS]
     out += [ddpg_row(t, rows, table.get("pooled_setups")) for t in DDPG_TASKS]
+    if any(algo_of(r["config"]) == "sac" for r in rows):  # SAC's rows once it has runs
+        out += sac_rows(rows, n_resamples)
     out += hvalue_rows(records)
     return out

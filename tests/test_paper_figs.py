@@ -715,3 +715,53 @@ def test_stage_rows_are_the_stage_against_its_own_ppo(tmp_path: Path) -> None:
     assert rows["table2_gaits_hopper_paper_preset"]["verdict"].startswith("holds")
     with pytest.raises(ValueError, match="^name: got 'a b'"):
         ec.stage_rows("a b", find_runs([tmp_path]))
+
+
+SAC_CFG = {"algo": "sac", "env_id": "HalfCheetah-v5", "lam": 0.0, "k": 16, "gamma": 0.99,
+           "h_gamma": None, "h_reward_norm": "none", "total_steps": 1000,
+           "hidden_sizes": [256, 256]}
+
+
+def test_sac_rows_pick_the_common_arm_and_follow_the_intervals(tmp_path: Path) -> None:
+    """``sac_std_<task>``: the SAC+H arm both tasks have is the one judged; a clearly smaller
+    spread on both tasks holds family-wise; a lower return does not hold whatever the spread;
+    no SAC+H run on a task is not computed."""
+    ec = _script("empirical_claims")
+    table2 = _script("table2")
+    rng = np.random.default_rng(3)
+    h = ([1.0] * 20, [0.5] * 20)
+    sach = {**SAC_CFG, "lam": 2.0 ** -9, "h_reward_norm": "minmax", "h_gamma": 0.8}
+    other = {**sach, "lam": 2.0 ** -3}
+    for env, tight_mean in (("HalfCheetah-v5", 6000.0), ("Hopper-v5", 3000.0)):
+        d = tmp_path / env
+        _fake_run(d / "sac", {**SAC_CFG, "env_id": env},
+                  (tight_mean + 1000 * rng.standard_normal(20)).tolist(), ["running"] * 20, *h)
+        _fake_run(d / "sach", {**sach, "env_id": env},
+                  (tight_mean + 100 * rng.standard_normal(20)).tolist(), ["running"] * 20, *h)
+    # a second SAC+H arm on HalfCheetah only (S1's grid): not the one judged
+    _fake_run(tmp_path / "HalfCheetah-v5" / "other", {**other, "env_id": "HalfCheetah-v5"},
+              (1000 + 10 * rng.standard_normal(20)).tolist(), ["running"] * 20, *h)
+    rows = table2.build_table(find_runs([tmp_path / "HalfCheetah-v5", tmp_path / "Hopper-v5"]),
+                              n_resamples=999)["rows"]
+    got = {r["id"]: r for r in ec.sac_rows(rows, n_resamples=999)}
+    assert sorted(got) == ["sac_std_halfcheetah", "sac_std_hopper"]
+    for r in got.values():
+        assert r["verdict"].startswith("holds ("), r["verdict"]
+        assert r["numbers"]["sac_h"]["arm"].startswith("SAC+H authors' variant (K=16, lam=2^-9")
+        assert r["numbers"]["n_tests"] == 2
+        assert r["numbers"]["familywise_confidence"] == pytest.approx(0.975)
+    # the judged arm at a lower return: does not hold, its smaller spread named
+    low = [dict(r) for r in rows]
+    for r in low:
+        if r["arm"].startswith("SAC+H") and "2^-9" in r["arm"]:
+            r["per_seed_means"] = [x - 2000.0 for x in r["per_seed_means"]]
+    v = {r["id"]: r["verdict"] for r in ec.sac_rows(low, n_resamples=999)}
+    assert all(x.startswith("does not hold: the return drops") and "held low" in x
+               for x in v.values()), v
+    # no SAC+H on Hopper: its row is not computed, HalfCheetah's has one test
+    only = [r for r in rows if not (r["env"] == "Hopper-v5" and r["arm"] != "SAC")]
+    got = {r["id"]: r for r in ec.sac_rows(only, n_resamples=999)}
+    assert got["sac_std_hopper"]["status"].startswith("not computed")
+    assert got["sac_std_halfcheetah"]["status"] == "not computed: no single SAC+H arm on " \
+        "HalfCheetah-v5 (arms: [\"SAC+H authors' variant (K=16, lam=2^-3, minmax, h_gamma " \
+        "0.8)\", \"SAC+H authors' variant (K=16, lam=2^-9, minmax, h_gamma 0.8)\"])"
