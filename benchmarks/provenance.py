@@ -271,8 +271,9 @@ INFERRED: dict[str, dict[str, Any]] = {
             "episodes): 7715.1"), note="first archived as docs/results/quality_ddpg/"
                                        "halfcheetah-ddpg; adopted into stage 5a later"),
         "torch": inferred("2.13.0+cpu", doc(RESULTS, "Every number below comes from a run made "
-                          "on this project's machines (2 logical CPUs each, shared with other "
-                          "jobs; torch 2.13.0+cpu, gymnasium 1.4.0)")),
+                          "on this project's machines (2 logical CPUs each; training runs "
+                          "shared them with other work unless a section says \"nothing else "
+                          "running\"; torch 2.13.0+cpu, gymnasium 1.4.0)")),
         "gymnasium": inferred("1.4.0", doc(RESULTS, "torch 2.13.0+cpu, gymnasium 1.4.0)")),
         "numpy": unknown("docs/results.md's stack sentence (numpy 2.4.6) names the environment "
                          "set up on 2026-12-16 (benchmarks/campaign/README.md, \"One stack\"), "
