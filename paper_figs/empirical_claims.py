@@ -75,7 +75,7 @@ from table2 import (  # noqa: E402
     RNG,
     build_table,
     ci_side,
-    seed_range,
+    setup_phrase,
 )
 
 from kspin.deep.results import RunRecord, algo_of, curves  # noqa: E402
@@ -323,9 +323,7 @@ def _setup_mix(arm: str, env: str, pooled: list[dict[str, Any]]) -> str:
     for note in pooled:
         if note["env"] == env and note["arm"] == arm:
             return "pooled from runs of different setups: " + ", ".join(
-                f"seeds {seed_range(r['seeds'])} under MuJoCo {r['mujoco']} and "
-                f"{r['torch_threads']} torch thread{'s' if r['torch_threads'] != 1 else ''}"
-                for r in note["runs"]) + f" ({note['runs'][0]['provenance']})"
+                setup_phrase(r) for r in note["runs"]) + f" ({note['runs'][0]['provenance']})"
     return ""
 
 

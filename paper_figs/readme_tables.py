@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # table2, as a script
-from table2 import seed_range  # noqa: E402
+from table2 import setup_phrase  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -154,9 +154,7 @@ def ddpg_table(table2: dict[str, Any], claims: dict[str, dict[str, Any]]) -> str
         cells.append(short_verdict(claims[f"fig4_ddpg_{task}"]["verdict"]))
         out.append(f"| {env} | " + " | ".join(cells) + " |")
     for n in table2["pooled_setups"]:
-        parts = [f"seeds {seed_range(r['seeds'])} under MuJoCo {r['mujoco']} and "
-                 f"{r['torch_threads']} torch thread{'s' if r['torch_threads'] != 1 else ''}"
-                 for r in n["runs"]]
+        parts = [setup_phrase(r) for r in n["runs"]]
         notes.append(f"† {n['env']} {n['arm']}: pooled from two setups, {', '.join(parts)} "
                      f"(`{n['runs'][0]['provenance']}`).")
     return "\n".join(out) + "\n" + ("\n" + "\n".join(notes) + "\n" if notes else "")

@@ -554,6 +554,13 @@ def seed_range(seeds: list[int]) -> str:
     return ", ".join(map(str, seeds))
 
 
+def setup_phrase(run: dict[str, Any]) -> str:
+    """``"seeds 0-4 under MuJoCo 4.0.1 and 1 torch thread"`` for a run of ``pooled_setups``."""
+    n = run["torch_threads"]
+    return (f"seeds {seed_range(run['seeds'])} under MuJoCo {run['mujoco']} and {n} torch "
+            f"thread{'s' if n != 1 else ''}")
+
+
 def _pooled_note(note: dict[str, Any], rows: list[dict[str, Any]]) -> str:
     """The footnote of an arm pooled from runs of different setups."""
     parts = [f"seeds {seed_range(r['seeds'])} (`{Path(r['run']).name}` of "
