@@ -69,6 +69,10 @@ nav:
       - Gait labels validated by eye: results/gait_validation/agreement.md
       - Fig. 9 summary: figures/fig9_summary.md
       - Fig. 9 summary at 200k steps: results/fig9_200k/fig9_summary.md
+  - Experiment records:
+      - The Table 2 campaign: records/campaign.md
+      - Table 2 in the paper's settings: records/paper_preset.md
+      - SAC and SAC+H: records/sac.md
   - API reference:
       - kspin.exact: api/exact.md
       - kspin.deep: api/deep.md

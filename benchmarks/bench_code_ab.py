@@ -1,5 +1,5 @@
 """Time the same runs with two versions of kspin's code, alternating, in one benchmark run:
-does a change of the code move PPO's or DDPG's speed?
+does a change of the code move PPO's, DDPG's or SAC's speed?
 
 Each measurement is a fresh process whose ``PYTHONPATH`` is one of the two work trees
 (``--trees OLD NEW``, e.g. ``git worktree add ../old <commit>``): it builds a run
@@ -34,16 +34,23 @@ CASES = {
     "ddpg": ("DDPGConfig(env_id='HalfCheetah-v5', seeds=tuple(range(8)), total_steps=20_000, "
              "steps_per_iteration=250, learning_starts=250, lam=0.125, torch_threads=2, "
              "quiet=True)"),
+    "sac": ("SACConfig(env_id='HalfCheetah-v5', seeds=tuple(range(8)), total_steps=20_000, "
+            "steps_per_iteration=200, learning_starts=200, torch_threads=2, quiet=True)"),
 }
 """PPO+H (CleanRL's preset, 8 seeds, Hopper-v5: one iteration is a 2048-step rollout per seed
-and its update) and DDPG+H (Table 7, 8 seeds, HalfCheetah-v5: 250 steps per seed with an
-update after each)."""
+and its update), DDPG+H (Table 7, 8 seeds, HalfCheetah-v5: 250 steps per seed with an
+update after each) and SAC (SB3's settings, 8 seeds, HalfCheetah-v5: 200 steps per seed with
+an update after each; the first iteration is the random warm-up)."""
 
 CHILD = """
 import tempfile, time, sys
 from pathlib import Path
 from kspin.deep import DDPGConfig, PPOConfig
 from kspin.deep.run import Run
+try:
+    from kspin.deep.algos import SACConfig
+except ImportError:  # a tree from before SAC
+    pass
 d = Path(tempfile.mkdtemp())
 cfg = {cfg}.validate().resolved(str(d))
 run = Run(cfg, d)

@@ -1,4 +1,4 @@
-"""Where one kspin iteration's time goes, by category, for PPO or DDPG.
+"""Where one kspin iteration's time goes, by category, for PPO, DDPG or SAC.
 
 Builds a run (``kspin.deep.run.Run``) of ``--seeds`` seeds with the given flags, runs
 ``--warmup`` iterations unmeasured, then ``--iterations`` iterations with timers around the
@@ -24,6 +24,8 @@ iterations is printed beside, and the category shares are scaled to it.
     .venv/bin/python benchmarks/profile_iteration.py --algo ppo --seeds 20 --threads 1
     .venv/bin/python benchmarks/profile_iteration.py --algo ddpg --env HalfCheetah-v5 \
         --seeds 8 --threads 2 --iteration-steps 200
+    .venv/bin/python benchmarks/profile_iteration.py --algo sac --preset sb3 \
+        --env HalfCheetah-v5 --seeds 8 --threads 2 --iteration-steps 100
 """
 
 from __future__ import annotations
@@ -64,15 +66,15 @@ def category(op: str) -> str:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--algo", default="ppo", help="kspin.deep algorithm (ppo, ddpg)")
+    p.add_argument("--algo", default="ppo", help="kspin.deep algorithm (ppo, ddpg, sac)")
     p.add_argument("--env", default="Hopper-v5", help="Gymnasium id")
     p.add_argument("--seeds", type=int, default=8, help="seeds trained together (>= 1)")
     p.add_argument("--threads", type=int, default=1, help="torch_threads (>= 1)")
     p.add_argument("--iterations", type=int, default=1, help="profiled iterations (>= 1)")
     p.add_argument("--warmup", type=int, default=1, help="unprofiled iterations first (>= 0)")
     p.add_argument("--iteration-steps", type=int, default=0,
-                   help="DDPG: env steps per iteration (its checkpoint_every unit; 0: default)")
-    p.add_argument("--preset", default="paper", help="the algorithm's preset (paper, cleanrl)")
+                   help="DDPG, SAC: env steps per iteration (its checkpoint_every unit; 0: default)")
+    p.add_argument("--preset", default="paper", help="the algorithm's preset (PPO, DDPG: paper, cleanrl; SAC: sb3, cleanrl)")
     p.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                    help="config fields (JSON values), e.g. precision='\"bf16\"' lam=0.125")
     p.add_argument("--out", type=Path, default=None, help="also write the table as JSON")
@@ -129,6 +131,8 @@ def main() -> None:
             for _ in range(a.warmup):
                 run.step()
             # unprofiled wall time of the measured iterations: run them on a copy of the state
+            # (an off-policy run's replay files written first, as before a checkpoint)
+            run.algo.before_checkpoint(False)
             state = run.state_dict()
             env_t[0] = mj_t[0] = 0.0
             t0 = time.perf_counter()
@@ -136,6 +140,9 @@ def main() -> None:
                 run.step()
             wall_plain = time.perf_counter() - t0
             env_plain, mj_plain = env_t[0], mj_t[0]
+            replay = getattr(run.algo, "replay", None)
+            if replay is not None:  # its files were created by this run: reloading is safe
+                replay.created = []
             run.load_state_dict(state)
             env_t[0] = mj_t[0] = 0.0
             with profile(activities=[ProfilerActivity.CPU]) as prof:

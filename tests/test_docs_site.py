@@ -18,7 +18,7 @@ pytest.importorskip("mkdocstrings")
 pytest.importorskip("material")
 
 sys.path.insert(0, str(ROOT / "docs" / "hooks"))
-from readme_home import home_page  # noqa: E402
+from readme_home import RECORDS, home_page, repoint_links  # noqa: E402
 
 
 def mkdocs_build(config: Path, site: Path) -> subprocess.CompletedProcess[str]:
@@ -42,6 +42,14 @@ def test_site_builds_strict(tmp_path: Path) -> None:
     api = (site / "api" / "deep" / "index.html").read_text()
     assert "hterm_objective" in api and "load_policy" in api
     assert "SACConfig" in (site / "api" / "algos" / "index.html").read_text()
+    # the experiment records beside their specs are pages, and results.md links to them
+    for stage in RECORDS:
+        record = (ROOT / "benchmarks" / stage / "README.md").read_text()
+        page = (site / "records" / stage / "index.html").read_text()
+        assert record.splitlines()[0].lstrip("# ").split(" (")[0].split("'")[0] in page, stage
+    results = (site / "results" / "index.html").read_text()
+    assert 'href="../records/campaign/#how-the-results-were-produced"' in results
+    assert 'href="../records/paper_preset/#status"' in results
 
 
 def test_site_config_fails_on_broken_links(tmp_path: Path) -> None:
@@ -67,3 +75,16 @@ def test_home_page_links() -> None:
             "[`c`](paper_figs/c.py) [d](https://example.org/x) [e](#top)")
     assert home_page(text) == ("[a](exact.md) ![f](figures/x.png) `benchmarks/run.py` "
                                "`c` [d](https://example.org/x) [e](#top)")
+
+
+def test_record_links() -> None:
+    """Links to an experiment record, from README, a page of docs/ and a page below it, land
+    on its page; other files outside docs/ are named; links inside docs/ are kept."""
+    assert repoint_links("[r](benchmarks/sac/README.md#status)", "") == "[r](records/sac.md#status)"
+    assert (repoint_links("[r](../benchmarks/campaign/README.md) [p](claims.md#x)", "docs")
+            == "[r](records/campaign.md) [p](claims.md#x)")
+    assert (repoint_links("[r](../../benchmarks/paper_preset/README.md) [t](../results.md)",
+                          "docs/results") == "[r](../records/paper_preset.md) [t](../results.md)")
+    assert repoint_links("[x](../benchmarks/other/README.md)", "docs") == "`benchmarks/other/README.md`"
+    assert repoint_links("[s](p1_hopper.toml)", "benchmarks/paper_preset") == (
+        "`benchmarks/paper_preset/p1_hopper.toml`")

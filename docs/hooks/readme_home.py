@@ -1,38 +1,95 @@
-"""mkdocs hook: the site's home page is the repository's README.md.
+"""mkdocs hook: the site's home page is the repository's README.md, and the experiment
+records that live beside their specs (``benchmarks/<stage>/README.md``) are pages too.
 
 README.md links to documentation pages as ``docs/<page>.md`` (right on GitHub, where it is
-read from the repository root); on the site those pages sit at ``<page>.md``. Links to
-files outside docs/ (``benchmarks/...``, ``paper_figs/...``) have no page on the site, so
-they become code spans naming the file. Nothing else of the README changes, so the home
-page cannot drift from it.
+read from the repository root); on the site those pages sit at ``<page>.md``. An experiment
+record ``benchmarks/<stage>/README.md`` becomes the page ``records/<stage>.md`` (its text
+unchanged), and links to it from README.md (``benchmarks/<stage>/README.md``) or from a page
+in docs/ (``../benchmarks/<stage>/README.md``) are re-pointed there. Links to other files
+outside docs/ (``benchmarks/...``, ``paper_figs/...``) have no page on the site, so they
+become code spans naming the file. Nothing else of a page changes, so the site cannot drift
+from the repository.
 """
 
 from __future__ import annotations
 
+import posixpath
 import re
 from pathlib import Path
 
 from mkdocs.structure.files import File, Files
 
-_LINK = re.compile(r"(!?)\[([^\]]*)\]\(([^)\s]+)\)")
+_LINK = re.compile(r"(!?)\[([^\]]*)\]\(([^)\s#]+)(#[^)\s]*)?\)")
+
+RECORDS = ("campaign", "paper_preset", "sac")
+"""The stages whose ``benchmarks/<stage>/README.md`` is a page ``records/<stage>.md``."""
+
+
+def record_page(repo_path: str) -> str | None:
+    """``benchmarks/<stage>/README.md`` (a path from the repository root) -> its page
+    ``records/<stage>.md``, or None for any other path."""
+    m = re.fullmatch(r"benchmarks/([a-z0-9_]+)/README\.md", repo_path)
+    return f"records/{m.group(1)}.md" if m and m.group(1) in RECORDS else None
+
+
+def repoint_links(text: str, page_dir: str) -> str:
+    """The links of a page read from ``page_dir`` (its folder from the repository root: ``""``
+    for README.md, ``"docs"`` or ``"docs/results"`` for pages in docs/) re-pointed to the
+    site's layout, whose root is docs/."""
+
+    def repoint(m: re.Match[str]) -> str:
+        bang, text, target, anchor = m.groups()
+        anchor = anchor or ""
+        if re.match(r"[a-z]+:", target):
+            return m.group(0)
+        repo_path = posixpath.normpath(posixpath.join(page_dir, target))
+        site_dir = posixpath.relpath(page_dir, "docs") if page_dir.startswith("docs") else "."
+        if repo_path.startswith("docs/"):
+            new = posixpath.relpath(repo_path[len("docs/"):], site_dir)
+            return f"{bang}[{text}]({new}{anchor})"
+        page = record_page(repo_path)
+        if page is not None:
+            return f"{bang}[{text}]({posixpath.relpath(page, site_dir)}{anchor})"
+        # a file outside docs/: name it instead of linking to nothing
+        return text if text.startswith("`") else f"`{repo_path}`"
+
+    return _LINK.sub(repoint, text)
 
 
 def home_page(readme: str) -> str:
     """README's text with its links re-pointed from the repository root to docs/."""
-
-    def repoint(m: re.Match[str]) -> str:
-        bang, text, target = m.groups()
-        if re.match(r"[a-z]+:", target) or target.startswith("#"):
-            return m.group(0)
-        if target.startswith("docs/"):
-            return f"{bang}[{text}]({target[len('docs/'):]})"
-        # a file outside docs/: name it instead of linking to nothing
-        return text if text.startswith("`") else f"`{target}`"
-
-    return _LINK.sub(repoint, readme)
+    return repoint_links(readme, "")
 
 
 def on_files(files: Files, config) -> Files:
-    readme = Path(config["config_file_path"]).parent / "README.md"
-    files.append(File.generated(config, "index.md", content=home_page(readme.read_text())))
+    root = Path(config["config_file_path"]).parent
+    files.append(File.generated(config, "index.md",
+                                content=home_page((root / "README.md").read_text())))
+    for stage in RECORDS:  # one missing leaves its nav entry dangling: the strict build fails
+        path = root / "benchmarks" / stage / "README.md"
+        if not path.is_file():
+            continue
+        text = path.read_text()
+        files.append(File.generated(config, f"records/{stage}.md",
+                                    content=repoint_links(text, f"benchmarks/{stage}")))
     return files
+
+
+def on_page_markdown(markdown: str, page, config, files) -> str:
+    """Pages of docs/ keep their links, except those to an experiment record."""
+    src = page.file.src_uri
+    if src == "index.md" or src.startswith("records/"):
+        return markdown
+    page_dir = posixpath.dirname(posixpath.join("docs", src))
+
+    def only_records(m: re.Match[str]) -> str:
+        bang, text, target, anchor = m.groups()
+        if re.match(r"[a-z]+:", target):
+            return m.group(0)
+        page_ = record_page(posixpath.normpath(posixpath.join(page_dir, target)))
+        if page_ is None:
+            return m.group(0)
+        site_dir = posixpath.relpath(page_dir, "docs")
+        return f"{bang}[{text}]({posixpath.relpath(page_, site_dir)}{anchor or ''})"
+
+    return _LINK.sub(only_records, markdown)
