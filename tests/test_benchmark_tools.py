@@ -1,0 +1,34 @@
+"""The profiling tool that docs/benchmarks.md's tables come from runs every kind of algorithm
+(tiny runs: what is checked is that it works and accounts for the time, not the numbers)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("algo, preset, env", [("sac", "sb3", "Pendulum-v1"),
+                                               ("ddpg", "paper", "Pendulum-v1")])
+def test_profile_iteration_off_policy(tmp_path: Path, algo: str, preset: str, env: str) -> None:
+    """An off-policy run is profiled after being put back to its state before the timed
+    iterations (its replay files reloaded), and the categories sum to the profiled time."""
+    out = tmp_path / "profile.json"
+    res = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "profile_iteration.py"), "--algo", algo,
+         "--preset", preset, "--env", env, "--seeds", "2", "--iteration-steps", "20",
+         "--set", "hidden_sizes=[16, 16]", "batch_size=8", "--out", str(out)],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert res.returncode == 0, res.stderr[-3000:]
+    prof = json.loads(out.read_text())
+    assert prof["algo"] == algo and prof["iteration_steps"] == 20
+    cats = prof["categories_s_per_iteration_profiled"]
+    assert cats["matmuls"] > 0
+    assert sum(cats.values()) == pytest.approx(prof["profiled_s_per_iteration"], rel=0.02)
