@@ -43,19 +43,23 @@ def main(argv: list[str] | None = None) -> int:
                          "rows, e.g. docs/results/table2/stage* (default: theoretical rows only)")
     ap.add_argument("--stage", nargs="+", action="append", default=[], metavar=("NAME", "PATH"),
                     help="another stage's std and gait rows (repeatable), from its own table "
-                         "(ids table2_std_<task>_NAME, ...): a name, then its run or sweep "
-                         "directories, e.g. paper_preset docs/results/paper_preset/p1_hopper")
+                         "(ids table2_std_<task>_NAME, ...), and its cross-seed agreement "
+                         "row where a directory holds an agreement.json: a name, then its "
+                         "run or sweep directories, e.g. paper_preset "
+                         "docs/results/paper_preset/p1_hopper")
     args = ap.parse_args(argv)
     if any(len(st) < 2 for st in args.stage):
         ap.error("--stage: accepted: a name and at least one path")
     t0 = time.perf_counter()
     records = find_runs(args.results) if args.results else None  # bad paths fail first
-    stages = [(name, find_runs([Path(p) for p in paths])) for name, *paths in args.stage]
+    stages = [(name, [Path(p) for p in paths], find_runs([Path(p) for p in paths]))
+              for name, *paths in args.stage]
     result = run_claims(quick=args.quick, seed=args.seed)
     if records is not None:
         result["rows"] += [{**r, "kind": "empirical"} for r in empirical_rows(records)]
-    for name, recs in stages:
-        result["rows"] += [{**r, "kind": "empirical"} for r in stage_rows(name, recs)]
+    for name, paths, recs in stages:
+        result["rows"] += [{**r, "kind": "empirical"}
+                           for r in stage_rows(name, recs, paths=paths)]
     shown = [str(p.resolve().relative_to(ROOT)) if p.resolve().is_relative_to(ROOT)
              else str(p) for p in args.results or []]
     cmd = "python paper_figs/claims.py" + (" --quick" if args.quick else "") + (

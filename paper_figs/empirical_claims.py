@@ -73,6 +73,7 @@ from table2 import (  # noqa: E402
     CONFIDENCE,
     NOT_CLASSIFIED,
     RNG,
+    attach_agreement,
     build_table,
     ci_side,
     setup_phrase,
@@ -638,19 +639,85 @@ def _stationary_row(per_arm: dict[tuple[str, str], dict[str, Any]]) -> dict[str,
 # ---------------------------------------------------------------------------------------
 
 
+def agreement_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """``table2_agreement_<task>``: with the H-term the seeds converge to one policy (the
+    paper's central claim: "help a policy network stably find a stationary policy",
+    Abstract; Sec. 1; Sec. 4.1), measured directly: the cross-seed disagreement of PPO+H's
+    final deterministic policies on a probe set shared with PPO's, and its ratio to PPO's
+    (``kspin.deep.agreement``; the rows' ``agreement_ratio_vs_ppo`` from
+    ``table2.attach_agreement``)."""
+    env = GYM_IDS[task]
+    ppo, why_ppo = _find(rows, env, lambda c: _is_plain(c, "ppo"), "PPO")
+    pph, why_pph = _find(rows, env, lambda c: matches_arm(c, PPO_H), f"PPO+H ({arm_label(PPO_H)})")
+    says = (f"with the H-term, training converges to one stationary policy whatever the seed "
+            f"(Abstract; Sec. 1; Sec. 4.1): on {task}, PPO+H's seeds end at more nearly the "
+            "same policy than PPO's")
+    cid, sec = f"table2_agreement_{task.lower()}", "Abstract, Sec. 1, Sec. 4.1"
+    computed = ("each seed's final deterministic action on probe states drawn from test "
+                "episode 0 of every seed of every arm compared (one probe set for all); "
+                "disagreement: mean over pairs of seeds of the mean over probe states of the "
+                "RMS action difference in units of each dimension's range; ratio PPO+H / PPO "
+                "with a bootstrap 95% CI over seeds (kspin.deep.agreement, docs/results.md)")
+    if ppo is None or pph is None:
+        return claim_row(cid, sec, says, "-", {}, "-", "-",
+                         status=f"not computed: {why_ppo or why_pph}")
+    ratio, ci = pph.get("agreement_ratio_vs_ppo"), pph.get("agreement_ratio_ci")
+    if ratio is None:
+        return claim_row(cid, sec, says, "-", {}, "-", "-",
+                         status="not computed: no cross-seed agreement measured against this "
+                                "PPO (python -m kspin.deep.agreement --out DIR ...)")
+    others = [r for r in rows if r["env"] == env and not r["is_baseline"] and r is not pph
+              and r.get("agreement_ratio_vs_ppo") is not None]
+    summ = (f"{env}, {pph['n_seeds']} vs {ppo['n_seeds']} seeds, "
+            f"{pph['agreement_probe_states']} probe states: seed disagreement PPO "
+            f"{_f(ppo['disagreement'], 3)}, PPO+H {_f(pph['disagreement'], 3)} (fractions of "
+            f"the action range); ratio {_f(ratio, 2)} (95% CI {_fmt_ci(ci)})"
+            + "".join(f"; {r['arm']}: {_f(r['disagreement'], 3)}, ratio "
+                      f"{_f(r['agreement_ratio_vs_ppo'], 2)} (CI "
+                      f"{_fmt_ci(r['agreement_ratio_ci'])})" for r in others))
+    b = _bounds(ci)
+    if b is None:
+        verdict = "not shown: the ratio's interval is undefined (too few seeds)"
+    elif b[1] < 1.0:
+        verdict = (f"holds only when read as 'the seeds agree more': ratio {ratio:.2f} (95% CI "
+                   f"{_fmt_ci(ci)}), while PPO+H's seeds still differ by "
+                   f"{_f(pph['disagreement'], 3)} of the action range (one policy would be 0)")
+    elif b[0] > 1.0:
+        verdict = (f"does not hold: PPO+H's seeds agree less than PPO's (ratio {ratio:.2f}, 95% "
+                   f"CI {_fmt_ci(ci)})")
+    else:
+        verdict = (f"not shown: the ratio's 95% CI {_fmt_ci(ci)} contains 1 (PPO+H's seeds "
+                   "neither agree more nor less than PPO's)")
+    nums = {"env": env, "ppo": {k: ppo[k] for k in ("n_seeds", "disagreement")},
+            "ppo_h": {k: pph[k] for k in ("arm", "n_seeds", "disagreement",
+                                          "agreement_ratio_vs_ppo", "agreement_ratio_ci",
+                                          "agreement_probe_states")},
+            "other_arms": {r["arm"]: {"disagreement": r["disagreement"],
+                                      "agreement_ratio_vs_ppo": r["agreement_ratio_vs_ppo"],
+                                      "agreement_ratio_ci": r["agreement_ratio_ci"]}
+                           for r in others}}
+    return claim_row(cid, sec, says, computed, nums, summ, verdict)
+
+
 def stage_rows(name: str, records: Sequence[RunRecord],
-               n_resamples: int = DEFAULT_RESAMPLES) -> list[dict[str, Any]]:
+               n_resamples: int = DEFAULT_RESAMPLES,
+               paths: Sequence[Path] = ()) -> list[dict[str, Any]]:
     """Table 2's std and gait rows of another stage's runs (the paper-preset stage, say),
     from a table of their own (its arms against its own PPO; ``table2.py --section``), for
     the tasks where that stage has a PPO run: ids ``table2_std_<task>_<name>`` and
-    ``table2_gaits_<task>_<name>``, the section naming the stage."""
+    ``table2_gaits_<task>_<name>``, the section naming the stage; and where ``paths`` (the
+    stage's directories) hold an ``agreement.json`` for a task, its cross-seed agreement
+    row ``table2_agreement_<task>_<name>`` (:func:`agreement_row`)."""
     if not name.replace("_", "").isalnum():
         raise invalid("name", name, "letters, digits and underscores (a claim id suffix)")
     table = build_table(records, n_resamples)
     rows, family = table["rows"], table.get("std_ratio_family")
+    attach_agreement(rows, paths)
     tasks = [t for t in TASKS if any(r["env"] == GYM_IDS[t] and r["is_baseline"]
                                      and algo_of(r["config"]) == "ppo" for r in rows)]
     out = [std_row(t, rows, family) for t in tasks] + [gait_row(t, rows) for t in tasks]
+    out += [agreement_row(t, rows) for t in tasks
+            if any(r["env"] == GYM_IDS[t] and r["disagreement"] is not None for r in rows)]
     return [{**r, "id": f"{r['id']}_{name}", "section": f"{r['section']} (stage {name})"}
             for r in out]
 

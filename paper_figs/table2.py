@@ -40,7 +40,12 @@ the runs under its DIRs are built into a table of their own (:func:`build_table`
 baselines, the family-wise view), so that another stage's arms (the paper-preset stage's,
 say, whose PPO is another setup than the campaign's) are compared with their own baseline
 and keep their plain names; the JSON has them under ``sections`` (``title``, ``paths`` and
-the table's keys), the main ``rows`` are as without them.
+the table's keys), the main ``rows`` are as without them. A section DIR holding an
+``agreement.json`` (the cross-seed policy agreement of its arms, ``python -m
+kspin.deep.agreement --out DIR ...``) adds it beside the std ratio: per row the seeds'
+``disagreement`` (mean pairwise action distance on the shared probe states) and, against the
+baseline the agreement was measured against, ``agreement_ratio_vs_ppo`` with its bootstrap
+CI (:func:`attach_agreement`); a task table shows those columns only where a row has them.
 
 An arm pooled from archived runs whose setups differ in MuJoCo version or torch threads (as
 the provenance file beside their stage folders says, ``docs/results/table2/provenance.json``,
@@ -350,6 +355,70 @@ def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
             "chance_one_by_chance": 1.0 - CONFIDENCE ** m}
 
 
+AGREEMENT = "agreement.json"
+"""The file ``kspin.deep.agreement`` writes into its ``--out`` directory."""
+
+
+def _agreement_reports(paths: Sequence[Path]) -> list[tuple[Path, dict[str, Any]]]:
+    """Every ``agreement.json`` directly in ``paths``, read as data (JSON) and checked for
+    the keys :func:`attach_agreement` uses."""
+    out = []
+    for d in paths:
+        f = Path(d) / AGREEMENT
+        if not f.is_file():
+            continue
+        try:
+            rep = json.loads(f.read_text())
+            ok = (isinstance(rep, dict) and isinstance(rep.get("baseline"), str)
+                  and isinstance(rep.get("arms"), dict)
+                  and isinstance(rep.get("against_baseline"), dict)
+                  and all(isinstance(a, dict) and isinstance(a.get("run_dir"), str)
+                          for a in rep["arms"].values())
+                  and rep["baseline"] in rep["arms"])
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            ok = False
+        if not ok:
+            raise invalid("paths", str(f), "an agreement.json written by kspin.deep.agreement "
+                          "(baseline, arms with their run_dir, against_baseline)")
+        out.append((f, rep))
+    return out
+
+
+def attach_agreement(rows: list[dict[str, Any]], paths: Sequence[Path]) -> None:
+    """Add the cross-seed policy agreement of ``paths``' ``agreement.json`` files to the rows
+    whose runs it measured (matched by run directory): ``disagreement``, and for an arm
+    compared with the same baseline run as the agreement's, ``agreement_ratio_vs_ppo``,
+    ``agreement_ratio_ci`` and ``agreement_probe_states``, and the file in
+    ``agreement_file`` (rows left without: ``None``)."""
+    def key(p: str) -> Path:
+        return Path(p).resolve()
+
+    for r in rows:
+        r.setdefault("disagreement", None)
+        r.setdefault("agreement_ratio_vs_ppo", None)
+        r.setdefault("agreement_ratio_ci", None)
+        r.setdefault("agreement_probe_states", None)
+        r.setdefault("agreement_file", None)
+    by_arm = {(r["env"], r["arm"]): r for r in rows}
+    for f, rep in _agreement_reports(paths):
+        arm_of = {key(a["run_dir"]): name for name, a in rep["arms"].items()}
+        base_dir = key(rep["arms"][rep["baseline"]]["run_dir"])
+        for r in rows:
+            names = {arm_of[k] for k in map(key, r["runs"]) if k in arm_of}
+            if len(names) != 1 or len(r["runs"]) != 1:
+                continue  # not measured, or a pool of runs the agreement did not see as one
+            name = names.pop()
+            r["disagreement"] = _finite(rep["arms"][name].get("disagreement"))
+            r["agreement_file"] = _shown(f)
+            base = by_arm.get((r["env"], r["baseline"])) if r["baseline"] else None
+            cmp_ = rep["against_baseline"].get(name)
+            if (base is not None and cmp_ is not None
+                    and [key(p) for p in base["runs"]] == [base_dir]):
+                r["agreement_ratio_vs_ppo"] = _finite(cmp_.get("ratio"))
+                r["agreement_ratio_ci"] = cmp_.get("ratio_ci")
+                r["agreement_probe_states"] = cmp_.get("n_probe_states")
+
+
 def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPLES
                 ) -> dict[str, Any]:
     """Rows of Table 2 from run records (see the module docstring); JSON-ready (strict)."""
@@ -584,11 +653,14 @@ def _task_tables(result: dict[str, Any], level: str) -> list[str]:
         out += ["No finished runs.", ""]
     for env in envs:
         task = paper_task(env)
+        agree = any(r.get("disagreement") is not None for r in rows if r["env"] == env)
         out += [f"{level} {env}" + (f" (paper: {task}-{PAPER_GYM_VERSION})" if task else ""), "",
                 "| arm | preset | steps/seed | seeds | policy types | mean ± std | std ratio [95% CI] "
-                "| std reduction % [95% CI] | mean diff [95% CI] | paper: policy types "
+                + ("| seed disagreement | agreement ratio [95% CI] " if agree else "")
+                + "| std reduction % [95% CI] | mean diff [95% CI] | paper: policy types "
                 "| paper: mean ± std | paper: std reduction % |",
-                "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                "|---|---|---|---|---|---|---|" + ("---|---|" if agree else "")
+                + "---|---|---|---|---|"]
         notes = [n for n in result.get("pooled_setups", []) if n["env"] == env]
         mixed = {n["arm"] for n in notes}
         for r in (x for x in rows if x["env"] == env):
@@ -610,12 +682,21 @@ def _task_tables(result: dict[str, Any], level: str) -> list[str]:
                 pm = f"{p['mean']:.1f} ± {p['std']:.1f} ({tab}{mark})"
                 pr = "(baseline)" if p["std_reduction_pct"] is None \
                     else _num(p["std_reduction_pct"])
+            agreement = ""
+            if agree:
+                dis = _num(r.get("disagreement"), 3)
+                if r.get("agreement_ratio_vs_ppo") is not None:
+                    ar = (f"{_num(r['agreement_ratio_vs_ppo'], 2)} "
+                          f"{_civ(r['agreement_ratio_ci'], 2)}")
+                else:
+                    ar = "(baseline)" if r["is_baseline"] else "n/a"
+                agreement = f" | {dis} | {ar}"
             out.append(f"| {r['arm']} | {_preset_cell(r['preset'])} "
                        f"| {r['config'].get('total_steps', 'n/a')} "
                        f"| {_seeds_cell(r)} | {_policies_ours(r['gait_counts'])} "
                        f"| {_num(r['mean'])} ± {_num(r['std'])}"
-                       f"{f' {MIXED}' if r['arm'] in mixed else ''} | {ratio} | {red} | {diff} "
-                       f"| {pp} | {pm} | {pr} |")
+                       f"{f' {MIXED}' if r['arm'] in mixed else ''} | {ratio}{agreement} "
+                       f"| {red} | {diff} | {pp} | {pm} | {pr} |")
         out.append("")
         if notes:
             out += [_pooled_note(n, rows) for n in notes] + [""]
@@ -717,6 +798,15 @@ def write(result: dict[str, Any], out: Path, command: str) -> tuple[Path, Path]:
     return md, js
 
 
+def section(title: str, paths: Sequence[Path], n_resamples: int = DEFAULT_RESAMPLES
+            ) -> dict[str, Any]:
+    """One ``--section``: the table of the runs under ``paths`` (:func:`build_table`), with
+    the cross-seed agreement of any ``agreement.json`` in them (:func:`attach_agreement`)."""
+    table = build_table(find_runs(list(paths)), n_resamples)
+    attach_agreement(table["rows"], paths)
+    return {"title": title, "paths": [_shown(Path(p)) for p in paths], **table}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("paths", nargs="+", type=Path,
@@ -739,10 +829,8 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     try:
         result = build_table(find_runs(args.paths), args.n_resamples)
-        result["sections"] = [
-            {"title": title, "paths": [_shown(Path(p)) for p in paths],
-             **build_table(find_runs([Path(p) for p in paths]), args.n_resamples)}
-            for title, *paths in args.section]
+        result["sections"] = [section(title, [Path(p) for p in paths], args.n_resamples)
+                              for title, *paths in args.section]
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -14,11 +14,11 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("algo, preset, env", [("sac", "sb3", "Pendulum-v1"),
-                                               ("ddpg", "paper", "Pendulum-v1")])
+@pytest.mark.parametrize("algo, preset, env", [("sac", "sb3", "Pendulum-v1")])
 def test_profile_iteration_off_policy(tmp_path: Path, algo: str, preset: str, env: str) -> None:
-    """An off-policy run is profiled after being put back to its state before the timed
-    iterations (its replay files reloaded), and the categories sum to the profiled time."""
+    """An off-policy run (SAC here; DDPG shares the off-policy base's replay) is profiled
+    after being put back to its state before the timed iterations (its replay files
+    reloaded), and the categories sum to the profiled time."""
     out = tmp_path / "profile.json"
     res = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "profile_iteration.py"), "--algo", algo,

@@ -675,6 +675,46 @@ def test_table2_section_compares_its_arms_among_themselves(runs: dict[str, Path]
         table2.main([str(runs["ppo"]), "--section", "only a title", "--out", str(plain)])
 
 
+def test_table2_section_shows_the_cross_seed_agreement(runs: dict[str, Path],
+                                                       tmp_path: Path) -> None:
+    """A section directory with an ``agreement.json`` (``kspin.deep.agreement --out``) gets
+    the seeds' disagreement and PPO+H's agreement ratio beside the std ratio, the numbers
+    of that file; a table without one keeps its columns; a broken file is refused."""
+    from kspin.deep import agreement
+
+    table2 = _script("table2")
+    stage = tmp_path / "stage"
+    for name in ("ppo", "pph"):
+        shutil.copytree(runs[name], stage / name)
+    report, arrays = agreement.measure({"ppo": stage / "ppo", "pph": stage / "pph"}, "ppo",
+                                       per_episode=4, n_resamples=99, rng=0)
+    agreement.write(report, arrays, stage)
+    out = tmp_path / "t2"
+    assert table2.main([str(runs["ppo"]), str(runs["pph"]), "--section", "Stage", str(stage),
+                        "--out", str(out), "--n-resamples", "99"]) == 0
+    res = _strict_json(out.with_suffix(".json"))
+    (sec,) = res["sections"]
+    rows = {r["arm"]: r for r in sec["rows"]}
+    ppo, pph = rows["PPO"], rows["PPO+H (K=4, lam=2^-3)"]
+    cmp_ = report["against_baseline"]["pph"]
+    assert ppo["disagreement"] == pytest.approx(report["arms"]["ppo"]["disagreement"])
+    assert pph["disagreement"] == pytest.approx(report["arms"]["pph"]["disagreement"])
+    assert pph["agreement_ratio_vs_ppo"] == pytest.approx(cmp_["ratio"])
+    assert pph["agreement_ratio_ci"] == cmp_["ratio_ci"]
+    assert pph["agreement_probe_states"] == report["probe"]["n_states"]
+    assert ppo["agreement_ratio_vs_ppo"] is None
+    md = out.with_suffix(".md").read_text()
+    main_md, sec_md = md.split("## Stage", 1)
+    assert "agreement ratio" not in main_md and "agreement ratio [95% CI]" in sec_md
+    line = next(x for x in sec_md.splitlines() if x.startswith("| PPO+H"))
+    assert f"| {pph['disagreement']:.3f} | {cmp_['ratio']:.2f} [" in line
+    assert "| (baseline) |" in next(x for x in sec_md.splitlines() if x.startswith("| PPO |"))
+    assert "agreement" not in json.dumps(res["rows"])  # the main rows: no agreement keys
+    (stage / "agreement.json").write_text('{"baseline": "ppo"}')
+    assert table2.main([str(runs["ppo"]), "--section", "Stage", str(stage), "--out",
+                        str(out), "--n-resamples", "99"]) == 2
+
+
 def test_fig4_by_preset_puts_each_preset_in_a_panel(runs: dict[str, Path],
                                                      tmp_path: Path) -> None:
     """``--by-preset``: the same arms under another preset get a panel of their own, with the
@@ -715,6 +755,39 @@ def test_stage_rows_are_the_stage_against_its_own_ppo(tmp_path: Path) -> None:
     assert rows["table2_gaits_hopper_paper_preset"]["verdict"].startswith("holds")
     with pytest.raises(ValueError, match="^name: got 'a b'"):
         ec.stage_rows("a b", find_runs([tmp_path]))
+
+
+def test_stage_agreement_row_follows_the_ratio_interval(tmp_path: Path) -> None:
+    """``table2_agreement_<task>_<stage>``: from the stage's agreement.json (the report
+    kspin.deep.agreement writes; here written by hand), the verdict follows the ratio's CI:
+    below 1 'agree more' (and how far from one policy), above 1 does not hold, across 1 not
+    shown; no agreement.json, no row."""
+    ec = _script("empirical_claims")
+    rng = np.random.default_rng(2)
+    h = ([1.0] * 20, [0.5] * 20)
+    ppo = _fake_run(tmp_path / "ppo", PPO_CFG, (1500 + 800 * rng.standard_normal(20)).tolist(),
+                    ["diving"] * 20, *h)
+    pph = _fake_run(tmp_path / "pph", PPH_CFG, (1500 + 700 * rng.standard_normal(20)).tolist(),
+                    ["diving"] * 20, *h)
+    assert "table2_agreement_hopper_s" not in {
+        r["id"] for r in ec.stage_rows("s", find_runs([tmp_path]), 99, paths=[tmp_path])}
+    for (lo, hi), start in (((0.5, 0.9), "holds only when read as 'the seeds agree more'"),
+                            ((1.1, 1.6), "does not hold: PPO+H's seeds agree less"),
+                            ((0.8, 1.2), "not shown: the ratio's 95% CI 0.80 to 1.20")):
+        (tmp_path / "agreement.json").write_text(json.dumps({
+            "env_id": "Hopper-v5", "baseline": "ppo",
+            "arms": {"ppo": {"run_dir": str(ppo), "disagreement": 0.2},
+                     "pph": {"run_dir": str(pph), "disagreement": 0.14}},
+            "against_baseline": {"pph": {"ratio": 0.7, "n_probe_states": 600,
+                                         "ratio_ci": {"low": lo, "high": hi,
+                                                      "method": "percentile"}}}}))
+        rows = {r["id"]: r for r in ec.stage_rows("s", find_runs([tmp_path]), 99,
+                                                 paths=[tmp_path])}
+        row = rows["table2_agreement_hopper_s"]
+        assert row["verdict"].startswith(start), row["verdict"]
+        assert row["section"] == "Abstract, Sec. 1, Sec. 4.1 (stage s)"
+        assert "PPO 0.200, PPO+H 0.140" in row["summary"] and "600 probe states" in row["summary"]
+        assert row["numbers"]["ppo_h"]["agreement_ratio_vs_ppo"] == 0.7
 
 
 SAC_CFG = {"algo": "sac", "env_id": "HalfCheetah-v5", "lam": 0.0, "k": 16, "gamma": 0.99,
