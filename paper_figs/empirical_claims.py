@@ -58,7 +58,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # arms, claims_report, paper_numbers, table2
 
-from arms import PPO_H, arm_label, matches_arm, paper_arms  # noqa: E402
+from arms import PPO_H, arm_label, is_baseline, matches_arm, paper_arms  # noqa: E402
 from claims_report import claim_row  # noqa: E402
 from paper_numbers import (  # noqa: E402
     GYM_IDS,
@@ -79,7 +79,7 @@ from table2 import (  # noqa: E402
     setup_phrase,
 )
 
-from kspin.deep.results import RunRecord, algo_of, curves  # noqa: E402
+from kspin.deep.results import RunRecord, algo_of, curves, lam_of  # noqa: E402
 from kspin.deep.stats import DEFAULT_RESAMPLES, bonferroni_confidence, compare  # noqa: E402
 from kspin.validation import invalid  # noqa: E402
 
@@ -100,19 +100,15 @@ DDPG_TASKS = ("HalfCheetah", "Hopper")  # the DDPG family's stage of the campaig
 SAC_TASKS = ("HalfCheetah", "Hopper")  # stages S1 and S2 (benchmarks/sac/)
 
 
-def _lam(config: Mapping[str, Any]) -> float:
-    return float(config.get("lam", 0.0) or 0.0)
-
-
 def _is_plain(config: Mapping[str, Any], algo: str) -> bool:
-    return (algo_of(config) == algo and _lam(config) == 0.0
-            and not config.get("prioritized_replay"))
+    """The baseline arm of ``algo`` (``arms.is_baseline``: no H-term, no PER)."""
+    return algo_of(config) == algo and is_baseline(config)
 
 
 def _is_per(config: Mapping[str, Any]) -> bool:
     """DDPG+PER: a DDPG run with prioritized replay and no H-term (``--algo ddpg-per`` is
     recorded as ``algo: ddpg`` with ``prioritized_replay: true``)."""
-    return (algo_of(config) in ("ddpg", "ddpg-per") and _lam(config) == 0.0
+    return (algo_of(config) in ("ddpg", "ddpg-per") and lam_of(config) == 0.0
             and bool(config.get("prioritized_replay")))
 
 
@@ -402,7 +398,7 @@ def ddpg_row(task: str, rows: list[dict[str, Any]],
 
 def _sac_h_arms(rows: list[dict[str, Any]], env: str) -> list[dict[str, Any]]:
     return [r for r in rows if r["env"] == env and algo_of(r["config"]) == "sac"
-            and _lam(r["config"]) > 0.0]
+            and lam_of(r["config"]) > 0.0]
 
 
 def sac_rows(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
@@ -532,7 +528,7 @@ def hvalue_rows(records: Sequence[RunRecord]) -> list[dict[str, Any]]:
         if first:
             per_arm[(env, label)] = {"first": np.concatenate(first),
                                      "last": np.concatenate(last), "gaits": gaits,
-                                     "lam": _lam(recs[0].config), "norm": _norm(recs[0].config)}
+                                     "lam": lam_of(recs[0].config), "norm": _norm(recs[0].config)}
     return [_falls_row(per_arm), _stationary_row(per_arm)]
 
 
