@@ -393,7 +393,11 @@ def test_ctrl_c_in_a_serial_sweep_leaves_the_point_interrupted(tmp_path: Path,
 
 
 @pytest.mark.slow  # ~26 s starting a local Ray; the optional backend (the kspin[ray] extra)
-def test_the_ray_backend_runs_a_tiny_grid_on_a_local_ray(tmp_path: Path) -> None:
+def test_the_ray_backend_runs_a_tiny_grid_on_a_local_ray(tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    # no token for a Ray on this machine alone, as in tests/deep/test_ray_cluster.py: Ray
+    # keeps the auth mode of its first start in a process, so both tests ask for the same
+    monkeypatch.setenv("RAY_AUTH_MODE", "disabled")
     ray = pytest.importorskip("ray")
     from kspin.deep.sweep import run_ray
 
