@@ -50,7 +50,8 @@ from kspin.deep.run import Run
 try:
     from kspin.deep.algos import SACConfig
 except ImportError:  # a tree from before SAC
-    pass
+    if "SACConfig" in {cfg!r}:
+        sys.exit("--cases sac: this tree has no SAC (kspin.deep.algos.SACConfig)")
 d = Path(tempfile.mkdtemp())
 cfg = {cfg}.validate().resolved(str(d))
 run = Run(cfg, d)
@@ -67,8 +68,10 @@ def measure(tree: Path, case: str, warmup: int, iterations: int) -> tuple[float,
     """(wall seconds, CPU seconds of the process, all threads) per iteration."""
     code = CHILD.format(cfg=CASES[case], warmup=warmup, iterations=iterations)
     env = {**os.environ, "PYTHONPATH": str(tree.resolve()), "OMP_NUM_THREADS": "2"}
-    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         check=True)
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    if res.returncode != 0:
+        tail = res.stderr.strip().splitlines()[-1:] or ["(no output)"]
+        raise SystemExit(f"--trees: the measurement in {tree} failed: {tail[0]}")
     wall, cpu = res.stdout.strip().splitlines()[-1].split()
     return float(wall), float(cpu)
 

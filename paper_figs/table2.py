@@ -359,9 +359,31 @@ AGREEMENT = "agreement.json"
 """The file ``kspin.deep.agreement`` writes into its ``--out`` directory."""
 
 
-def _agreement_reports(paths: Sequence[Path]) -> list[tuple[Path, dict[str, Any]]]:
+def _is_num(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _valid_report(rep: Any) -> bool:
+    """Whether ``rep`` has the shape of kspin.deep.agreement's report, as far as
+    :func:`attach_agreement` reads it."""
+    if not (isinstance(rep, dict) and isinstance(rep.get("baseline"), str)
+            and isinstance(rep.get("arms"), dict) and isinstance(rep.get("against_baseline"), dict)
+            and rep["baseline"] in rep["arms"]):
+        return False
+    arms_ok = all(isinstance(a, dict) and isinstance(a.get("run_dir"), str)
+                  and _is_num(a.get("disagreement"))
+                  and isinstance(a.get("seeds"), list) and all(_is_num(s) for s in a["seeds"])
+                  for a in rep["arms"].values())
+    cmps_ok = all(name in rep["arms"] and isinstance(c, dict) and _is_num(c.get("ratio"))
+                  and _is_num(c.get("n_probe_states")) and isinstance(c.get("ratio_ci"), dict)
+                  and {"low", "high", "method"} <= set(c["ratio_ci"])
+                  for name, c in rep["against_baseline"].items())
+    return arms_ok and cmps_ok
+
+
+def agreement_reports(paths: Sequence[Path]) -> list[tuple[Path, dict[str, Any]]]:
     """Every ``agreement.json`` directly in ``paths``, read as data (JSON) and checked for
-    the keys :func:`attach_agreement` uses."""
+    the keys :func:`attach_agreement` uses (a ``ValueError`` naming the file otherwise)."""
     out = []
     for d in paths:
         f = Path(d) / AGREEMENT
@@ -369,30 +391,36 @@ def _agreement_reports(paths: Sequence[Path]) -> list[tuple[Path, dict[str, Any]
             continue
         try:
             rep = json.loads(f.read_text())
-            ok = (isinstance(rep, dict) and isinstance(rep.get("baseline"), str)
-                  and isinstance(rep.get("arms"), dict)
-                  and isinstance(rep.get("against_baseline"), dict)
-                  and all(isinstance(a, dict) and isinstance(a.get("run_dir"), str)
-                          for a in rep["arms"].values())
-                  and rep["baseline"] in rep["arms"])
         except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-            ok = False
-        if not ok:
+            rep = None
+        if not _valid_report(rep):
             raise invalid("paths", str(f), "an agreement.json written by kspin.deep.agreement "
-                          "(baseline, arms with their run_dir, against_baseline)")
+                          "(baseline; arms with run_dir, seeds and disagreement; "
+                          "against_baseline with ratio, ratio_ci and n_probe_states)")
         out.append((f, rep))
     return out
 
 
+def _run_dir_of(f: Path, run_dir: str) -> Path:
+    """An agreement's ``run_dir`` (as given to its command line: absolute, or relative to
+    the directory it ran in, the repository root in docs/results.md's commands), resolved:
+    the first of that path from here and that path from the file's own directory that
+    exists, else its name beside the file (an archive moved with its agreement)."""
+    p = Path(run_dir)
+    for c in ([p] if p.is_absolute() else [p, f.parent / p]) + [f.parent / p.name]:
+        if c.is_dir():
+            return c.resolve()
+    return p.resolve()
+
+
 def attach_agreement(rows: list[dict[str, Any]], paths: Sequence[Path]) -> None:
     """Add the cross-seed policy agreement of ``paths``' ``agreement.json`` files to the rows
-    whose runs it measured (matched by run directory): ``disagreement``, and for an arm
-    compared with the same baseline run as the agreement's, ``agreement_ratio_vs_ppo``,
-    ``agreement_ratio_ci`` and ``agreement_probe_states``, and the file in
-    ``agreement_file`` (rows left without: ``None``)."""
-    def key(p: str) -> Path:
-        return Path(p).resolve()
-
+    whose runs it measured (matched by run directory, the seeds checked): ``disagreement``,
+    and for an arm compared with the same baseline run as the agreement's,
+    ``agreement_ratio_vs_ppo``, ``agreement_ratio_ci`` and ``agreement_probe_states``, and the
+    file in ``agreement_file`` (rows left without: ``None``). A pooled arm (several runs) is
+    left without. An agreement.json that matches no row, or an arm measured on other seeds
+    than its row's, is refused (``ValueError`` naming the file)."""
     for r in rows:
         r.setdefault("disagreement", None)
         r.setdefault("agreement_ratio_vs_ppo", None)
@@ -400,23 +428,33 @@ def attach_agreement(rows: list[dict[str, Any]], paths: Sequence[Path]) -> None:
         r.setdefault("agreement_probe_states", None)
         r.setdefault("agreement_file", None)
     by_arm = {(r["env"], r["arm"]): r for r in rows}
-    for f, rep in _agreement_reports(paths):
-        arm_of = {key(a["run_dir"]): name for name, a in rep["arms"].items()}
-        base_dir = key(rep["arms"][rep["baseline"]]["run_dir"])
+    for f, rep in agreement_reports(paths):
+        arm_of = {_run_dir_of(f, a["run_dir"]): name for name, a in rep["arms"].items()}
+        base_dir = _run_dir_of(f, rep["arms"][rep["baseline"]]["run_dir"])
+        matched = 0
         for r in rows:
-            names = {arm_of[k] for k in map(key, r["runs"]) if k in arm_of}
+            names = {arm_of[k] for k in (Path(p).resolve() for p in r["runs"]) if k in arm_of}
             if len(names) != 1 or len(r["runs"]) != 1:
                 continue  # not measured, or a pool of runs the agreement did not see as one
             name = names.pop()
-            r["disagreement"] = _finite(rep["arms"][name].get("disagreement"))
+            if [int(s) for s in rep["arms"][name]["seeds"]] != list(r["seeds"]):
+                raise invalid("paths", str(f), f"an agreement measured on the seeds of the "
+                              f"run {r['runs'][0]} ({seed_range(r['seeds'])})",
+                              got=f"arm {name!r} on seeds {rep['arms'][name]['seeds']}")
+            matched += 1
+            r["disagreement"] = _finite(rep["arms"][name]["disagreement"])
             r["agreement_file"] = _shown(f)
             base = by_arm.get((r["env"], r["baseline"])) if r["baseline"] else None
             cmp_ = rep["against_baseline"].get(name)
             if (base is not None and cmp_ is not None
-                    and [key(p) for p in base["runs"]] == [base_dir]):
-                r["agreement_ratio_vs_ppo"] = _finite(cmp_.get("ratio"))
-                r["agreement_ratio_ci"] = cmp_.get("ratio_ci")
-                r["agreement_probe_states"] = cmp_.get("n_probe_states")
+                    and [Path(p).resolve() for p in base["runs"]] == [base_dir]):
+                r["agreement_ratio_vs_ppo"] = _finite(cmp_["ratio"])
+                r["agreement_ratio_ci"] = cmp_["ratio_ci"]
+                r["agreement_probe_states"] = int(cmp_["n_probe_states"])
+        if not matched:
+            dirs = sorted(a["run_dir"] for a in rep["arms"].values())
+            raise invalid("paths", str(f), "an agreement.json whose arms' run_dir are runs of "
+                          "this table", got=f"run_dirs {dirs}")
 
 
 def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPLES
@@ -706,8 +744,14 @@ def _task_tables(result: dict[str, Any], level: str) -> list[str]:
 def _section_markdown(sec: dict[str, Any]) -> list[str]:
     """A ``--section``'s tables: its title, its runs, its task tables and family-wise view."""
     paths = ", ".join(f"`{p}`" for p in sec["paths"])
+    files = sorted({r["agreement_file"] for r in sec["rows"] if r.get("agreement_file")})
+    agree = ("" if not files else " Beside the std ratio, the cross-seed policy agreement "
+             "of the arms (seed disagreement: the mean pairwise distance of the seeds' "
+             "deterministic actions on one probe set, in units of the action range; the "
+             "agreement ratio against the baseline with its bootstrap 95% CI) from "
+             + ", ".join(f"`{x}`" for x in files) + ".")
     out = [f"## {sec['title']}", "", f"Runs: {paths}. The same columns and statistics as "
-           "above; each arm compared with the baseline of its own section.", ""]
+           "above; each arm compared with the baseline of its own section." + agree, ""]
     out += _task_tables(sec, "###")
     out += _family_markdown(sec["std_ratio_family"], "###")
     if sec["unfinished"]:

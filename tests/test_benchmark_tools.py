@@ -1,5 +1,5 @@
-"""The profiling tool that docs/benchmarks.md's tables come from runs every kind of algorithm
-(tiny runs: what is checked is that it works and accounts for the time, not the numbers)."""
+"""The profiling tool that docs/benchmarks.md's tables come from runs an off-policy algorithm
+(a tiny run: what is checked is that it works and accounts for the time, not the numbers)."""
 
 from __future__ import annotations
 

@@ -88,3 +88,6 @@ def test_record_links() -> None:
     assert repoint_links("[x](../benchmarks/other/README.md)", "docs") == "`benchmarks/other/README.md`"
     assert repoint_links("[s](p1_hopper.toml)", "benchmarks/paper_preset") == (
         "`benchmarks/paper_preset/p1_hopper.toml`")
+    # a record's own links, from its page records/<stage>.md
+    assert (repoint_links("[d](../../docs/results.md#x) [c](../campaign/README.md)",
+                          "benchmarks/sac") == "[d](../results.md#x) [c](campaign.md)")

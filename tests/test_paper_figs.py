@@ -710,9 +710,41 @@ def test_table2_section_shows_the_cross_seed_agreement(runs: dict[str, Path],
     assert f"| {pph['disagreement']:.3f} | {cmp_['ratio']:.2f} [" in line
     assert "| (baseline) |" in next(x for x in sec_md.splitlines() if x.startswith("| PPO |"))
     assert "agreement" not in json.dumps(res["rows"])  # the main rows: no agreement keys
+    assert "`" + str(stage / "agreement.json") in sec_md  # the section names its source
+    # header, separator and rows of the section's table have the same number of cells
+    lines = sec_md.split("### ", 1)[1].splitlines()
+    first = next(i for i, x in enumerate(lines) if x.startswith("|"))
+    table = [x for x in lines[first:] if x.startswith("|")][:4]  # header, separator, 2 arms
+    assert len(table) == 4 and len({x.count("|") for x in table}) == 1, table
+    # run_dirs relative to the agreement's own directory, read from elsewhere: still matched
+    rel = json.loads((stage / "agreement.json").read_text())
+    for name in ("ppo", "pph"):
+        rel["arms"][name]["run_dir"] = name
+    (stage / "agreement.json").write_text(json.dumps(rel))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    cwd = Path.cwd()
+    os.chdir(elsewhere)
+    try:
+        sec2 = table2.section("Stage", [stage], 99)
+    finally:
+        os.chdir(cwd)
+    assert {r["arm"]: r["agreement_ratio_vs_ppo"] for r in sec2["rows"]} == {
+        "PPO": None, "PPO+H (K=4, lam=2^-3)": pytest.approx(cmp_["ratio"])}
+    bad_seeds = {**rel, "arms": {**rel["arms"], "pph": {**rel["arms"]["pph"], "seeds": [7]}}}
+    (stage / "agreement.json").write_text(json.dumps(bad_seeds))
+    with pytest.raises(ValueError, match="seeds"):
+        table2.section("Stage", [stage], 99)
+    elsewhere_runs = {**rel, "arms": {n: {**a, "run_dir": f"gone/{n}-x"}
+                                      for n, a in rel["arms"].items()}}
+    (stage / "agreement.json").write_text(json.dumps(elsewhere_runs))
+    with pytest.raises(ValueError, match="run_dir are runs of this table"):
+        table2.section("Stage", [stage], 99)
     (stage / "agreement.json").write_text('{"baseline": "ppo"}')
     assert table2.main([str(runs["ppo"]), "--section", "Stage", str(stage), "--out",
                         str(out), "--n-resamples", "99"]) == 2
+    claims = _script("claims")  # refused before any claim is computed
+    assert claims.main(["--quick", "--stage", "s", str(stage), "--out", str(tmp_path)]) == 2
 
 
 def test_fig4_by_preset_puts_each_preset_in_a_panel(runs: dict[str, Path],
@@ -776,8 +808,9 @@ def test_stage_agreement_row_follows_the_ratio_interval(tmp_path: Path) -> None:
                             ((0.8, 1.2), "not shown: the ratio's 95% CI 0.80 to 1.20")):
         (tmp_path / "agreement.json").write_text(json.dumps({
             "env_id": "Hopper-v5", "baseline": "ppo",
-            "arms": {"ppo": {"run_dir": str(ppo), "disagreement": 0.2},
-                     "pph": {"run_dir": str(pph), "disagreement": 0.14}},
+            "arms": {"ppo": {"run_dir": str(ppo), "disagreement": 0.2, "seeds": list(range(20))},
+                     "pph": {"run_dir": str(pph), "disagreement": 0.14,
+                             "seeds": list(range(20))}},
             "against_baseline": {"pph": {"ratio": 0.7, "n_probe_states": 600,
                                          "ratio_ci": {"low": lo, "high": hi,
                                                       "method": "percentile"}}}}))

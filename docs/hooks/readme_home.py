@@ -17,7 +17,9 @@ import posixpath
 import re
 from pathlib import Path
 
+from mkdocs.config.defaults import MkDocsConfig
 from mkdocs.structure.files import File, Files
+from mkdocs.structure.pages import Page
 
 _LINK = re.compile(r"(!?)\[([^\]]*)\]\(([^)\s#]+)(#[^)\s]*)?\)")
 
@@ -32,6 +34,16 @@ def record_page(repo_path: str) -> str | None:
     return f"records/{m.group(1)}.md" if m and m.group(1) in RECORDS else None
 
 
+def _site_dir(page_dir: str) -> str:
+    """The folder on the site of a page read from ``page_dir`` (from the repository root):
+    docs/ is the site's root, README.md its home page, a record its ``records/`` page."""
+    if page_dir == "docs" or page_dir.startswith("docs/"):
+        return posixpath.relpath(page_dir, "docs")
+    if record_page(posixpath.join(page_dir, "README.md")) is not None:
+        return "records"
+    return "."
+
+
 def repoint_links(text: str, page_dir: str) -> str:
     """The links of a page read from ``page_dir`` (its folder from the repository root: ``""``
     for README.md, ``"docs"`` or ``"docs/results"`` for pages in docs/) re-pointed to the
@@ -43,7 +55,7 @@ def repoint_links(text: str, page_dir: str) -> str:
         if re.match(r"[a-z]+:", target):
             return m.group(0)
         repo_path = posixpath.normpath(posixpath.join(page_dir, target))
-        site_dir = posixpath.relpath(page_dir, "docs") if page_dir.startswith("docs") else "."
+        site_dir = _site_dir(page_dir)
         if repo_path.startswith("docs/"):
             new = posixpath.relpath(repo_path[len("docs/"):], site_dir)
             return f"{bang}[{text}]({new}{anchor})"
@@ -61,7 +73,7 @@ def home_page(readme: str) -> str:
     return repoint_links(readme, "")
 
 
-def on_files(files: Files, config) -> Files:
+def on_files(files: Files, config: MkDocsConfig) -> Files:
     root = Path(config["config_file_path"]).parent
     files.append(File.generated(config, "index.md",
                                 content=home_page((root / "README.md").read_text())))
@@ -75,7 +87,7 @@ def on_files(files: Files, config) -> Files:
     return files
 
 
-def on_page_markdown(markdown: str, page, config, files) -> str:
+def on_page_markdown(markdown: str, page: Page, config: MkDocsConfig, files: Files) -> str:
     """Pages of docs/ keep their links, except those to an experiment record."""
     src = page.file.src_uri
     if src == "index.md" or src.startswith("records/"):
@@ -89,7 +101,6 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
         page_ = record_page(posixpath.normpath(posixpath.join(page_dir, target)))
         if page_ is None:
             return m.group(0)
-        site_dir = posixpath.relpath(page_dir, "docs")
-        return f"{bang}[{text}]({posixpath.relpath(page_, site_dir)}{anchor or ''})"
+        return f"{bang}[{text}]({posixpath.relpath(page_, _site_dir(page_dir))}{anchor or ''})"
 
     return _LINK.sub(only_records, markdown)
