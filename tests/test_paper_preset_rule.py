@@ -1,0 +1,115 @@
+"""benchmarks/paper_preset/pick_p2.py: the rule that picks stage P2's PPO+H arm, on P1-shaped
+archives of made-up runs (config.json and eval.json as a finished point has them)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SEEDS = list(range(20))
+BASE = {"algo": "ppo", "env_id": "Hopper-v5", "total_steps": 1_000_000, "eval_episodes": 100,
+        "k": 16, "h_gamma": 0.8, "h_reward_norm": "minmax", "hidden_sizes": [256, 256, 256]}
+
+
+def _pick_p2():
+    spec = importlib.util.spec_from_file_location(
+        "pick_p2", ROOT / "benchmarks" / "paper_preset" / "pick_p2.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _point(root: Path, name: str, lam: float, mean: float, spread: float,
+           finished: bool = True) -> None:
+    d = root / name
+    d.mkdir(parents=True)
+    cfg = {**BASE, "lam": lam, "seeds": SEEDS}
+    if lam == 0:
+        cfg.update(h_gamma=None, h_reward_norm="none")
+    (d / "config.json").write_text(json.dumps(cfg))
+    if finished:  # seed means mean +- spread, alternating: std = spread * sqrt(20 / 19)
+        means = [mean + (spread if s % 2 else -spread) for s in SEEDS]
+        (d / "eval.json").write_text(json.dumps(
+            {"seeds": {str(s): {"mean": m, "returns": [m]} for s, m in zip(SEEDS, means, strict=True)}}))
+
+
+def _p1(root: Path, lam9: tuple[float, float], lam3: tuple[float, float]) -> Path:
+    _point(root, "ppo", 0.0, 1000.0, 800.0)
+    _point(root, "pph-authors-lam2^-9", 2.0 ** -9, *lam9)
+    _point(root, "pph-authors-lam2^-3", 2.0 ** -3, *lam3)
+    return root
+
+
+def test_the_eligible_arm_with_the_smaller_std_is_picked_and_p2_spec_parses(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    mod = _pick_p2()
+    p1 = _p1(tmp_path / "p1", lam9=(960.0, 300.0), lam3=(1100.0, 500.0))
+    spec = tmp_path / "p2.toml"
+    assert mod.main([str(p1), "--write-spec", str(spec)]) == 0
+    out = capsys.readouterr().out
+    assert "decision: pph-authors-lam2^-9" in out and "96.0% of PPO's mean" in out
+    from kspin.deep.sweep_spec import parse_spec
+
+    points = {p.name: p for p in parse_spec(spec).points}
+    assert set(points) == {"ppo", "pph-authors-lam2^-9"}
+    h = points["pph-authors-lam2^-9"].config
+    assert h.env_id == "HalfCheetah-v5" and h.seeds == tuple(SEEDS)
+    assert (h.lam, h.h_reward_norm, h.h_gamma, h.k) == (2.0 ** -9, "minmax", 0.8, 16)
+    assert points["ppo"].config.lam == 0.0 and h.total_steps == 1_000_000
+
+
+def test_below_95_percent_no_arm_and_no_spec(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    mod = _pick_p2()
+    p1 = _p1(tmp_path / "p1", lam9=(949.0, 100.0), lam3=(900.0, 100.0))
+    spec = tmp_path / "p2.toml"
+    assert mod.main([str(p1), "--write-spec", str(spec)]) == 0
+    assert "P2 is not run" in capsys.readouterr().out and not spec.exists()
+
+
+def test_a_tie_goes_to_table_6s_lam(tmp_path: Path) -> None:
+    mod = _pick_p2()
+    # lam = 2^-9's std is the smaller by 0.02, equal once rounded to 0.1
+    d = mod.decide(*mod.read_p1([_p1(tmp_path / "p1", lam9=(1000.0, 300.0),
+                                     lam3=(1000.0, 300.02))]))
+    assert d.picked == "pph-authors-lam2^-3" and "a tie" in d.reason
+
+
+def test_an_unfinished_point_is_refused_naming_it(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    mod = _pick_p2()
+    root = tmp_path / "p1"
+    _point(root, "ppo", 0.0, 1000.0, 800.0)
+    _point(root, "pph-authors-lam2^-3", 0.125, 1000.0, 100.0, finished=False)
+    assert mod.main([str(root)]) == 2
+    assert "pph-authors-lam2^-3" in capsys.readouterr().err
+
+
+def test_the_committed_p1_spec_is_read_and_an_unarchived_point_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Without directories the rule reads P1's own spec and archive; points of it not yet
+    archived are named (P1's archive as committed, and a copy of the spec whose archive is
+    empty)."""
+    mod = _pick_p2()
+    archive, names = None, None
+    try:
+        archive, names = mod.spec_archive(mod.P1_SPEC)
+    except ValueError as exc:  # P1 still training: the refusal names what is missing
+        assert "not finished and archived" in str(exc)
+    if archive is not None:
+        assert sorted(names) == ["ppo", "pph-authors-lam2^-3", "pph-authors-lam2^-9"]
+    text = mod.P1_SPEC.read_text().replace('archive = "docs/results/paper_preset/p1_hopper"',
+                                           f'archive = "{tmp_path / "a"}"')
+    (tmp_path / "p1.toml").write_text(text.replace('out = "runs/paper_preset/p1_hopper"',
+                                                   f'out = "{tmp_path / "o"}"'))
+    (tmp_path / "a").mkdir()  # an empty archive: every point missing
+    assert mod.main(["--spec", str(tmp_path / "p1.toml")]) == 2
+    err = capsys.readouterr().err
+    assert all(n in err for n in ("'ppo'", "pph-authors-lam2^-9", "pph-authors-lam2^-3"))
