@@ -32,3 +32,16 @@ def test_profile_iteration_off_policy(tmp_path: Path, algo: str, preset: str, en
     cats = prof["categories_s_per_iteration_profiled"]
     assert cats["matmuls"] > 0
     assert sum(cats.values()) == pytest.approx(prof["profiled_s_per_iteration"], rel=0.02)
+
+
+def test_bench_code_ab_child_programs_compile() -> None:
+    """Each case of benchmarks/bench_code_ab.py is a program its child process runs: every
+    one compiles."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import bench_code_ab
+    finally:
+        sys.path.pop(0)
+    for case, cfg in bench_code_ab.CASES.items():
+        code = bench_code_ab.CHILD.format(cfg=cfg, warmup=1, iterations=1)
+        compile(code, f"<{case}>", "exec")
