@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -41,7 +42,7 @@ from harness import machine, seed_results
 
 from kspin.deep import train
 from kspin.deep.algos import SACConfig
-from kspin.deep.checkpoint import atomic_write_json
+from kspin.deep.checkpoint import CHECKPOINT, atomic_write_json
 from kspin.deep.evaluate import evaluate
 from kspin.deep.stats import compare, seed_means, summarize
 
@@ -102,9 +103,20 @@ def run_sb3(seed: int, steps: int, out: Path, eval_episodes: int = EVAL_EPISODES
     atomic_write_json(out / "eval.json", result)
 
 
+def cut_off_before_a_checkpoint(out: Path) -> bool:
+    """Whether ``out`` holds a kspin run that was stopped before its first checkpoint
+    (config.json, no checkpoint.pt, no eval.json): nothing there to resume from."""
+    return ((out / "config.json").is_file() and not (out / CHECKPOINT).is_file()
+            and not (out / "eval.json").is_file())
+
+
 def run_kspin(seeds: tuple[int, ...], steps: int, out: Path,
               eval_episodes: int = EVAL_EPISODES) -> None:
-    """kspin's SAC on all seeds as one batched run (resumed if it was cut off)."""
+    """kspin's SAC on all seeds as one batched run (resumed from its last checkpoint if it
+    was cut off; started again if it was cut off before the first one)."""
+    if cut_off_before_a_checkpoint(out):
+        print(f"{out}: stopped before its first checkpoint; starting it again", flush=True)
+        shutil.rmtree(out)
     if (out / "config.json").is_file() and not (out / "eval.json").is_file():
         train(resume=out)
     elif not (out / "eval.json").is_file():

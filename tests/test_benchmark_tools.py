@@ -45,3 +45,25 @@ def test_bench_code_ab_child_programs_compile() -> None:
     for case, cfg in bench_code_ab.CASES.items():
         code = bench_code_ab.CHILD.format(cfg=cfg, warmup=1, iterations=1)
         compile(code, f"<{case}>", "exec")
+
+
+def test_bench_sac_sb3_starts_a_run_cut_off_before_its_first_checkpoint_again(
+        tmp_path: Path) -> None:
+    """kspin's side of benchmarks/bench_sac_sb3.py resumes from a checkpoint; a run stopped
+    before its first one has nothing to resume from and is recognised as such."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import bench_sac_sb3
+    finally:
+        sys.path.pop(0)
+    run = tmp_path / "kspin"
+    run.mkdir()
+    assert not bench_sac_sb3.cut_off_before_a_checkpoint(run)  # empty: a new run
+    (run / "config.json").write_text("{}")
+    (run / "metrics.csv").write_text("update\n1\n")
+    assert bench_sac_sb3.cut_off_before_a_checkpoint(run)
+    (run / "checkpoint.pt").write_bytes(b"")
+    assert not bench_sac_sb3.cut_off_before_a_checkpoint(run)  # resumable
+    (run / "checkpoint.pt").unlink()
+    (run / "eval.json").write_text("{}")
+    assert not bench_sac_sb3.cut_off_before_a_checkpoint(run)  # finished
