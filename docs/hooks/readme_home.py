@@ -44,10 +44,11 @@ def _site_dir(page_dir: str) -> str:
     return "."
 
 
-def repoint_links(text: str, page_dir: str) -> str:
+def repoint_links(text: str, page_dir: str, records_only: bool = False) -> str:
     """The links of a page read from ``page_dir`` (its folder from the repository root: ``""``
     for README.md, ``"docs"`` or ``"docs/results"`` for pages in docs/) re-pointed to the
-    site's layout, whose root is docs/."""
+    site's layout, whose root is docs/; ``records_only``: only the links to an experiment
+    record, every other link kept as it is (a page of docs/)."""
 
     def repoint(m: re.Match[str]) -> str:
         bang, text, target, anchor = m.groups()
@@ -56,10 +57,12 @@ def repoint_links(text: str, page_dir: str) -> str:
             return m.group(0)
         repo_path = posixpath.normpath(posixpath.join(page_dir, target))
         site_dir = _site_dir(page_dir)
+        page = record_page(repo_path)
+        if records_only and page is None:
+            return m.group(0)
         if repo_path.startswith("docs/"):
             new = posixpath.relpath(repo_path[len("docs/"):], site_dir)
             return f"{bang}[{text}]({new}{anchor})"
-        page = record_page(repo_path)
         if page is not None:
             return f"{bang}[{text}]({posixpath.relpath(page, site_dir)}{anchor})"
         # a file outside docs/: name it instead of linking to nothing
@@ -93,14 +96,4 @@ def on_page_markdown(markdown: str, page: Page, config: MkDocsConfig, files: Fil
     if src == "index.md" or src.startswith("records/"):
         return markdown
     page_dir = posixpath.dirname(posixpath.join("docs", src))
-
-    def only_records(m: re.Match[str]) -> str:
-        bang, text, target, anchor = m.groups()
-        if re.match(r"[a-z]+:", target):
-            return m.group(0)
-        page_ = record_page(posixpath.normpath(posixpath.join(page_dir, target)))
-        if page_ is None:
-            return m.group(0)
-        return f"{bang}[{text}]({posixpath.relpath(page_, _site_dir(page_dir))}{anchor or ''})"
-
-    return _LINK.sub(only_records, markdown)
+    return repoint_links(markdown, page_dir, records_only=True)
