@@ -66,7 +66,7 @@ nav:
       - Table 2: results/table2.md
       - Table 2 provenance: results/table2/README.md
       - Benchmarks: benchmarks.md
-      - Gait labels validated by eye: results/gait_validation/agreement.md
+      - Gait labels validated by eye: results/gait_validation/eye_vs_rule.md
       - Fig. 9 summary: figures/fig9_summary.md
       - Fig. 9 summary at 200k steps: results/fig9_200k/fig9_summary.md
   - Experiment records:

@@ -8,7 +8,8 @@
     #    runs/gait_validation/eye.json: {"<id>": {"label": "...", "note": "..."}, ...}
     # 3. the rules' labels (RULES as they are now) against the eye's
     python benchmarks/gait_validation.py report --out runs/gait_validation [MORE_DIRS] \\
-        [--md docs/results/gait_validation.md] [--json docs/results/gait_validation.json]
+        [--md docs/results/gait_validation/eye_vs_rule.md] \\
+        [--json docs/results/gait_validation/eye_vs_rule.json]
 
 ``strips`` gives each (run, seed) an anonymous id (a seeded shuffle, so that neither the
 algorithm nor the seed shows in the file name) and a split fixed before anyone looks:

@@ -360,6 +360,9 @@ AGREEMENT = "agreement.json"
 
 
 def _is_num(x: Any) -> bool:
+    """A number that is not a bool, inf and nan included: unlike
+    :func:`kspin.deep.config.is_num`, since a ratio over a baseline whose seeds all agree
+    (disagreement 0) is inf or nan, and the report records it as such."""
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
