@@ -38,6 +38,7 @@ from harness import (
     add_kspin_args,
     add_worker_args,
     barrier,
+    check_kspin_args,
     kinds_of,
     machine,
     ratio_table,
@@ -109,9 +110,6 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=2000, help="env steps per seed")
     p.add_argument("--out", type=Path, default=None,
                    help="default: docs/results/throughput_<algo>.json")
-    p.add_argument("--repeats", type=int, default=1, help="repetitions (median ratios)")
-    p.add_argument("--kspin-threads", type=int, default=2,
-                   help="kspin's torch_threads (0 = all CPUs)")
     add_kspin_args(p)
     add_worker_args(p)
     a = p.parse_args()
@@ -126,8 +124,7 @@ def main() -> None:
     extra, name = ("--algo", a.algo), a.algo.upper()
     if a.steps <= LEARNING_STARTS:
         raise SystemExit(f"--steps: accepted: an int > {LEARNING_STARTS} (the warm-up)")
-    if a.repeats < 1 or a.kspin_threads < 0:
-        raise SystemExit("--repeats: accepted: an int >= 1; --kspin-threads: an int >= 0")
+    check_kspin_args(a)
 
     import stable_baselines3
     import torch

@@ -30,7 +30,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness import add_kspin_args, add_worker_args, kinds_of, machine, ratio_table, run_workers
+from harness import (
+    add_kspin_args,
+    add_worker_args,
+    check_kspin_args,
+    kinds_of,
+    machine,
+    ratio_table,
+    run_workers,
+)
 from harness import barrier as _barrier
 
 from kspin.deep.checkpoint import atomic_write_text
@@ -89,9 +97,6 @@ def main() -> None:
     p.add_argument("--seed-counts", type=int, nargs="+", default=[1, 4, 8, 20])
     p.add_argument("--steps", type=int, default=4096, help="env steps per seed (x2048)")
     p.add_argument("--out", type=Path, default=ROOT / "docs/results/throughput.json")
-    p.add_argument("--repeats", type=int, default=1, help="repetitions (median ratios)")
-    p.add_argument("--kspin-threads", type=int, default=2,
-                   help="kspin's torch_threads (intra-op threads of the update; 0 = all CPUs)")
     add_kspin_args(p)
     add_worker_args(p)
     a = p.parse_args()
@@ -104,10 +109,7 @@ def main() -> None:
         return
     if a.steps < 2048 or a.steps % 2048:
         raise SystemExit("--steps: accepted: a multiple of 2048 (one rollout)")
-    if a.repeats < 1:
-        raise SystemExit("--repeats: accepted: an int >= 1")
-    if a.kspin_threads < 0:
-        raise SystemExit("--kspin-threads: accepted: an int >= 0 (0 = all CPUs)")
+    check_kspin_args(a)
 
     import stable_baselines3
     import torch

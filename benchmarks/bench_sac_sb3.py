@@ -38,13 +38,12 @@ from typing import Any
 
 import numpy as np
 import torch
-from harness import machine, seed_results
+from harness import machine, peer_comparison
 
 from kspin.deep import train
 from kspin.deep.algos import SACConfig
 from kspin.deep.checkpoint import CHECKPOINT, atomic_write_json
 from kspin.deep.evaluate import evaluate
-from kspin.deep.stats import compare, seed_means, summarize
 
 ENV = "HalfCheetah-v5"
 SEEDS = (0, 1, 2)
@@ -125,24 +124,9 @@ def run_kspin(seeds: tuple[int, ...], steps: int, out: Path,
 
 def report(root: Path, out: Path) -> dict[str, Any]:
     kdir = root / "kspin"
-    k_seeds, k_means = seed_means(json.loads((kdir / "eval.json").read_text()))
-    s_seeds, s_means, s_walls, s_steps = seed_results(root / "sb3")
-    if sorted(s_seeds) != sorted(k_seeds):
-        raise SystemExit(f"SB3 seeds {s_seeds} are not kspin's {k_seeds}")
-    c = compare(k_means, s_means, rng=0).to_dict()
-    kcfg = json.loads((kdir / "config.json").read_text())
-    result = {
-        "env_id": ENV, "machine": machine(),
-        "kspin": {"seeds": k_seeds, "per_seed": k_means.tolist(),
-                  "summary": summarize(k_means, rng=0).to_dict(),
-                  "steps_per_seed": kcfg["total_steps"]},
-        "sb3": {"seeds": s_seeds, "per_seed": s_means.tolist(),
-                "summary": summarize(s_means, rng=0).to_dict(), "steps_per_seed": s_steps,
-                "train_wall_s_per_seed": s_walls},
-        "sb3_minus_kspin": c,
-        "verdict": ("same within noise" if c["mean_diff_ci"]["low"] <= 0 <= c["mean_diff_ci"]["high"]
-                    else "different"),
-    }
+    peers = peer_comparison(kdir, root / "sb3")
+    peers["kspin"]["steps_per_seed"] = json.loads((kdir / "config.json").read_text())["total_steps"]
+    result = {"env_id": ENV, "machine": machine(), **peers}
     atomic_write_json(out, result)
     return result
 
@@ -169,7 +153,11 @@ def main(argv: list[str] | None = None) -> int:
     if a.impl == "sb3":
         if a.seed is None:
             p.error("--seed: got none, accepted: the seed of this SB3 process")
-        run_sb3(a.seed, a.steps, a.out / "sb3" / f"seed_{a.seed}", a.eval_episodes)
+        d = a.out / "sb3" / f"seed_{a.seed}"
+        if (d / "eval.json").is_file():
+            print(f"{d} is finished")
+            return 0
+        run_sb3(a.seed, a.steps, d, a.eval_episodes)
     else:
         run_kspin(tuple(a.seeds), a.steps, a.out / "kspin", a.eval_episodes)
     return 0

@@ -33,12 +33,11 @@ from typing import Any
 
 import numpy as np
 import torch
-from harness import machine, seed_results
+from harness import machine, peer_comparison
 
 from kspin.deep import PPOConfig, train
 from kspin.deep.checkpoint import atomic_write_json
 from kspin.deep.evaluate import evaluate
-from kspin.deep.stats import compare, seed_means, summarize
 
 ENV = "Hopper-v5"
 SEEDS = (0, 1, 2, 3, 4)
@@ -128,30 +127,15 @@ def report(root: Path, out: Path) -> dict[str, Any]:
     rows: dict[str, Any] = {}
     for arm in ARMS:
         kdir = root / "kspin" / arm
-        k_seeds, k_means = seed_means(json.loads((kdir / "eval.json").read_text()))
-        s_seeds, s_means, s_walls, s_steps = seed_results(root / "sb3" / arm)
-        if sorted(s_seeds) != sorted(k_seeds):
-            raise SystemExit(f"{arm}: SB3 seeds {s_seeds} are not kspin's {k_seeds}")
-        c = compare(k_means, s_means, rng=0).to_dict()
+        peers = peer_comparison(kdir, root / "sb3" / arm, label=arm)
         k_wall = json.loads((kdir / "train_wall_s.json").read_text())["train_and_eval_wall_s"]
         kcfg = json.loads((kdir / "config.json").read_text())
-        rows[arm] = {
-            "settings": {k: kcfg[k] for k in ("lam", "h_reward_norm", "h_gamma", "k")},
-            "kspin": {"seeds": k_seeds, "per_seed": k_means.tolist(),
-                      "summary": summarize(k_means, rng=0).to_dict(),
-                      "steps_per_seed": kcfg["total_steps"] // kcfg["n_steps"] * kcfg["n_steps"],
-                      "wall_s_all_seeds_one_process": k_wall},
-            "sb3": {"seeds": s_seeds, "per_seed": s_means.tolist(),
-                    "summary": summarize(s_means, rng=0).to_dict(), "steps_per_seed": s_steps,
-                    "train_wall_s_per_seed": s_walls},
-            "sb3_minus_kspin": c,
-            "verdict": ("same within noise" if c["mean_diff_ci"]["low"] <= 0 <= c["mean_diff_ci"]["high"]
-                        else "different"),
-        }
-    flags = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else ""
-    isa = ("AVX-512" if " avx512f" in flags else "AVX2" if " avx2" in flags else "no AVX2") + (
-        ", AVX512-BF16" if " avx512_bf16" in flags else "") + (", AMX" if " amx_tile" in flags else "")
-    result = {"env_id": ENV, "machine": f"{machine()} ({isa})",
+        peers["kspin"].update(
+            steps_per_seed=kcfg["total_steps"] // kcfg["n_steps"] * kcfg["n_steps"],
+            wall_s_all_seeds_one_process=k_wall)
+        rows[arm] = {"settings": {k: kcfg[k] for k in ("lam", "h_reward_norm", "h_gamma", "k")},
+                     **peers}
+    result = {"env_id": ENV, "machine": machine(),
               "schedule": "two processes at a time on the two cores: the two kspin arms "
                           "(5 seeds each, one process, 1 torch thread), then the ten SB3 runs "
                           "(one seed each, 1 torch thread); nothing else running",

@@ -37,7 +37,11 @@ def add_worker_args(p) -> None:  # noqa: ANN001 - an argparse.ArgumentParser
 
 
 def add_kspin_args(p) -> None:  # noqa: ANN001 - an argparse.ArgumentParser
-    """The flags that choose how kspin is measured besides its one-process run."""
+    """The flags every throughput benchmark shares: repetitions, and how kspin is measured
+    (threads, seed groups, precision); :func:`check_kspin_args` checks them."""
+    p.add_argument("--repeats", type=int, default=1, help="repetitions (median ratios)")
+    p.add_argument("--kspin-threads", type=int, default=2,
+                   help="kspin's torch_threads (intra-op threads of the update; 0 = all CPUs)")
     p.add_argument("--kspin-groups", type=int, default=1,
                    help="also measure kspin with the seeds in this many groups, one process "
                         "each with kspin-threads // groups threads (seed_groups); 1 = not")
@@ -45,11 +49,23 @@ def add_kspin_args(p) -> None:  # noqa: ANN001 - an argparse.ArgumentParser
                    help="kspin's update precision")
 
 
-def kinds_of(a) -> list[str]:  # noqa: ANN001 - parsed arguments
-    """The kinds one repetition measures, in order (``--kspin-groups`` checked here)."""
+def check_kspin_args(a) -> None:  # noqa: ANN001 - parsed arguments
+    """Refuse, naming the flag, what :func:`add_kspin_args` and ``--seed-counts`` accept
+    not."""
+    if a.repeats < 1:
+        raise SystemExit(f"--repeats: got {a.repeats}, accepted: an int >= 1")
+    if a.kspin_threads < 0:
+        raise SystemExit(f"--kspin-threads: got {a.kspin_threads}, accepted: an int >= 0 "
+                         "(0 = all CPUs)")
+    if min(a.seed_counts) < 1:
+        raise SystemExit(f"--seed-counts: got {a.seed_counts}, accepted: ints >= 1")
     if not 1 <= a.kspin_groups <= min(a.seed_counts):
         raise SystemExit(f"--kspin-groups: got {a.kspin_groups}, accepted: an int in [1, "
                          f"smallest --seed-counts = {min(a.seed_counts)}]")
+
+
+def kinds_of(a) -> list[str]:  # noqa: ANN001 - parsed arguments
+    """The kinds one repetition measures, in order."""
     return ["kspin", *(["kspin-groups"] if a.kspin_groups > 1 else []), "sb3"]
 
 
@@ -116,8 +132,20 @@ def run_workers(script: str, kind: str, seeds: int, steps: int, lam: float = 0.0
             "wall_s": wall, "aggregate_sps": total / wall}
 
 
+def isa() -> str:
+    """The vector extensions that decide torch's CPU kernels: AVX-512 or AVX2, and
+    AVX512-BF16 and AMX where present (Linux's /proc/cpuinfo; "unknown ISA" elsewhere)."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return "unknown ISA"
+    base = "AVX-512" if " avx512f" in flags else "AVX2" if " avx2" in flags else "no AVX2"
+    return base + (", AVX512-BF16" if " avx512_bf16" in flags else "") + (
+        ", AMX" if " amx_tile" in flags else "")
+
+
 def machine() -> str:
-    """CPU model, logical CPU count, OS."""
+    """CPU model and its vector extensions (:func:`isa`), logical CPU count, OS."""
     model = platform.processor() or "unknown CPU"
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -126,7 +154,8 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    return f"{model}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}"
+    return (f"{model} ({isa()}), {os.cpu_count()} logical CPUs, "
+            f"{platform.system()} {platform.release()}")
 
 
 def ratio_table(rows: list[dict], seed_counts: list[int], repeats: int,
@@ -181,3 +210,28 @@ def seed_results(root: Path) -> tuple[list[int], Any, list[float], int]:
         walls.append(ev["train_wall_s"])
         steps = ev["steps_per_seed"]
     return seeds, np.array(means), walls, steps
+
+
+def peer_comparison(kspin_dir: Path, sb3_root: Path, label: str = "") -> dict[str, Any]:
+    """kspin's run (``kspin_dir``: config.json, eval.json over all its seeds) against the SB3
+    one-seed runs under ``sb3_root`` (:func:`seed_results`) on the same seeds: each side's
+    seeds, per-seed means and summary, SB3 - kspin's comparison (``kspin.deep.stats.compare``,
+    ``rng=0``) and the verdict ("same within noise" where the mean difference's CI holds 0).
+    Refuses (naming ``label``) where the two sides have other seeds."""
+    from kspin.deep.stats import compare, seed_means, summarize
+
+    k_seeds, k_means = seed_means(json.loads((Path(kspin_dir) / "eval.json").read_text()))
+    s_seeds, s_means, s_walls, s_steps = seed_results(sb3_root)
+    if sorted(s_seeds) != sorted(k_seeds):
+        raise SystemExit(f"{label or kspin_dir}: SB3 seeds {s_seeds} are not kspin's {k_seeds}")
+    c = compare(k_means, s_means, rng=0).to_dict()
+    ci = c["mean_diff_ci"]
+    return {
+        "kspin": {"seeds": k_seeds, "per_seed": k_means.tolist(),
+                  "summary": summarize(k_means, rng=0).to_dict()},
+        "sb3": {"seeds": s_seeds, "per_seed": s_means.tolist(),
+                "summary": summarize(s_means, rng=0).to_dict(), "steps_per_seed": s_steps,
+                "train_wall_s_per_seed": s_walls},
+        "sb3_minus_kspin": c,
+        "verdict": "same within noise" if ci["low"] <= 0 <= ci["high"] else "different",
+    }

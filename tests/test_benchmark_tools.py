@@ -67,3 +67,57 @@ def test_bench_sac_sb3_starts_a_run_cut_off_before_its_first_checkpoint_again(
     (run / "checkpoint.pt").unlink()
     (run / "eval.json").write_text("{}")
     assert not bench_sac_sb3.cut_off_before_a_checkpoint(run)  # finished
+
+
+def _harness():  # noqa: ANN202 - the benchmarks' shared module, imported from its folder
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import harness
+    finally:
+        sys.path.pop(0)
+    return harness
+
+
+def _eval(path: Path, per_seed: dict[int, list[float]], **extra: object) -> None:
+    path.mkdir(parents=True, exist_ok=True)
+    (path / "eval.json").write_text(json.dumps(
+        {"seeds": {str(s): {"returns": r} for s, r in per_seed.items()}, **extra}))
+
+
+def test_peer_comparison_known_answer_and_refusal(tmp_path: Path) -> None:
+    """The SB3-peer report of the equivalence benchmarks: each side's per-seed means, SB3 -
+    kspin's mean difference, the verdict from its CI, other seeds refused."""
+    h = _harness()
+    _eval(tmp_path / "kspin", {0: [1.0, 3.0], 1: [4.0, 4.0], 2: [6.0, 8.0]})
+    for s, r in {0: [2.0], 1: [5.0], 2: [7.0]}.items():
+        _eval(tmp_path / "sb3" / f"seed_{s}", {s: r}, train_wall_s=1.5, steps_per_seed=100)
+    res = h.peer_comparison(tmp_path / "kspin", tmp_path / "sb3")
+    assert res["kspin"]["per_seed"] == [2.0, 4.0, 7.0]
+    assert res["sb3"]["per_seed"] == [2.0, 5.0, 7.0]
+    assert res["sb3"]["steps_per_seed"] == 100 and res["sb3"]["train_wall_s_per_seed"] == [1.5] * 3
+    assert res["sb3_minus_kspin"]["mean_diff"] == pytest.approx(1.0 / 3.0)
+    ci = res["sb3_minus_kspin"]["mean_diff_ci"]
+    assert res["verdict"] == ("same within noise" if ci["low"] <= 0 <= ci["high"] else "different")
+    # far apart: "different"
+    for s in range(3):
+        _eval(tmp_path / "far" / f"seed_{s}", {s: [1000.0 + s]}, train_wall_s=1.0,
+              steps_per_seed=100)
+    assert h.peer_comparison(tmp_path / "kspin", tmp_path / "far")["verdict"] == "different"
+    (tmp_path / "sb3" / "seed_2" / "eval.json").unlink()  # SB3 on seeds 0, 1 only
+    with pytest.raises(SystemExit, match="arm-x: SB3 seeds"):
+        h.peer_comparison(tmp_path / "kspin", tmp_path / "sb3", label="arm-x")
+
+
+@pytest.mark.parametrize("flags, named", [
+    (dict(repeats=0), "--repeats"), (dict(kspin_threads=-1), "--kspin-threads"),
+    (dict(seed_counts=[0, 8]), "--seed-counts"), (dict(kspin_groups=9), "--kspin-groups")])
+def test_throughput_flags_refused_naming_them(flags: dict, named: str) -> None:
+    import argparse
+
+    h = _harness()
+    a = argparse.Namespace(**{"repeats": 1, "kspin_threads": 2, "seed_counts": [8],
+                              "kspin_groups": 1, **flags})
+    with pytest.raises(SystemExit, match=named):
+        h.check_kspin_args(a)
+    h.check_kspin_args(argparse.Namespace(repeats=1, kspin_threads=0, seed_counts=[8],
+                                          kspin_groups=2))  # accepted
