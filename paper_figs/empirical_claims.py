@@ -667,7 +667,9 @@ def agreement_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     summ = (f"{env}, {pph['n_seeds']} vs {ppo['n_seeds']} seeds, "
             f"{pph['agreement_probe_states']} probe states: seed disagreement PPO "
             f"{_f(ppo['disagreement'], 3)}, PPO+H {_f(pph['disagreement'], 3)} (fractions of "
-            f"the action range); ratio {_f(ratio, 2)} (95% CI {_fmt_ci(ci)})"
+            "the action range" + ("" if pph.get("agreement_uniform") is None else
+                                  f"; random actions: {_f(pph['agreement_uniform'], 3)}")
+            + f"); ratio {_f(ratio, 2)} (95% CI {_fmt_ci(ci)})"
             + "".join(f"; {r['arm']}: {_f(r['disagreement'], 3)}, ratio "
                       f"{_f(r['agreement_ratio_vs_ppo'], 2)} (CI "
                       f"{_fmt_ci(r['agreement_ratio_ci'])})" for r in others))

@@ -420,8 +420,9 @@ def attach_agreement(rows: list[dict[str, Any]], paths: Sequence[Path]) -> None:
     """Add the cross-seed policy agreement of ``paths``' ``agreement.json`` files to the rows
     whose runs it measured (matched by run directory, the seeds checked): ``disagreement``,
     and for an arm compared with the same baseline run as the agreement's,
-    ``agreement_ratio_vs_ppo``, ``agreement_ratio_ci`` and ``agreement_probe_states``, and the
-    file in ``agreement_file`` (rows left without: ``None``). A pooled arm (several runs) is
+    ``agreement_ratio_vs_ppo``, ``agreement_ratio_ci`` and ``agreement_probe_states``, the
+    disagreement of random actions on the task (``agreement_uniform``: the report's scale,
+    where it has one) and the file in ``agreement_file`` (rows left without: ``None``). A pooled arm (several runs) is
     left without. An agreement.json that matches no row, or an arm measured on other seeds
     than its row's, is refused (``ValueError`` naming the file)."""
     for r in rows:
@@ -429,6 +430,7 @@ def attach_agreement(rows: list[dict[str, Any]], paths: Sequence[Path]) -> None:
         r.setdefault("agreement_ratio_vs_ppo", None)
         r.setdefault("agreement_ratio_ci", None)
         r.setdefault("agreement_probe_states", None)
+        r.setdefault("agreement_uniform", None)
         r.setdefault("agreement_file", None)
     by_arm = {(r["env"], r["arm"]): r for r in rows}
     for f, rep in agreement_reports(paths):
@@ -446,6 +448,9 @@ def attach_agreement(rows: list[dict[str, Any]], paths: Sequence[Path]) -> None:
                               got=f"arm {name!r} on seeds {rep['arms'][name]['seeds']}")
             matched += 1
             r["disagreement"] = _finite(rep["arms"][name]["disagreement"])
+            scale = rep.get("scale")
+            if isinstance(scale, dict) and _is_num(scale.get("independent_uniform")):
+                r["agreement_uniform"] = _finite(scale["independent_uniform"])
             r["agreement_file"] = _shown(f)
             base = by_arm.get((r["env"], r["baseline"])) if r["baseline"] else None
             cmp_ = rep["against_baseline"].get(name)
@@ -752,7 +757,11 @@ def _section_markdown(sec: dict[str, Any]) -> list[str]:
              "of the arms (seed disagreement: the mean pairwise distance of the seeds' "
              "deterministic actions on one probe set, in units of the action range; the "
              "agreement ratio against the baseline with its bootstrap 95% CI) from "
-             + ", ".join(f"`{x}`" for x in files) + ".")
+             + ", ".join(f"`{x}`" for x in files) + "." + "".join(
+                 f" On {env}, two policies acting independently and uniformly at random "
+                 f"would disagree by {u:.3f}." for env, u in sorted(
+                     {(r["env"], r["agreement_uniform"]) for r in sec["rows"]
+                      if r.get("agreement_uniform") is not None})))
     out = [f"## {sec['title']}", "", f"Runs: {paths}. The same columns and statistics as "
            "above; each arm compared with the baseline of its own section." + agree, ""]
     out += _task_tables(sec, "###")

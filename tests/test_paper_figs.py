@@ -703,6 +703,7 @@ def test_table2_section_shows_the_cross_seed_agreement(runs: dict[str, Path],
     assert pph["agreement_ratio_ci"] == cmp_["ratio_ci"]
     assert pph["agreement_probe_states"] == report["probe"]["n_states"]
     assert ppo["agreement_ratio_vs_ppo"] is None
+    assert pph["agreement_uniform"] == report["scale"]["independent_uniform"]
     md = out.with_suffix(".md").read_text()
     main_md, sec_md = md.split("## Stage", 1)
     assert "agreement ratio" not in main_md and "agreement ratio [95% CI]" in sec_md
@@ -711,6 +712,8 @@ def test_table2_section_shows_the_cross_seed_agreement(runs: dict[str, Path],
     assert "| (baseline) |" in next(x for x in sec_md.splitlines() if x.startswith("| PPO |"))
     assert "agreement" not in json.dumps(res["rows"])  # the main rows: no agreement keys
     assert "`" + str(stage / "agreement.json") in sec_md  # the section names its source
+    u = report["scale"]["independent_uniform"]
+    assert f"uniformly at random would disagree by {u:.3f}." in sec_md
     # header, separator and rows of the section's table have the same number of cells
     lines = sec_md.split("### ", 1)[1].splitlines()
     first = next(i for i, x in enumerate(lines) if x.startswith("|"))
@@ -806,8 +809,9 @@ def test_stage_agreement_row_follows_the_ratio_interval(tmp_path: Path) -> None:
     for (lo, hi), start in (((0.5, 0.9), "holds only when read as 'the seeds agree more'"),
                             ((1.1, 1.6), "does not hold: PPO+H's seeds agree less"),
                             ((0.8, 1.2), "not shown: the ratio's 95% CI 0.80 to 1.20")):
+        scale = {} if lo == 0.5 else {"scale": {"independent_uniform": 0.382}}
         (tmp_path / "agreement.json").write_text(json.dumps({
-            "env_id": "Hopper-v5", "baseline": "ppo",
+            "env_id": "Hopper-v5", "baseline": "ppo", **scale,
             "arms": {"ppo": {"run_dir": str(ppo), "disagreement": 0.2, "seeds": list(range(20))},
                      "pph": {"run_dir": str(pph), "disagreement": 0.14,
                              "seeds": list(range(20))}},
@@ -819,7 +823,9 @@ def test_stage_agreement_row_follows_the_ratio_interval(tmp_path: Path) -> None:
         row = rows["table2_agreement_hopper_s"]
         assert row["verdict"].startswith(start), row["verdict"]
         assert row["section"] == "Abstract, Sec. 1, Sec. 4.1 (stage s)"
-        assert "PPO 0.200, PPO+H 0.140" in row["summary"] and "600 probe states" in row["summary"]
+        assert "600 probe states" in row["summary"]
+        assert ("PPO 0.200, PPO+H 0.140 (fractions of the action range"
+                + ("; random actions: 0.382)" if scale else ")")) in row["summary"]
         assert row["numbers"]["ppo_h"]["agreement_ratio_vs_ppo"] == 0.7
 
 

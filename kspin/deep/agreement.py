@@ -44,7 +44,13 @@ from kspin.deep.envs import STREAM_EVAL, action_bounds, derive_seed, make_env, o
 from kspin.deep.evaluate import Policy
 from kspin.deep.policy import load_policy
 from kspin.deep.registry import read_config
-from kspin.deep.stats import DEFAULT_RESAMPLES, compare_agreement, policy_disagreement, probe_states
+from kspin.deep.stats import (
+    DEFAULT_RESAMPLES,
+    compare_agreement,
+    policy_disagreement,
+    probe_states,
+    uniform_disagreement,
+)
 from kspin.validation import invalid
 
 PROBE_EPISODE = 0
@@ -144,6 +150,10 @@ def measure(runs: Mapping[str, str | Path], baseline: str, per_episode: int = 50
         "distance": "mean over probe states of the RMS over action dimensions of the "
                     "difference of two seeds' deterministic actions, in units of each "
                     "dimension's range",
+        "scale": {"independent_uniform": uniform_disagreement(len(low), rng=rng),
+                  "what": "the disagreement of two policies acting independently and "
+                          "uniformly at random on the action box (Monte Carlo, "
+                          "kspin.deep.stats.uniform_disagreement)"},
         "arms": {n: {"run_dir": str(runs[n]), "seeds": list(cfgs[n].seeds),
                      "disagreement": policy_disagreement(actions[n], low, high)}
                  for n in names},

@@ -96,6 +96,7 @@ __all__ = [
     "probe_states",
     "seed_means",
     "summarize",
+    "uniform_disagreement",
 ]
 
 STD_DDOF = 1
@@ -640,6 +641,38 @@ def policy_disagreement(actions: Any, low: Any, high: Any) -> float:
     if a.shape[0] < 2:
         raise ValueError(f"actions: got {a.shape[0]} seed, accepted: at least 2 seeds")
     return _mean_over_pairs(pairwise_action_distance(a, low, high))
+
+
+def uniform_disagreement(act_dim: int, n_samples: int = 1_000_000, *, rng: Rng) -> float:
+    """The disagreement of two policies that act independently and uniformly at random on
+    the action box: a scale for :func:`policy_disagreement`'s values (seeds whose policies
+    differ about this much agree no more than random actions would).
+
+        E_{u, v ~ U[0, 1]^d} sqrt( mean_d (u_d - v_d)^2 )
+
+    estimated by Monte Carlo (standard error below 3e-4 at the default ``n_samples``).
+    ``act_dim = 1``: ``E|u - v| = 1/3``; it rises towards ``sqrt(1/6) = 0.408`` as ``d``
+    grows (0.382 at Hopper's 3, 0.396 at HalfCheetah's 6).
+
+    Args:
+        act_dim: ``d``, the action dimensions, an int >= 1.
+        n_samples: Monte Carlo draws, an int >= 1000.
+        rng: int seed or numpy Generator.
+    """
+    if not (isinstance(act_dim, (int, np.integer)) and not isinstance(act_dim, bool)
+            and act_dim >= 1):
+        raise ValueError(f"act_dim: got {act_dim!r}, accepted: an int >= 1")
+    if not (isinstance(n_samples, (int, np.integer)) and not isinstance(n_samples, bool)
+            and n_samples >= 1000):
+        raise ValueError(f"n_samples: got {n_samples!r}, accepted: an int >= 1000")
+    gen = np.random.default_rng(rng)
+    total, left, chunk = 0.0, int(n_samples), 100_000
+    while left:
+        n = min(chunk, left)
+        u, v = gen.random((n, act_dim)), gen.random((n, act_dim))
+        total += float(np.sqrt(np.mean((u - v) ** 2, axis=-1)).sum())
+        left -= n
+    return total / int(n_samples)
 
 
 def _mean_over_pairs(dist: np.ndarray) -> float:

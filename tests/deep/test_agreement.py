@@ -18,7 +18,7 @@ from kspin.deep.agreement import (
     write,
 )
 from kspin.deep.results import archive_run
-from kspin.deep.stats import policy_disagreement
+from kspin.deep.stats import policy_disagreement, uniform_disagreement
 
 from .deep_helpers import tiny_config
 
@@ -53,6 +53,9 @@ def test_measure_and_recompute_from_the_saved_arrays(two_arms, tmp_path) -> None
     assert report["arms"]["pph"]["disagreement"] == pytest.approx(dis)
     cmp_ = report["against_baseline"]["pph"]
     assert cmp_["ratio"] == pytest.approx(dis / report["arms"]["ppo"]["disagreement"])
+    # the scale beside it: random actions on Hopper's 3 action dimensions
+    assert report["scale"]["independent_uniform"] == uniform_disagreement(3, rng=3)
+    assert 0.37 < report["scale"]["independent_uniform"] < 0.39
     write(report, arrays, tmp_path)
     again = recompute(tmp_path / "agreement.npz", "ppo", n_resamples=200, rng=3)
     assert again["pph"]["ratio"] == pytest.approx(cmp_["ratio"], rel=1e-6)  # float32 actions

@@ -301,6 +301,7 @@ from kspin.deep.stats import (  # noqa: E402
     pairwise_action_distance,
     policy_disagreement,
     probe_states,
+    uniform_disagreement,
 )
 
 
@@ -330,6 +331,21 @@ def test_a_known_shift_gives_its_known_distance() -> None:
     one_dim = a.copy()
     one_dim[..., 1] = base[..., 1]  # only dimension 0 differs: RMS over the 2 dims
     assert pairwise_action_distance(one_dim, low, high)[0, 1] == pytest.approx(c / np.sqrt(2))
+
+
+def test_uniform_disagreement_known_answers() -> None:
+    """The scale of independent uniform actions: E|u - v| = 1/3 in one dimension; the
+    policy_disagreement of many such random 'seeds' equals it; towards sqrt(1/6) in many."""
+    assert uniform_disagreement(1, 400_000, rng=0) == pytest.approx(1 / 3, abs=2e-3)
+    assert uniform_disagreement(64, 200_000, rng=0) == pytest.approx(np.sqrt(1 / 6), abs=5e-3)
+    assert uniform_disagreement(3, rng=5) == uniform_disagreement(3, rng=5)  # seeded
+    random_seeds = np.random.default_rng(1).uniform(-1, 1, size=(8, 20_000, 3))
+    assert policy_disagreement(random_seeds, -1, 1) == pytest.approx(
+        uniform_disagreement(3, rng=2), abs=3e-3)
+    with pytest.raises(ValueError, match="act_dim: got 0"):
+        uniform_disagreement(0, rng=0)
+    with pytest.raises(ValueError, match="n_samples: got 10"):
+        uniform_disagreement(3, 10, rng=0)
 
 
 def test_agreement_does_not_depend_on_the_order_of_seeds() -> None:
