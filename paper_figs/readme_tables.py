@@ -160,6 +160,41 @@ def ddpg_table(table2: dict[str, Any], claims: dict[str, dict[str, Any]]) -> str
     return "\n".join(out) + "\n" + ("\n" + "\n".join(notes) + "\n" if notes else "")
 
 
+PAPER_PRESET_SECTION = "Table 6 settings"
+"""The words that name the paper-preset stage's section of docs/results/table2.json."""
+
+
+def paper_preset_table(table2: dict[str, Any], claims: dict[str, dict[str, Any]]) -> str:
+    """Stage P1 (Hopper, the paper's Table 6 settings): every arm against its own PPO, the
+    cross-seed agreement beside the std ratio, and the stage's claims verdicts."""
+    secs = [s for s in table2.get("sections", []) if PAPER_PRESET_SECTION in s["title"]]
+    if len(secs) != 1:
+        raise SystemExit(f"{TABLE2}: accepted: one section titled with {PAPER_PRESET_SECTION!r} "
+                         f"(paper_figs/table2.py --section), got {len(secs)}")
+    rows = _rows(secs[0], "Hopper-v5")
+    head = ["arm (Hopper-v5, Table 6 settings, 20 seeds)", "mean ± std", "std ratio [95% CI]",
+            "mean diff [95% CI]", "seed disagreement", "agreement ratio [95% CI]", "gaits"]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        base = r["is_baseline"]
+        gaits = ", ".join(f"{k} {v}" for k, v in sorted((r["gait_counts"] or {}).items(),
+                                                        key=lambda kv: -kv[1]))
+        dis = "-" if r.get("disagreement") is None else _f(r["disagreement"], 3)
+        agree = ("(baseline)" if base else "-" if r.get("agreement_ratio_vs_ppo") is None
+                 else f"{_f(r['agreement_ratio_vs_ppo'], 2)} {_ci(r['agreement_ratio_ci'])}")
+        out.append("| " + " | ".join([
+            r["arm"], _ms(r),
+            "(baseline)" if base else f"{_f(r['std_ratio_vs_ppo'], 2)} {_ci(r['std_ratio_ci'])}",
+            "(baseline)" if base else f"{_f(r['mean_diff'])} {_ci(r['mean_diff_ci'], 1)}",
+            dis, agree, gaits]) + " |")
+    ids = [("std", "spread (std ratio)"), ("gaits", "more hopping seeds"),
+           ("agreement", "one stationary policy (agreement ratio)")]
+    verdicts = [f"{what}: {short_verdict(claims[cid]['verdict'])}"
+                for key, what in ids if (cid := f"table2_{key}_hopper_paper_preset") in claims]
+    return "\n".join(out) + "\n\nVerdicts (PPO+H at lam = 2^-9 against PPO; " + "; ".join(
+        verdicts) + "): [claims](docs/claims.md).\n"
+
+
 def dhn_table(fig9: dict[str, Any]) -> str:
     head = ["task (10 seeds each)", "DQN: final score (of the optimum)",
             "DHN: final score (of the optimum)", "largest drop: DQN", "largest drop: DHN"]
@@ -193,7 +228,8 @@ def render() -> dict[str, str]:
     claims = {r["id"]: r for r in json.loads(CLAIMS.read_text())["rows"]}
     fig9 = json.loads(FIG9.read_text())
     return {"ppo": ppo_table(table2, claims), "hopper": hopper_table(table2),
-            "ddpg": ddpg_table(table2, claims), "dhn": dhn_table(fig9),
+            "ddpg": ddpg_table(table2, claims), "paper_preset": paper_preset_table(table2, claims),
+            "dhn": dhn_table(fig9),
             "theory": theory_table(claims)}
 
 

@@ -612,8 +612,14 @@ def family_line(fam: dict[str, Any]) -> str:
             f"(Bonferroni, {pct} per task, at most 5% chance of any false exclusion): it "
             f"excludes 1 on {fam['n_below_familywise'] + fam['n_above_familywise']} of {m} "
             f"(below: {names('familywise', 'below')}; above: "
-            f"{names('familywise', 'above')}). The family-wise view is the one to read "
-            "for \"PPO+H reduces the spread over the six tasks\".")
+            f"{names('familywise', 'above')}). " + (
+                "With one task the family-wise interval is the per-task one." if m == 1 else
+                "The family-wise view is the one to read for \"PPO+H reduces the spread over "
+                f"the {_NUMBER_WORDS.get(m, str(m))} tasks\"."))
+
+
+_NUMBER_WORDS = {2: "two", 3: "three", 4: "four", 5: "five", 6: "six", 7: "seven", 8: "eight",
+                 9: "nine", 10: "ten"}
 
 
 def _family_markdown(fam: dict[str, Any], level: str = "##") -> list[str]:

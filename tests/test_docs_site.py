@@ -49,7 +49,7 @@ def test_site_builds_strict(tmp_path: Path) -> None:
         assert record.splitlines()[0].lstrip("# ").split(" (")[0].split("'")[0] in page, stage
     results = (site / "results" / "index.html").read_text()
     assert 'href="../records/campaign/#how-the-results-were-produced"' in results
-    assert 'href="../records/paper_preset/#status"' in results
+    assert 'href="../records/paper_preset/"' in results
 
 
 def test_site_config_fails_on_broken_links(tmp_path: Path) -> None:

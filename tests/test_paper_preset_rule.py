@@ -94,17 +94,14 @@ def test_an_unfinished_point_is_refused_naming_it(tmp_path: Path,
 
 def test_the_committed_p1_spec_is_read_and_an_unarchived_point_refused(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """Without directories the rule reads P1's own spec and archive; points of it not yet
-    archived are named (P1's archive as committed, and a copy of the spec whose archive is
-    empty)."""
+    """Without directories the rule reads P1's own spec and archive (all three points
+    archived: the committed decision, no arm eligible); points not yet archived are named (a
+    copy of the spec whose archive is empty)."""
     mod = _pick_p2()
-    archive, names = None, None
-    try:
-        archive, names = mod.spec_archive(mod.P1_SPEC)
-    except ValueError as exc:  # P1 still training: the refusal names what is missing
-        assert "not finished and archived" in str(exc)
-    if archive is not None:
-        assert sorted(names) == ["ppo", "pph-authors-lam2^-3", "pph-authors-lam2^-9"]
+    archive, names = mod.spec_archive(mod.P1_SPEC)
+    assert sorted(names) == sorted(["ppo", "pph-authors-lam2^-3", "pph-authors-lam2^-9"])
+    assert mod.main([]) == 0
+    assert "decision: none" in capsys.readouterr().out
     text = mod.P1_SPEC.read_text().replace('archive = "docs/results/paper_preset/p1_hopper"',
                                            f'archive = "{tmp_path / "a"}"')
     (tmp_path / "p1.toml").write_text(text.replace('out = "runs/paper_preset/p1_hopper"',

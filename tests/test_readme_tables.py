@@ -104,3 +104,26 @@ def test_readme_python_quick_start_builds_valid_configs() -> None:
                 cls.preset(*args, **kw).validate(env=False)
                 configs += 1
     assert configs >= 1
+
+
+def test_paper_preset_numbers_are_the_section_of_table2_json() -> None:
+    """The paper-preset stage's README table: its arms and numbers are those of table2.json's
+    section for the stage (the agreement beside the std ratio); no such section is refused."""
+    (sec,) = [s for s in TABLE2["sections"] if readme_tables.PAPER_PRESET_SECTION in s["title"]]
+    arms = [r for r in sec["rows"] if r["env"] == "Hopper-v5"]
+    rows = _block("paper_preset")
+    assert [c[0] for c in rows] == [r["arm"] for r in arms]
+    for cells, r in zip(rows, arms, strict=True):
+        assert _numbers(cells[1]) == [round(r["mean"], 1), round(r["std"], 1)]
+        assert _numbers(cells[4]) == [round(r["disagreement"], 3)]
+        if r["is_baseline"]:
+            assert cells[2] == cells[3] == cells[5] == "(baseline)"
+            continue
+        ci, aci = r["std_ratio_ci"], r["agreement_ratio_ci"]
+        assert _numbers(cells[2]) == [round(x, 2) for x in (r["std_ratio_vs_ppo"], ci["low"],
+                                                            ci["high"])]
+        assert _numbers(cells[5]) == [round(x, 2) for x in (r["agreement_ratio_vs_ppo"],
+                                                            aci["low"], aci["high"])]
+        assert sum(_numbers(cells[6])) == r["n_seeds"]  # every seed's gait label counted
+    with pytest.raises(SystemExit, match="one section titled"):
+        readme_tables.paper_preset_table({**TABLE2, "sections": []}, CLAIMS)
