@@ -17,7 +17,9 @@ deterministic test episodes per seed from the same reset seeds (episode ``j`` of
 from ``derive_seed(s, 4, j)``), SB3's ``predict(deterministic=True)`` (tanh of the mean,
 scaled to the bounds) against kspin's ``bias + scale * tanh(mu)``. The report gives each
 side's mean ± std over seeds and SB3 - kspin's mean difference with a bootstrap CI
-(``kspin.deep.stats.compare``); "same within noise" where that CI holds 0.
+(``kspin.deep.stats.compare``) and the exact permutation test's p (a bootstrap over 3 seeds
+undercovers): "same within noise" where that CI holds 0, "different" where it does not and
+p < 0.05, else "not settled" (``harness.peer_comparison``).
 
 The settings are SB3's on both sides (``sb3_kwargs``): Adam 3e-4 everywhere, buffer 1e6,
 100 warm-up steps, batch 256, tau 0.005, gamma 0.99, one gradient step per env step, the

@@ -96,13 +96,22 @@ def test_peer_comparison_known_answer_and_refusal(tmp_path: Path) -> None:
     assert res["sb3"]["per_seed"] == [2.0, 5.0, 7.0]
     assert res["sb3"]["steps_per_seed"] == 100 and res["sb3"]["train_wall_s_per_seed"] == [1.5] * 3
     assert res["sb3_minus_kspin"]["mean_diff"] == pytest.approx(1.0 / 3.0)
-    ci = res["sb3_minus_kspin"]["mean_diff_ci"]
-    assert res["verdict"] == ("same within noise" if ci["low"] <= 0 <= ci["high"] else "different")
-    # far apart: "different"
+    assert res["verdict"] == "same within noise"
+    # far apart on 3 seeds a side: the bootstrap CI excludes 0, but the exact permutation
+    # test cannot go below 2/20 = 0.1 (two-sided): not settled; on 5 a side, 2/252: different
     for s in range(3):
         _eval(tmp_path / "far" / f"seed_{s}", {s: [1000.0 + s]}, train_wall_s=1.0,
               steps_per_seed=100)
-    assert h.peer_comparison(tmp_path / "kspin", tmp_path / "far")["verdict"] == "different"
+    far = h.peer_comparison(tmp_path / "kspin", tmp_path / "far")
+    assert far["permutation_test"]["p_two_sided"] == pytest.approx(0.1)
+    assert far["verdict"] == "not settled"
+    _eval(tmp_path / "k5", {s: [float(s)] for s in range(5)})
+    for s in range(5):
+        _eval(tmp_path / "far5" / f"seed_{s}", {s: [1000.0 + s]}, train_wall_s=1.0,
+              steps_per_seed=100)
+    far5 = h.peer_comparison(tmp_path / "k5", tmp_path / "far5")
+    assert far5["permutation_test"]["p_two_sided"] == pytest.approx(2 / 252)
+    assert far5["verdict"] == "different"
     (tmp_path / "sb3" / "seed_2" / "eval.json").unlink()  # SB3 on seeds 0, 1 only
     with pytest.raises(SystemExit, match="arm-x: SB3 seeds"):
         h.peer_comparison(tmp_path / "kspin", tmp_path / "sb3", label="arm-x")
