@@ -217,16 +217,11 @@ def peer_comparison(kspin_dir: Path, sb3_root: Path, label: str = "") -> dict[st
     one-seed runs under ``sb3_root`` (:func:`seed_results`) on the same seeds: each side's
     seeds, per-seed means and summary, SB3 - kspin's comparison (``kspin.deep.stats.compare``,
     ``rng=0``), the two-sided permutation test of the mean difference over the seed means
-    (``scipy.stats.permutation_test``, exact for few seeds: a bootstrap over 3 to 5 seeds
-    undercovers) and the verdict: "same within noise" where the mean difference's CI holds 0,
-    "different" where it does not and the permutation test's p is below 0.05, else "not
-    settled". Refuses (naming ``label``) where the two sides have other seeds."""
-    import inspect
-
-    import numpy as np
-    from scipy import stats
-
-    from kspin.deep.stats import compare, seed_means, summarize
+    (``kspin.deep.stats.mean_diff_permutation_p``, exact for few seeds: a bootstrap over 3
+    to 5 seeds undercovers) and the verdict: "same within noise" where the mean difference's
+    CI holds 0, "different" where it does not and the permutation test's p is below 0.05, else
+    "not settled". Refuses (naming ``label``) where the two sides have other seeds."""
+    from kspin.deep.stats import compare, mean_diff_permutation_p, seed_means, summarize
 
     k_seeds, k_means = seed_means(json.loads((Path(kspin_dir) / "eval.json").read_text()))
     s_seeds, s_means, s_walls, s_steps = seed_results(sb3_root)
@@ -234,12 +229,7 @@ def peer_comparison(kspin_dir: Path, sb3_root: Path, label: str = "") -> dict[st
         raise SystemExit(f"{label or kspin_dir}: SB3 seeds {s_seeds} are not kspin's {k_seeds}")
     c = compare(k_means, s_means, rng=0).to_dict()
     ci = c["mean_diff_ci"]
-    perm = stats.permutation_test(
-        (s_means, k_means), lambda x, y, axis: np.mean(x, axis=axis) - np.mean(y, axis=axis),
-        permutation_type="independent", alternative="two-sided", n_resamples=9999,
-        vectorized=True, **{"rng" if "rng" in inspect.signature(stats.permutation_test).parameters
-                            else "random_state": np.random.default_rng(0)})
-    p = float(perm.pvalue)
+    p = mean_diff_permutation_p(k_means, s_means, rng=0)
     verdict = ("same within noise" if ci["low"] <= 0 <= ci["high"]
                else "different" if p < 0.05 else "not settled")
     return {
@@ -250,7 +240,8 @@ def peer_comparison(kspin_dir: Path, sb3_root: Path, label: str = "") -> dict[st
                 "train_wall_s_per_seed": s_walls},
         "sb3_minus_kspin": c,
         "permutation_test": {"p_two_sided": p, "statistic": "mean(SB3) - mean(kspin)",
-                             "method": "scipy.stats.permutation_test, independent samples, "
-                                       "exact where there are at most 9999 splits"},
+                             "method": "kspin.deep.stats.mean_diff_permutation_p "
+                                       "(scipy.stats.permutation_test, independent samples, "
+                                       "exact where there are at most 9999 splits)"},
         "verdict": verdict,
     }

@@ -91,6 +91,7 @@ __all__ = [
     "compare",
     "compare_agreement",
     "iqm",
+    "mean_diff_permutation_p",
     "pairwise_action_distance",
     "policy_disagreement",
     "probe_states",
@@ -596,6 +597,32 @@ def _actions(actions: Any, low: Any, high: Any, name: str) -> tuple[np.ndarray, 
         raise invalid("high", got=f"high - low = {width.tolist()}", accepted="finite action "
                       "bounds with high > low in every dimension")
     return a, width
+
+
+def mean_diff_permutation_p(a: Any, b: Any, n_resamples: int = DEFAULT_RESAMPLES, *,
+                            rng: Rng) -> float:
+    """Two-sided permutation test of ``mean(b) - mean(a)`` over seed means: the share of the
+    splits of the pooled seeds into groups of ``len(a)`` and ``len(b)`` whose difference is
+    at least as extreme (``scipy.stats.permutation_test``, independent samples; exact, over
+    every split, when there are at most ``n_resamples`` of them, as for 3 or 5 seeds a side).
+
+    Where a bootstrap over 3 to 5 seeds undercovers, this test holds its level; its p cannot
+    go below ``2 / C(len(a) + len(b), len(a))`` (0.1 for 3 seeds a side).
+
+    Args:
+        a, b: ``[n_a]``, ``[n_b]`` per-seed means, at least 2 each.
+        n_resamples: random splits drawn when the exact test has more splits than this.
+        rng: int seed or numpy Generator (used only when the test is not exact).
+    """
+    x, y = _sample(a, "a"), _sample(b, "b")
+    for name, v in (("a", x), ("b", y)):
+        if v.size < 2:
+            raise ValueError(f"{name}: got {v.size} seed, accepted: at least 2 seeds")
+    gen = _options(0.95, n_resamples, rng)  # the confidence is not used here
+    res = stats.permutation_test((x, y), _mean_diff, permutation_type="independent",
+                                 alternative="two-sided", n_resamples=int(n_resamples),
+                                 vectorized=True, **{_RNG_KW: gen})
+    return float(res.pvalue)
 
 
 def pairwise_action_distance(actions: Any, low: Any, high: Any) -> np.ndarray:

@@ -298,6 +298,7 @@ def test_compare_and_iqm_errors_name_the_parameter() -> None:
 # ------------------------------------------------------------ cross-seed policy agreement
 from kspin.deep.stats import (  # noqa: E402
     compare_agreement,
+    mean_diff_permutation_p,
     pairwise_action_distance,
     policy_disagreement,
     probe_states,
@@ -346,6 +347,19 @@ def test_uniform_disagreement_known_answers() -> None:
         uniform_disagreement(0, rng=0)
     with pytest.raises(ValueError, match="n_samples: got 10"):
         uniform_disagreement(3, 10, rng=0)
+
+
+def test_mean_diff_permutation_p_exact_known_answers() -> None:
+    """Every split counted: 3 vs 3 fully separated is 2 of 20 splits as extreme (two-sided
+    p = 0.1, the floor); 5 vs 5 separated 2 / 252; the same samples give p = 1; the order of
+    a and b does not matter for the two-sided test."""
+    assert mean_diff_permutation_p([1, 2, 3], [10, 11, 12], rng=0) == pytest.approx(0.1)
+    assert mean_diff_permutation_p(range(5), range(100, 105), rng=0) == pytest.approx(2 / 252)
+    assert mean_diff_permutation_p([1, 2, 3], [1, 2, 3], rng=0) == pytest.approx(1.0)
+    assert mean_diff_permutation_p([4, 1, 7, 2], [3, 9, 8], rng=0) == pytest.approx(
+        mean_diff_permutation_p([3, 9, 8], [4, 1, 7, 2], rng=0))
+    with pytest.raises(ValueError, match="a: got 1 seed"):
+        mean_diff_permutation_p([1.0], [2.0, 3.0], rng=0)
 
 
 def test_agreement_does_not_depend_on_the_order_of_seeds() -> None:
