@@ -132,12 +132,20 @@ def run_workers(script: str, kind: str, seeds: int, steps: int, lam: float = 0.0
             "wall_s": wall, "aggregate_sps": total / wall}
 
 
-def isa() -> str:
-    """The vector extensions that decide torch's CPU kernels: AVX-512 or AVX2, and
-    AVX512-BF16 and AMX where present (Linux's /proc/cpuinfo; "unknown ISA" elsewhere)."""
+def _cpuinfo() -> str:
+    """Linux's /proc/cpuinfo, or "" where there is none."""
     try:
-        flags = Path("/proc/cpuinfo").read_text()
+        return Path("/proc/cpuinfo").read_text()
     except OSError:
+        return ""
+
+
+def isa(cpuinfo: str | None = None) -> str:
+    """The vector extensions that decide torch's CPU kernels: AVX-512 or AVX2, and
+    AVX512-BF16 and AMX where present, from ``cpuinfo`` (default: :func:`_cpuinfo`);
+    "unknown ISA" without it."""
+    flags = _cpuinfo() if cpuinfo is None else cpuinfo
+    if not flags:
         return "unknown ISA"
     base = "AVX-512" if " avx512f" in flags else "AVX2" if " avx2" in flags else "no AVX2"
     return base + (", AVX512-BF16" if " avx512_bf16" in flags else "") + (
@@ -146,15 +154,10 @@ def isa() -> str:
 
 def machine() -> str:
     """CPU model and its vector extensions (:func:`isa`), logical CPU count, OS."""
-    model = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (f"{model} ({isa()}), {os.cpu_count()} logical CPUs, "
+    info = _cpuinfo()
+    model = next((line.split(":", 1)[1].strip() for line in info.splitlines()
+                  if line.startswith("model name")), platform.processor() or "unknown CPU")
+    return (f"{model} ({isa(info)}), {os.cpu_count()} logical CPUs, "
             f"{platform.system()} {platform.release()}")
 
 
