@@ -35,6 +35,7 @@ from typing import Any
 
 from kspin.deep.checkpoint import atomic_write_text
 from kspin.deep.results import RunRecord, algo_of, find_runs, lam_of
+from kspin.deep.stats import seed_means
 from kspin.deep.sweep_spec import parse_spec
 
 TOLERANCE = 0.95
@@ -77,14 +78,13 @@ class Decision:
 def _arm(rec: RunRecord) -> Arm:
     assert rec.eval is not None
     try:
-        means = [float(rec.eval["seeds"][str(s)]["mean"]) for s in rec.seeds]
-    except (KeyError, TypeError, ValueError):
-        raise ValueError(f"p1: got {rec.path / 'eval.json'}, accepted: an eval.json with "
-                         "every seed's mean test return") from None
-    if not all(math.isfinite(m) for m in means) or len(means) < 2:
-        raise ValueError(f"p1: got {rec.path / 'eval.json'}, accepted: finite means of at "
-                         "least 2 seeds")
-    return Arm(rec.path.name, dict(rec.config), means)
+        seeds, means = seed_means(rec.eval)  # each seed's mean of its test returns
+    except ValueError as exc:
+        raise ValueError(f"p1: {rec.path / 'eval.json'}: {exc}") from None
+    if sorted(seeds) != sorted(rec.seeds) or len(seeds) < 2:
+        raise ValueError(f"p1: got {rec.path / 'eval.json'} with seeds {seeds}, accepted: "
+                         f"the run's seeds {list(rec.seeds)}, at least 2")
+    return Arm(rec.path.name, dict(rec.config), [float(m) for m in means])
 
 
 def read_p1(paths: list[Path]) -> tuple[Arm, list[Arm]]:
