@@ -610,7 +610,8 @@ def mean_diff_permutation_p(a: Any, b: Any, n_resamples: int = DEFAULT_RESAMPLES
     go below ``2 / C(len(a) + len(b), len(a))`` (0.1 for 3 seeds a side).
 
     Args:
-        a, b: ``[n_a]``, ``[n_b]`` per-seed means, at least 2 each.
+        a: ``[n_a]`` per-seed means of one side (e.g. kspin), at least 2.
+        b: ``[n_b]`` per-seed means of the other (e.g. SB3), at least 2.
         n_resamples: random splits drawn when the exact test has more splits than this.
         rng: int seed or numpy Generator (used only when the test is not exact).
     """
@@ -679,7 +680,7 @@ def uniform_disagreement(act_dim: int, n_samples: int = 1_000_000, *, rng: Rng) 
 
     estimated by Monte Carlo (standard error below 3e-4 at the default ``n_samples``).
     ``act_dim = 1``: ``E|u - v| = 1/3``; it rises towards ``sqrt(1/6) = 0.408`` as ``d``
-    grows (0.382 at Hopper's 3, 0.396 at HalfCheetah's 6).
+    grows (0.382 at Hopper's 3, 0.395 at HalfCheetah's 6, with ``rng=0``).
 
     Args:
         act_dim: ``d``, the action dimensions, an int >= 1.
