@@ -3,23 +3,25 @@
 On HalfCheetah-v5 with SB3's default settings (kspin's ``--preset sb3``), the same seeds,
 steps and test episodes on both sides:
 
-    python benchmarks/bench_sac_sb3.py run --impl kspin --out runs/sac_sb3        # 3 seeds, one process
-    python benchmarks/bench_sac_sb3.py run --impl sb3 --seed 0 --out runs/sac_sb3  # one process per seed
-    python benchmarks/bench_sac_sb3.py run --impl sb3 --seed 1 --out runs/sac_sb3
-    python benchmarks/bench_sac_sb3.py run --impl sb3 --seed 2 --out runs/sac_sb3
+    python benchmarks/bench_sac_sb3.py run --impl kspin --seeds 0 1 2 --out runs/sac_sb3    # one process
+    python benchmarks/bench_sac_sb3.py run --impl kspin --seeds 3 4 5 6 --out runs/sac_sb3  # another
+    python benchmarks/bench_sac_sb3.py run --impl sb3 --seed S --out runs/sac_sb3  # one process per seed, S = 0..6
     python benchmarks/bench_sac_sb3.py report --root runs/sac_sb3 --out docs/results/sac_sb3.json
 
-kspin's side is a run directory (``runs/sac_sb3/kspin``) that checkpoints every 10
-iterations and resumes (``run`` again continues it; ``python -m kspin.deep.sweep`` is not
-needed); an SB3 seed's run is redone from its start if it was cut off. Both sides are
-evaluated by the same code (:func:`kspin.deep.evaluate.evaluate`): ``--eval-episodes``
-deterministic test episodes per seed from the same reset seeds (episode ``j`` of seed ``s``
-from ``derive_seed(s, 4, j)``), SB3's ``predict(deterministic=True)`` (tanh of the mean,
-scaled to the bounds) against kspin's ``bias + scale * tanh(mu)``. The report gives each
-side's mean ± std over seeds and SB3 - kspin's mean difference with a bootstrap CI
-(``kspin.deep.stats.compare``) and the exact permutation test's p (a bootstrap over 3 seeds
-undercovers): "same within noise" where that CI holds 0, "different" where it does not and
-p < 0.05, else "not settled" (``harness.peer_comparison``).
+kspin's side is one batched run directory per seed list (``runs/sac_sb3/kspin/seeds_0_1_2``)
+that checkpoints every 10 iterations and resumes (``run`` again continues it; ``python -m
+kspin.deep.sweep`` is not needed); an SB3 seed's run is redone from its start if it was cut
+off. Both sides are evaluated by the same code (:func:`kspin.deep.evaluate.evaluate`):
+``--eval-episodes`` deterministic test episodes per seed from the same reset seeds (episode
+``j`` of seed ``s`` from ``derive_seed(s, 4, j)``), SB3's ``predict(deterministic=True)``
+(tanh of the mean, scaled to the bounds) against kspin's ``bias + scale * tanh(mu)``; and
+both sides' test episodes 0-9 get gait labels by the same rules
+(:func:`kspin.deep.gaits.label_seed`; kspin's through ``label_run``), so that a seed that
+learnt another gait shows as one. The report gives each side's mean ± std over seeds, gait
+counts and SB3 - kspin's mean difference with a bootstrap CI (``kspin.deep.stats.compare``)
+and the exact permutation test's p (a bootstrap over 3 seeds undercovers): "same within
+noise" where that CI holds 0, "different" where it does not and p < 0.05, else "not
+settled" (``harness.peer_comparison``).
 
 The settings are SB3's on both sides (``sb3_kwargs``): Adam 3e-4 everywhere, buffer 1e6,
 100 warm-up steps, batch 256, tau 0.005, gamma 0.99, one gradient step per env step, the
@@ -45,12 +47,15 @@ from harness import machine, peer_comparison
 from kspin.deep import train
 from kspin.deep.algos import SACConfig
 from kspin.deep.checkpoint import CHECKPOINT, atomic_write_json
+from kspin.deep.envs import STREAM_EVAL, derive_seed
 from kspin.deep.evaluate import evaluate
+from kspin.deep.gaits import label_run, label_seed
 
 ENV = "HalfCheetah-v5"
 SEEDS = (0, 1, 2)
 STEPS = 100_000
 EVAL_EPISODES = 20
+GAIT_EPISODES = 10  # test episodes 0-9 of each seed, labelled as kspin.deep.gaits.label_run does
 
 
 def kspin_config(seeds: tuple[int, ...], steps: int, out: Path,
@@ -95,6 +100,10 @@ def run_sb3(seed: int, steps: int, out: Path, eval_episodes: int = EVAL_EPISODES
         return model.predict(raw[0].astype(np.float32), deterministic=True)[0][None]
 
     result = evaluate(act, cfg, eval_episodes, description="SB3 deterministic (tanh of the mean)")
+    result["seeds"][str(seed)]["gait"] = label_seed(
+        ENV, lambda obs: model.predict(obs.astype(np.float32), deterministic=True)[0],
+        [derive_seed(seed, STREAM_EVAL, j) for j in range(GAIT_EPISODES)],
+        cfg.env_kwargs, cfg.resolved_max_episode_steps())
     result["train_wall_s"] = wall
     result["steps_per_seed"] = int(model.num_timesteps)
     out.mkdir(parents=True, exist_ok=True)
@@ -122,12 +131,26 @@ def run_kspin(seeds: tuple[int, ...], steps: int, out: Path,
         train(resume=out)
     elif not (out / "eval.json").is_file():
         train(kspin_config(seeds, steps, out, eval_episodes))
+    ev = json.loads((out / "eval.json").read_text())
+    if any(len(ev["seeds"][str(s)].get("gait", {}).get("episodes", ())) != GAIT_EPISODES
+           for s in seeds):  # the run labels cfg.gait_episodes (3); SB3's side labels 10
+        label_run(out, episodes=GAIT_EPISODES)
+
+
+def kspin_dir(root: Path, seeds: tuple[int, ...]) -> Path:
+    """Where kspin's run on ``seeds`` lives: ``root/kspin/seeds_0_1_2`` (one batched run per
+    seed list; the report reads every one of them)."""
+    return root / "kspin" / ("seeds_" + "_".join(str(int(s)) for s in seeds))
 
 
 def report(root: Path, out: Path) -> dict[str, Any]:
-    kdir = root / "kspin"
-    peers = peer_comparison(kdir, root / "sb3")
-    peers["kspin"]["steps_per_seed"] = json.loads((kdir / "config.json").read_text())["total_steps"]
+    kdirs = sorted((root / "kspin").glob("seeds_*"))
+    peers = peer_comparison(kdirs, root / "sb3")
+    steps = {json.loads((d / "config.json").read_text())["total_steps"] for d in kdirs}
+    if len(steps) != 1:
+        raise SystemExit(f"{root / 'kspin'}: kspin's runs trained {sorted(steps)} steps per seed")
+    peers["kspin"]["steps_per_seed"] = steps.pop()
+    peers["kspin"]["runs"] = [str(d.relative_to(root)) for d in kdirs]
     result = {"env_id": ENV, "machine": machine(), **peers}
     atomic_write_json(out, result)
     return result
@@ -161,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         run_sb3(a.seed, a.steps, d, a.eval_episodes)
     else:
-        run_kspin(tuple(a.seeds), a.steps, a.out / "kspin", a.eval_episodes)
+        run_kspin(tuple(a.seeds), a.steps, kspin_dir(a.out, tuple(a.seeds)), a.eval_episodes)
     return 0
 
 

@@ -16,6 +16,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -194,42 +195,84 @@ def ratio_table(rows: list[dict], seed_counts: list[int], repeats: int,
     return table, h_ratios
 
 
-def seed_results(root: Path) -> tuple[list[int], Any, list[float], int]:
+def gait_of(eval_result: dict[str, Any], seed: int) -> str | None:
+    """The gait label (:mod:`kspin.deep.gaits`) an ``eval.json`` records for ``seed``, or
+    ``None`` where it has none."""
+    return eval_result["seeds"].get(str(seed), {}).get("gait", {}).get("label")
+
+
+def seed_results(root: Path) -> tuple[list[int], Any, list[float], int, list[str | None]]:
     """The one-seed runs under ``root/seed_*`` (each an ``eval.json`` with ``train_wall_s``
     and ``steps_per_seed``, as the SB3 sides of the equivalence benchmarks write them):
-    their seeds, mean test returns, training wall times and env steps per seed."""
+    their seeds, mean test returns, training wall times, env steps per seed and gait labels
+    (``None`` where a run has none)."""
     import numpy as np
 
     from kspin.deep.stats import seed_means
 
-    seeds, means, walls, steps = [], [], [], 0
-    for d in sorted(Path(root).glob("seed_*")):
+    rows, steps = [], 0
+    for d in Path(root).glob("seed_*"):
         if not (d / "eval.json").is_file():
             continue
         ev = json.loads((d / "eval.json").read_text())
         (s,), (m,) = seed_means(ev)
-        seeds.append(s)
-        means.append(m)
-        walls.append(ev["train_wall_s"])
+        rows.append((s, m, ev["train_wall_s"], gait_of(ev, s)))
         steps = ev["steps_per_seed"]
-    return seeds, np.array(means), walls, steps
+    rows.sort()  # by seed as a number (seed_10 after seed_9)
+    return ([r[0] for r in rows], np.array([r[1] for r in rows]), [r[2] for r in rows], steps,
+            [r[3] for r in rows])
 
 
-def peer_comparison(kspin_dir: Path, sb3_root: Path, label: str = "") -> dict[str, Any]:
-    """kspin's run (``kspin_dir``: config.json, eval.json over all its seeds) against the SB3
+def kspin_seed_results(kspin_dirs: Path | Sequence[Path], label: str = ""
+                       ) -> tuple[list[int], Any, list[str | None]]:
+    """The seeds, mean test returns and gait labels of kspin's runs ``kspin_dirs`` (one run
+    directory or several, each an ``eval.json`` over its seeds), sorted by seed; a seed found
+    in two of them is refused (naming ``label``)."""
+    import numpy as np
+
+    from kspin.deep.stats import seed_means
+
+    dirs = [Path(kspin_dirs)] if isinstance(kspin_dirs, str | Path) else [Path(d) for d in kspin_dirs]
+    if not dirs:
+        raise SystemExit(f"{label or 'kspin_dirs'}: no kspin run directory")
+    found: dict[int, tuple[float, str | None]] = {}
+    for d in dirs:
+        if not (d / "eval.json").is_file():
+            raise SystemExit(f"{label or d}: {d} has no eval.json (the run has not finished)")
+        ev = json.loads((d / "eval.json").read_text())
+        for s, m in zip(*seed_means(ev), strict=True):
+            if s in found:
+                raise SystemExit(f"{label or d}: seed {s} is in two kspin runs")
+            found[s] = (float(m), gait_of(ev, s))
+    seeds = sorted(found)
+    return seeds, np.array([found[s][0] for s in seeds]), [found[s][1] for s in seeds]
+
+
+def _gait_summary(gaits: list[str | None]) -> dict[str, Any]:
+    from collections import Counter
+
+    return {"per_seed": gaits, "counts": dict(Counter(g for g in gaits if g is not None)),
+            "unlabelled": sum(g is None for g in gaits)}
+
+
+def peer_comparison(kspin_dirs: Path | Sequence[Path], sb3_root: Path,
+                    label: str = "") -> dict[str, Any]:
+    """kspin's run (``kspin_dirs``: a run directory with config.json and eval.json over its
+    seeds, or several on disjoint seeds, :func:`kspin_seed_results`) against the SB3
     one-seed runs under ``sb3_root`` (:func:`seed_results`) on the same seeds: each side's
-    seeds, per-seed means and summary, SB3 - kspin's comparison (``kspin.deep.stats.compare``,
-    ``rng=0``), the two-sided permutation test of the mean difference over the seed means
-    (``kspin.deep.stats.mean_diff_permutation_p``, exact for few seeds: a bootstrap over 3
-    to 5 seeds undercovers) and the verdict: "same within noise" where the mean difference's
-    CI holds 0, "different" where it does not and the permutation test's p is below 0.05, else
-    "not settled". Refuses (naming ``label``) where the two sides have other seeds."""
-    from kspin.deep.stats import compare, mean_diff_permutation_p, seed_means, summarize
+    seeds, per-seed means, gait labels and summary, SB3 - kspin's comparison
+    (``kspin.deep.stats.compare``, ``rng=0``), the two-sided permutation test of the mean
+    difference over the seed means (``kspin.deep.stats.mean_diff_permutation_p``, exact for
+    few seeds: a bootstrap over 3 to 5 seeds undercovers) and the verdict: "same within
+    noise" where the mean difference's CI holds 0, "different" where it does not and the
+    permutation test's p is below 0.05, else "not settled". Refuses (naming ``label``) where
+    the two sides have other seeds."""
+    from kspin.deep.stats import compare, mean_diff_permutation_p, summarize
 
-    k_seeds, k_means = seed_means(json.loads((Path(kspin_dir) / "eval.json").read_text()))
-    s_seeds, s_means, s_walls, s_steps = seed_results(sb3_root)
-    if sorted(s_seeds) != sorted(k_seeds):
-        raise SystemExit(f"{label or kspin_dir}: SB3 seeds {s_seeds} are not kspin's {k_seeds}")
+    k_seeds, k_means, k_gaits = kspin_seed_results(kspin_dirs, label)
+    s_seeds, s_means, s_walls, s_steps, s_gaits = seed_results(sb3_root)
+    if sorted(s_seeds) != k_seeds:
+        raise SystemExit(f"{label or kspin_dirs}: SB3 seeds {s_seeds} are not kspin's {k_seeds}")
     c = compare(k_means, s_means, rng=0).to_dict()
     ci = c["mean_diff_ci"]
     p = mean_diff_permutation_p(k_means, s_means, rng=0)
@@ -237,10 +280,10 @@ def peer_comparison(kspin_dir: Path, sb3_root: Path, label: str = "") -> dict[st
                else "different" if p < 0.05 else "not settled")
     return {
         "kspin": {"seeds": k_seeds, "per_seed": k_means.tolist(),
-                  "summary": summarize(k_means, rng=0).to_dict()},
+                  "summary": summarize(k_means, rng=0).to_dict(), "gaits": _gait_summary(k_gaits)},
         "sb3": {"seeds": s_seeds, "per_seed": s_means.tolist(),
                 "summary": summarize(s_means, rng=0).to_dict(), "steps_per_seed": s_steps,
-                "train_wall_s_per_seed": s_walls},
+                "train_wall_s_per_seed": s_walls, "gaits": _gait_summary(s_gaits)},
         "sb3_minus_kspin": c,
         "permutation_test": {"p_two_sided": p, "statistic": "mean(SB3) - mean(kspin)",
                              "method": "kspin.deep.stats.mean_diff_permutation_p "

@@ -34,6 +34,8 @@ than Holm, which needs a p-value per task that the BCa intervals do not give; Bo
 the more conservative of the two. The rows of the family carry the adjusted CI in
 ``std_ratio_ci_familywise`` (``null`` in every other row), the JSON's ``std_ratio_family``
 has the family, and the Markdown a section with one line per task and one for the family.
+A table without PPO+H (the SAC stages' section) takes as its family the SAC+H arm that
+every task with SAC+H runs has, against SAC; a table with neither has no family-wise part.
 
 ``--section TITLE DIR...`` (repeatable) adds a section of its own after the main tables:
 the runs under its DIRs are built into a table of their own (:func:`build_table`: arms,
@@ -296,10 +298,32 @@ def ci_side(ci: dict[str, Any] | None, value: float = 1.0) -> str:
     return "below" if hi < value else "above" if lo > value else "contains"
 
 
+def _family_members(rows: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], str, str]:
+    """The rows of the family-wise view, its arm's label and its baseline's name: the
+    ``arms.PPO_H`` rows against PPO where the table has any; else, for SAC (stages S1 and
+    S2, ``benchmarks/sac/``), the SAC+H arm that every paper task with SAC+H rows has (as
+    ``empirical_claims.sac_rows`` picks it); else none."""
+    ppo = [r for r in rows if paper_task(r["env"]) is not None and r["baseline"] is not None
+           and algo_of(r["config"]) == "ppo" and matches_arm(r["config"], PPO_H)]
+    if ppo:
+        return ppo, arm_label(PPO_H), "PPO"
+    sach = [r for r in rows if paper_task(r["env"]) is not None and r["baseline"] is not None
+            and algo_of(r["config"]) == "sac" and float(r["config"].get("lam", 0.0)) > 0.0]
+    envs = sorted({r["env"] for r in sach})
+    common = set.intersection(*[{r["arm"] for r in sach if r["env"] == e} for e in envs]) \
+        if envs else set()
+    if len(common) == 1:
+        (arm,) = common
+        return [r for r in sach if r["arm"] == arm], arm, "SAC"
+    return [], arm_label(PPO_H), "PPO"
+
+
 def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
                ) -> dict[str, Any]:
-    """The family-wise view of PPO+H's std ratio (the module docstring): one entry per
-    paper task with an ``arms.PPO_H`` row and a PPO baseline row, in Table 2's task order.
+    """The family-wise view of the H-term arm's std ratio (the module docstring): one entry
+    per paper task with an ``arms.PPO_H`` row and a PPO baseline row, in Table 2's task order;
+    in a table without PPO+H, the SAC+H arm every task with SAC+H has against SAC
+    (:func:`_family_members`); ``n_tests`` 0 where there is neither.
 
     Sets ``std_ratio_ci_familywise`` of those rows; returns ``{"arm", "method",
     "confidence", "per_test_confidence", "n_tests", "tasks": [...], "n_below",
@@ -309,9 +333,7 @@ def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
     "ppo_share_of_paper"}`` (``per_task`` and ``familywise``: :func:`ci_side` against 1).
     """
     by_key = {(r["env"], r["arm"]): r for r in rows}
-    members = [r for r in rows if paper_task(r["env"]) is not None
-               and r["baseline"] is not None and algo_of(r["config"]) == "ppo"
-               and matches_arm(r["config"], PPO_H)]
+    members, arm, base_name = _family_members(rows)
     m = len(members)
     conf = bonferroni_confidence(CONFIDENCE, max(m, 1))
     tasks = []
@@ -326,7 +348,7 @@ def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
                for lvl in (CONFIDENCE, conf)}
         task = paper_task(r["env"])
         assert task is not None
-        paper_ppo = paper_entry(task, None)
+        paper_ppo = paper_entry(task, None) if base_name == "PPO" else None
         share = (None if paper_ppo is None or base["mean"] is None
                  else base["mean"] / paper_ppo["mean"])
         tasks.append({
@@ -342,7 +364,8 @@ def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
             "paper_ppo_mean": None if paper_ppo is None else paper_ppo["mean"],
             "ppo_share_of_paper": share})
     count = lambda key, side: sum(t[key] == side for t in tasks)  # noqa: E731
-    return {"arm": arm_label(PPO_H), "method": "Bonferroni", "confidence": CONFIDENCE,
+    return {"arm": arm, "baseline_name": base_name, "method": "Bonferroni",
+            "confidence": CONFIDENCE,
             "per_test_confidence": conf, "n_tests": m, "tasks": tasks,
             "n_below": count("per_task", "below"),
             "n_below_familywise": count("familywise", "below"),
@@ -602,9 +625,12 @@ _SIDE = {"below": "below 1: smaller spread", "above": "above 1: larger spread",
 def family_line(fam: dict[str, Any]) -> str:
     """One sentence on the family-wise view (:func:`std_family`'s result)."""
     m, pct = fam["n_tests"], f"{100 * fam['per_test_confidence']:.2f}%"
+    base = fam.get("baseline_name", "PPO")
+    if m == 0:
+        return "No family-wise view: no task has both an H-term arm of the family and its baseline."
     names = lambda key, side: ", ".join(  # noqa: E731
         t["task"] for t in fam["tasks"] if t[key] == side) or "none"
-    return (f"Family ({fam['arm']} against PPO, {m} task(s)): the 95% interval excludes 1 on "
+    return (f"Family ({fam['arm']} against {base}, {m} task(s)): the 95% interval excludes 1 on "
             f"{fam['n_below'] + fam['n_above']} of {m} (below: {names('per_task', 'below')}; "
             f"above: {names('per_task', 'above')}); with {m} independent 95% intervals the "
             f"chance that at least one excludes 1 by chance alone is "
@@ -614,8 +640,8 @@ def family_line(fam: dict[str, Any]) -> str:
             f"(below: {names('familywise', 'below')}; above: "
             f"{names('familywise', 'above')}). " + (
                 "With one task the family-wise interval is the per-task one." if m == 1 else
-                "The family-wise view is the one to read for \"PPO+H reduces the spread over "
-                f"the {_NUMBER_WORDS.get(m, str(m))} tasks\"."))
+                f"The family-wise view is the one to read for \"{base}+H reduces the spread "
+                f"over the {_NUMBER_WORDS.get(m, str(m))} tasks\"."))
 
 
 _NUMBER_WORDS = {2: "two", 3: "three", 4: "four", 5: "five", 6: "six", 7: "seven", 8: "eight",
@@ -623,8 +649,11 @@ _NUMBER_WORDS = {2: "two", 3: "three", 4: "four", 5: "five", 6: "six", 7: "seven
 
 
 def _family_markdown(fam: dict[str, Any], level: str = "##") -> list[str]:
+    if not fam["tasks"]:  # no family (a section of other arms): no family-wise part
+        return []
     pct = f"{100 * fam['per_test_confidence']:.2f}%"
-    out = [f"{level} Family-wise: {fam['arm']}'s std ratio against PPO over the paper's tasks",
+    base = fam.get("baseline_name", "PPO")
+    out = [f"{level} Family-wise: {fam['arm']}'s std ratio against {base} over the paper's tasks",
            "",
            f"One test per task (does the std ratio's CI exclude 1?), {fam['n_tests']} in "
            f"all. Per task: the BCa 95% CI of the tables above. Family-wise: "
@@ -632,13 +661,13 @@ def _family_markdown(fam: dict[str, Any], level: str = "##") -> list[str]:
            "the same bootstrap (same resamples, rng 0), so that all of them hold together "
            "with probability >= 95% (Bonferroni rather than Holm: Holm needs per-task "
            "p-values, which BCa intervals do not give; Bonferroni is the more "
-           "conservative). PPO / paper: our PPO mean over the paper's PPO mean (Table 2).",
+           "conservative). " + ("PPO / paper: our PPO mean over the paper's PPO mean "
+                                "(Table 2)." if base == "PPO" else
+                                f"{base} / paper: n/a (the paper has no {base})."),
            ""]
-    if not fam["tasks"]:
-        return out + ["No task has both PPO and this arm.", ""]
-    out += [f"| task | seeds (PPO+H / PPO) | std ratio | 95% CI | per task | {pct} CI "
+    out += [f"| task | seeds ({base}+H / {base}) | std ratio | 95% CI | per task | {pct} CI "
             "(Bonferroni) | family-wise | percentile: 95% CI | percentile: "
-            f"{pct} CI | PPO / paper |", "|---|---|---|---|---|---|---|---|---|---|"]
+            f"{pct} CI | {base} / paper |", "|---|---|---|---|---|---|---|---|---|---|"]
     for t in fam["tasks"]:
         share = "n/a" if t["ppo_share_of_paper"] is None \
             else f"{100 * t['ppo_share_of_paper']:.0f}%"

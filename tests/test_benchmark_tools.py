@@ -117,6 +117,40 @@ def test_peer_comparison_known_answer_and_refusal(tmp_path: Path) -> None:
         h.peer_comparison(tmp_path / "kspin", tmp_path / "sb3", label="arm-x")
 
 
+def test_peer_comparison_merges_kspin_runs_and_reports_gaits(tmp_path: Path) -> None:
+    """kspin's side may be several runs on disjoint seeds (merged in seed order, 10 after 9);
+    each side's gait labels are counted; a seed in two kspin runs or an unfinished kspin run
+    is refused naming it."""
+    h = _harness()
+
+    def gait(label: str) -> dict:
+        return {"gait": {"label": label}}
+
+    for d, seeds in {"a": (9, 0), "b": (10,)}.items():
+        (tmp_path / d).mkdir()
+        (tmp_path / d / "eval.json").write_text(json.dumps({"seeds": {
+            str(s): {"returns": [float(s)], **gait("running" if s else "flipping")}
+            for s in seeds}}))
+    for s in (0, 9, 10):
+        (tmp_path / "sb3" / f"seed_{s}").mkdir(parents=True)
+        (tmp_path / "sb3" / f"seed_{s}" / "eval.json").write_text(json.dumps({
+            "seeds": {str(s): {"returns": [100.0 + s], **({} if s == 9 else gait("running"))}},
+            "train_wall_s": 1.0, "steps_per_seed": 10}))
+    res = h.peer_comparison([tmp_path / "b", tmp_path / "a"], tmp_path / "sb3")
+    assert res["kspin"]["seeds"] == [0, 9, 10] == res["sb3"]["seeds"]
+    assert res["kspin"]["per_seed"] == [0.0, 9.0, 10.0]
+    assert res["sb3"]["per_seed"] == [100.0, 109.0, 110.0]
+    assert res["kspin"]["gaits"] == {"per_seed": ["flipping", "running", "running"],
+                                     "counts": {"flipping": 1, "running": 2}, "unlabelled": 0}
+    assert res["sb3"]["gaits"] == {"per_seed": ["running", None, "running"],
+                                   "counts": {"running": 2}, "unlabelled": 1}
+    with pytest.raises(SystemExit, match="seed 9 is in two kspin runs"):
+        h.peer_comparison([tmp_path / "a", tmp_path / "a"], tmp_path / "sb3")
+    (tmp_path / "c").mkdir()
+    with pytest.raises(SystemExit, match="has no eval.json"):
+        h.peer_comparison([tmp_path / "a", tmp_path / "c"], tmp_path / "sb3")
+
+
 @pytest.mark.parametrize("flags, named", [
     (dict(repeats=0), "--repeats"), (dict(kspin_threads=-1), "--kspin-threads"),
     (dict(seed_counts=[0, 8]), "--seed-counts"), (dict(kspin_groups=9), "--kspin-groups")])

@@ -853,8 +853,23 @@ def test_sac_rows_pick_the_common_arm_and_follow_the_intervals(tmp_path: Path) -
     # a second SAC+H arm on HalfCheetah only (S1's grid): not the one judged
     _fake_run(tmp_path / "HalfCheetah-v5" / "other", {**other, "env_id": "HalfCheetah-v5"},
               (1000 + 10 * rng.standard_normal(20)).tolist(), ["running"] * 20, *h)
-    rows = table2.build_table(find_runs([tmp_path / "HalfCheetah-v5", tmp_path / "Hopper-v5"]),
-                              n_resamples=999)["rows"]
+    res = table2.build_table(find_runs([tmp_path / "HalfCheetah-v5", tmp_path / "Hopper-v5"]),
+                             n_resamples=999)
+    rows = res["rows"]
+    # the table's family-wise view is the same arm's against SAC over the two tasks
+    fam = res["std_ratio_family"]
+    assert fam["baseline_name"] == "SAC" and fam["n_tests"] == 2
+    assert fam["arm"].startswith("SAC+H authors' variant (K=16, lam=2^-9")
+    assert {t["env"] for t in fam["tasks"]} == {"HalfCheetah-v5", "Hopper-v5"}
+    assert all(t["familywise"] == "below" and t["paper_ppo_mean"] is None for t in fam["tasks"])
+    md = table2.render_markdown(res, "cmd")
+    assert "std ratio against SAC over the paper's tasks" in md and "seeds (SAC+H / SAC)" in md
+    assert 'read for "SAC+H reduces the spread over the two tasks"' in md
+    # HalfCheetah alone has two SAC+H arms and no common one: no family-wise part at all
+    alone = table2.build_table(find_runs([tmp_path / "HalfCheetah-v5"]), n_resamples=99)
+    assert alone["std_ratio_family"]["n_tests"] == 0
+    assert "Family-wise" not in table2.render_markdown(alone, "cmd")
+    assert table2.family_line(alone["std_ratio_family"]).startswith("No family-wise view")
     got = {r["id"]: r for r in ec.sac_rows(rows, n_resamples=999)}
     assert sorted(got) == ["sac_std_halfcheetah", "sac_std_hopper"]
     for r in got.values():
