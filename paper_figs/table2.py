@@ -807,6 +807,16 @@ def _section_markdown(sec: dict[str, Any]) -> list[str]:
     return out
 
 
+def shell_word(word: str) -> str:
+    """``word`` as one shell word for the recorded command line: as is where it needs no
+    quoting, in double quotes where it has a single quote but nothing a POSIX shell expands
+    inside double quotes (``"The paper's settings"``), else ``shlex.quote``'s."""
+    quoted = shlex.quote(word)
+    if quoted == word or "'" not in word or any(c in word for c in '"$`\\!'):
+        return quoted
+    return f'"{word}"'
+
+
 def render_markdown(result: dict[str, Any], command: str) -> str:
     """``table2.md`` from :func:`build_table`'s result."""
     out = ["# Table 2 / Table 8 regenerated from run directories", "",
@@ -925,9 +935,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    cmd = "python paper_figs/table2.py " + " ".join(shlex.quote(str(p)) for p in args.paths) \
-        + "".join(" --section " + " ".join(shlex.quote(str(x)) for x in sec)
-                  for sec in args.section) + f" --out {shlex.quote(str(args.out))}"
+    cmd = "python paper_figs/table2.py " + " ".join(shell_word(str(p)) for p in args.paths) \
+        + "".join(" --section " + " ".join(shell_word(str(x)) for x in sec)
+                  for sec in args.section) + f" --out {shell_word(str(args.out))}"
     if args.n_resamples != DEFAULT_RESAMPLES:
         cmd += f" --n-resamples {args.n_resamples}"
     md, js = write(result, out, cmd)

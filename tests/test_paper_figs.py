@@ -892,3 +892,18 @@ def test_sac_rows_pick_the_common_arm_and_follow_the_intervals(tmp_path: Path) -
     assert got["sac_std_halfcheetah"]["status"] == "not computed: no single SAC+H arm on " \
         "HalfCheetah-v5 (arms: [\"SAC+H authors' variant (K=16, lam=2^-3, minmax, h_gamma " \
         "0.8)\", \"SAC+H authors' variant (K=16, lam=2^-9, minmax, h_gamma 0.8)\"])"
+
+
+def test_table2_records_a_section_title_as_one_readable_shell_word() -> None:
+    """The recorded command quotes a title with an apostrophe in double quotes (not as
+    '...'"'"'...'), and every form reads back through the shell as the same one word."""
+    import shlex
+
+    table2 = _script("table2")
+    cases = {"docs/results/x": "docs/results/x", "a b": "'a b'",
+             "Table 2 in the paper's Table 6 settings (--preset paper)":
+                 '"Table 2 in the paper\'s Table 6 settings (--preset paper)"',
+             "it's $HOME": "'it'\"'\"'s $HOME'"}
+    for word, shown in cases.items():
+        assert table2.shell_word(word) == shown
+        assert shlex.split(table2.shell_word(word)) == [word]
