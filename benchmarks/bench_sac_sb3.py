@@ -61,8 +61,9 @@ GAIT_EPISODES = 10  # test episodes 0-9 of each seed, labelled as kspin.deep.gai
 def kspin_config(seeds: tuple[int, ...], steps: int, out: Path,
                  eval_episodes: int = EVAL_EPISODES) -> SACConfig:
     return SACConfig.preset("sb3", env_id=ENV, seeds=seeds, total_steps=steps,
-                            eval_episodes=eval_episodes, out=str(out), quiet=True,
-                            checkpoint_every=10, torch_threads=1).validate()
+                            eval_episodes=eval_episodes, gait_episodes=GAIT_EPISODES,
+                            out=str(out), quiet=True, checkpoint_every=10,
+                            torch_threads=1).validate()
 
 
 def sb3_kwargs(cfg: SACConfig) -> dict[str, Any]:
@@ -133,7 +134,7 @@ def run_kspin(seeds: tuple[int, ...], steps: int, out: Path,
         train(kspin_config(seeds, steps, out, eval_episodes))
     ev = json.loads((out / "eval.json").read_text())
     if any(len(ev["seeds"][str(s)].get("gait", {}).get("episodes", ())) != GAIT_EPISODES
-           for s in seeds):  # the run labels cfg.gait_episodes (3); SB3's side labels 10
+           for s in seeds):  # a run made with another gait_episodes (seeds 0-6: the default 3)
         label_run(out, episodes=GAIT_EPISODES)
 
 

@@ -76,6 +76,7 @@ from table2 import (  # noqa: E402
     attach_agreement,
     build_table,
     ci_side,
+    common_arm,
     setup_phrase,
 )
 
@@ -417,12 +418,11 @@ def sac_rows(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
     smaller spread at a lower return included, as DDPG+H's on Hopper); else **not shown**.
     """
     envs = [GYM_IDS[t] for t in SAC_TASKS]
-    labels = [{r["arm"] for r in _sac_h_arms(rows, e)} for e in envs]
-    common = set.intersection(*[x for x in labels if x]) if any(labels) else set()
+    common = common_arm([r for e in envs for r in _sac_h_arms(rows, e)])
     picked: dict[str, dict[str, Any] | None] = {}
     for env in envs:
         arms = _sac_h_arms(rows, env)
-        mine = [r for r in arms if r["arm"] in common] if len(common) == 1 else arms
+        mine = [r for r in arms if r["arm"] == common] if common is not None else arms
         picked[env] = mine[0] if len(mine) == 1 else None
     bases = {e: _find(rows, e, lambda c: _is_plain(c, "sac"), "SAC") for e in envs}
     both = [e for e in envs if picked[e] is not None and bases[e][0] is not None]

@@ -93,6 +93,7 @@ from kspin.deep.results import (  # noqa: E402
     algo_of,
     comparison_key,
     find_runs,
+    lam_of,
 )
 from kspin.deep.stats import (  # noqa: E402
     DEFAULT_RESAMPLES,
@@ -308,14 +309,20 @@ def _family_members(rows: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], s
     if ppo:
         return ppo, arm_label(PPO_H), "PPO"
     sach = [r for r in rows if paper_task(r["env"]) is not None and r["baseline"] is not None
-            and algo_of(r["config"]) == "sac" and float(r["config"].get("lam", 0.0)) > 0.0]
-    envs = sorted({r["env"] for r in sach})
-    common = set.intersection(*[{r["arm"] for r in sach if r["env"] == e} for e in envs]) \
-        if envs else set()
-    if len(common) == 1:
-        (arm,) = common
+            and algo_of(r["config"]) == "sac" and lam_of(r["config"]) > 0.0]
+    arm = common_arm(sach)
+    if arm is not None:
         return [r for r in sach if r["arm"] == arm], arm, "SAC"
     return [], arm_label(PPO_H), "PPO"
+
+
+def common_arm(rows: list[dict[str, Any]]) -> str | None:
+    """The one arm label that every task (env) of ``rows`` has, or ``None`` where no label
+    or more than one is common to them all (the SAC+H arm that stages S1 and S2 share)."""
+    envs = {r["env"] for r in rows}
+    common = set.intersection(*[{r["arm"] for r in rows if r["env"] == e} for e in envs]) \
+        if envs else set()
+    return next(iter(common)) if len(common) == 1 else None
 
 
 def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
