@@ -25,8 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # the claims_* modules
 
 from claims_report import write_reports  # noqa: E402
 from claims_theory import run_claims  # noqa: E402
-from empirical_claims import empirical_rows, stage_rows  # noqa: E402
-from table2 import agreement_reports  # noqa: E402
+from empirical_claims import check_stage_name, empirical_rows, stage_rows  # noqa: E402
+from table2 import section  # noqa: E402
 
 from kspin.deep.results import find_runs  # noqa: E402
 
@@ -53,20 +53,17 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--stage: accepted: a name and at least one path")
     t0 = time.perf_counter()
     records = find_runs(args.results) if args.results else None  # bad paths fail first
-    stages = [(name, [Path(p) for p in paths], find_runs([Path(p) for p in paths]))
-              for name, *paths in args.stage]
-    try:  # a stage's agreement.json is read as data and checked before any claim is computed
-        for _, paths, _ in stages:
-            agreement_reports(paths)
+    try:  # a stage's runs and agreement.json are read as data and checked before any claim
+        stages = [(check_stage_name(name), section(name, [Path(p) for p in paths]))
+                  for name, *paths in args.stage]
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     result = run_claims(quick=args.quick, seed=args.seed)
     if records is not None:
         result["rows"] += [{**r, "kind": "empirical"} for r in empirical_rows(records)]
-    for name, paths, recs in stages:
-        result["rows"] += [{**r, "kind": "empirical"}
-                           for r in stage_rows(name, recs, paths=paths)]
+    for name, table in stages:
+        result["rows"] += [{**r, "kind": "empirical"} for r in stage_rows(name, table)]
     shown = [str(p.resolve().relative_to(ROOT)) if p.resolve().is_relative_to(ROOT)
              else str(p) for p in args.results or []]
     cmd = "python paper_figs/claims.py" + (" --quick" if args.quick else "") + (

@@ -73,7 +73,6 @@ from table2 import (  # noqa: E402
     CONFIDENCE,
     NOT_CLASSIFIED,
     RNG,
-    attach_agreement,
     build_table,
     ci_side,
     common_arm,
@@ -81,7 +80,12 @@ from table2 import (  # noqa: E402
 )
 
 from kspin.deep.results import RunRecord, algo_of, curves, lam_of  # noqa: E402
-from kspin.deep.stats import DEFAULT_RESAMPLES, bonferroni_confidence, compare  # noqa: E402
+from kspin.deep.stats import (  # noqa: E402
+    DEFAULT_RESAMPLES,
+    bonferroni_confidence,
+    compare,
+    std_ratio_ci,
+)
 from kspin.validation import invalid  # noqa: E402
 
 #: "DDPG+H" in the verdicts: Table 7's DDPG (no PER) with the H-term at the paper's lam =
@@ -446,9 +450,8 @@ def sac_rows(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
             continue
         a, b = base["per_seed_means"], arm["per_seed_means"]
         c = compare(a, b, CONFIDENCE, n_resamples, rng=RNG)
-        fw = compare(a, b, conf_fw, n_resamples, rng=RNG)
-        ci, fci, dci = (c.std_ratio_ci.to_dict(), fw.std_ratio_ci.to_dict(),
-                        c.mean_diff_ci.to_dict())
+        ci, dci = c.std_ratio_ci.to_dict(), c.mean_diff_ci.to_dict()
+        fci = std_ratio_ci(a, b, conf_fw, n_resamples, rng=RNG).to_dict()
         sb, fb, db = _bounds(ci), _bounds(fci), _bounds(dci)
         summ = (f"{env}, {arm['n_seeds']} vs {base['n_seeds']} seeds: SAC {_f(base['mean'])} "
                 f"± {_f(base['std'])}; {arm['arm']} {_f(arm['mean'])} ± {_f(arm['std'])}; std "
@@ -640,7 +643,7 @@ def agreement_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     paper's central claim: "help a policy network stably find a stationary policy",
     Abstract; Sec. 1; Sec. 4.1), measured directly: the cross-seed disagreement of PPO+H's
     final deterministic policies on a probe set shared with PPO's, and its ratio to PPO's
-    (``kspin.deep.agreement``; the rows' ``agreement_ratio_vs_ppo`` from
+    (``kspin.deep.agreement``; the rows' ``agreement_ratio_vs_baseline`` from
     ``table2.attach_agreement``)."""
     env = GYM_IDS[task]
     ppo, why_ppo = _find(rows, env, lambda c: _is_plain(c, "ppo"), "PPO")
@@ -657,13 +660,13 @@ def agreement_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     if ppo is None or pph is None:
         return claim_row(cid, sec, says, "-", {}, "-", "-",
                          status=f"not computed: {why_ppo or why_pph}")
-    ratio, ci = pph.get("agreement_ratio_vs_ppo"), pph.get("agreement_ratio_ci")
+    ratio, ci = pph.get("agreement_ratio_vs_baseline"), pph.get("agreement_ratio_ci")
     if ratio is None:
         return claim_row(cid, sec, says, "-", {}, "-", "-",
                          status="not computed: no cross-seed agreement measured against this "
                                 "PPO (python -m kspin.deep.agreement --out DIR ...)")
     others = [r for r in rows if r["env"] == env and not r["is_baseline"] and r is not pph
-              and r.get("agreement_ratio_vs_ppo") is not None]
+              and r.get("agreement_ratio_vs_baseline") is not None]
     summ = (f"{env}, {pph['n_seeds']} vs {ppo['n_seeds']} seeds, "
             f"{pph['agreement_probe_states']} probe states: seed disagreement PPO "
             f"{_f(ppo['disagreement'], 3)}, PPO+H {_f(pph['disagreement'], 3)} (fractions of "
@@ -671,7 +674,7 @@ def agreement_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
                                   f"; random actions: {_f(pph['agreement_uniform'], 3)}")
             + f"); ratio {_f(ratio, 2)} (95% CI {_fmt_ci(ci)})"
             + "".join(f"; {r['arm']}: {_f(r['disagreement'], 3)}, ratio "
-                      f"{_f(r['agreement_ratio_vs_ppo'], 2)} (CI "
+                      f"{_f(r['agreement_ratio_vs_baseline'], 2)} (CI "
                       f"{_fmt_ci(r['agreement_ratio_ci'])})" for r in others))
     b = _bounds(ci)
     if b is None:
@@ -688,34 +691,38 @@ def agreement_row(task: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
                    "neither agree more nor less than PPO's)")
     nums = {"env": env, "ppo": {k: ppo[k] for k in ("n_seeds", "disagreement")},
             "ppo_h": {k: pph[k] for k in ("arm", "n_seeds", "disagreement",
-                                          "agreement_ratio_vs_ppo", "agreement_ratio_ci",
+                                          "agreement_ratio_vs_baseline", "agreement_ratio_ci",
                                           "agreement_probe_states")},
             "other_arms": {r["arm"]: {"disagreement": r["disagreement"],
-                                      "agreement_ratio_vs_ppo": r["agreement_ratio_vs_ppo"],
+                                      "agreement_ratio_vs_baseline": r["agreement_ratio_vs_baseline"],
                                       "agreement_ratio_ci": r["agreement_ratio_ci"]}
                            for r in others}}
     return claim_row(cid, sec, says, computed, nums, summ, verdict)
 
 
-def stage_rows(name: str, records: Sequence[RunRecord],
-               n_resamples: int = DEFAULT_RESAMPLES,
-               paths: Sequence[Path] = ()) -> list[dict[str, Any]]:
-    """Table 2's std and gait rows of another stage's runs (the paper-preset stage, say),
-    from a table of their own (its arms against its own PPO; ``table2.py --section``), for
-    the tasks where that stage has a PPO run: ids ``table2_std_<task>_<name>`` and
-    ``table2_gaits_<task>_<name>``, the section naming the stage; and where ``paths`` (the
-    stage's directories) hold an ``agreement.json`` for a task, its cross-seed agreement
-    row ``table2_agreement_<task>_<name>`` (:func:`agreement_row`)."""
+def check_stage_name(name: str) -> str:
+    """``name`` if it can suffix a claim id (letters, digits and underscores), else
+    ``ValueError`` naming it."""
     if not name.replace("_", "").isalnum():
         raise invalid("name", name, "letters, digits and underscores (a claim id suffix)")
-    table = build_table(records, n_resamples)
+    return name
+
+
+def stage_rows(name: str, table: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Table 2's std and gait rows of another stage's runs (the paper-preset stage, say),
+    from ``table``, that stage's table of its own (its arms against its own PPO, with its
+    cross-seed agreement attached: :func:`table2.section`, what ``table2.py --section``
+    prints), for the tasks where that stage has a PPO run: ids ``table2_std_<task>_<name>``
+    and ``table2_gaits_<task>_<name>``, the section naming the stage; and where the stage's
+    directories held an ``agreement.json`` for a task, its cross-seed agreement row
+    ``table2_agreement_<task>_<name>`` (:func:`agreement_row`)."""
+    check_stage_name(name)
     rows, family = table["rows"], table.get("std_ratio_family")
-    attach_agreement(rows, paths)
     tasks = [t for t in TASKS if any(r["env"] == GYM_IDS[t] and r["is_baseline"]
                                      and algo_of(r["config"]) == "ppo" for r in rows)]
     out = [std_row(t, rows, family) for t in tasks] + [gait_row(t, rows) for t in tasks]
     out += [agreement_row(t, rows) for t in tasks
-            if any(r["env"] == GYM_IDS[t] and r["disagreement"] is not None for r in rows)]
+            if any(r["env"] == GYM_IDS[t] and r.get("disagreement") is not None for r in rows)]
     return [{**r, "id": f"{r['id']}_{name}", "section": f"{r['section']} (stage {name})"}
             for r in out]
 

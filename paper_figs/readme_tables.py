@@ -180,8 +180,8 @@ def paper_preset_table(table2: dict[str, Any], claims: dict[str, dict[str, Any]]
         gaits = ", ".join(f"{k} {v}" for k, v in sorted((r["gait_counts"] or {}).items(),
                                                         key=lambda kv: -kv[1]))
         dis = "-" if r.get("disagreement") is None else _f(r["disagreement"], 3)
-        agree = ("(baseline)" if base else "-" if r.get("agreement_ratio_vs_ppo") is None
-                 else f"{_f(r['agreement_ratio_vs_ppo'], 2)} {_ci(r['agreement_ratio_ci'])}")
+        agree = ("(baseline)" if base else "-" if r.get("agreement_ratio_vs_baseline") is None
+                 else f"{_f(r['agreement_ratio_vs_baseline'], 2)} {_ci(r['agreement_ratio_ci'])}")
         out.append("| " + " | ".join([
             r["arm"], _ms(r),
             "(baseline)" if base else f"{_f(r['std_ratio_vs_ppo'], 2)} {_ci(r['std_ratio_ci'])}",

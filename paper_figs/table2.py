@@ -46,7 +46,7 @@ the table's keys), the main ``rows`` are as without them. A section DIR holding 
 ``agreement.json`` (the cross-seed policy agreement of its arms, ``python -m
 kspin.deep.agreement --out DIR ...``) adds it beside the std ratio: per row the seeds'
 ``disagreement`` (mean pairwise action distance on the shared probe states) and, against the
-baseline the agreement was measured against, ``agreement_ratio_vs_ppo`` with its bootstrap
+baseline the agreement was measured against, ``agreement_ratio_vs_baseline`` with its bootstrap
 CI (:func:`attach_agreement`); a task table shows those columns only where a row has them.
 
 An arm pooled from archived runs whose setups differ in MuJoCo version or torch threads (as
@@ -103,6 +103,7 @@ from kspin.deep.stats import (  # noqa: E402
     bonferroni_confidence,
     compare,
     seed_means,
+    std_ratio_ci,
     summarize,
 )
 from kspin.validation import invalid  # noqa: E402
@@ -346,12 +347,11 @@ def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
     tasks = []
     for r in members:
         base = by_key[(r["env"], r["baseline"])]
-        c = compare(base["per_seed_means"], r["per_seed_means"], conf, n_resamples, rng=RNG)
-        r["std_ratio_ci_familywise"] = _ci(c.std_ratio_ci)
+        a, b = base["per_seed_means"], r["per_seed_means"]
+        r["std_ratio_ci_familywise"] = _ci(std_ratio_ci(a, b, conf, n_resamples, rng=RNG))
         # the percentile intervals of the same resamples, per task and family-wise: how much
         # the reading depends on BCa's corrections (large at 99.17% on a two-mode sample)
-        pct = {lvl: _ci(compare(base["per_seed_means"], r["per_seed_means"], lvl,
-                                n_resamples, rng=RNG, method="percentile").std_ratio_ci)
+        pct = {lvl: _ci(std_ratio_ci(a, b, lvl, n_resamples, rng=RNG, method="percentile"))
                for lvl in (CONFIDENCE, conf)}
         task = paper_task(r["env"])
         assert task is not None
@@ -450,14 +450,14 @@ def attach_agreement(rows: list[dict[str, Any]], paths: Sequence[Path]) -> None:
     """Add the cross-seed policy agreement of ``paths``' ``agreement.json`` files to the rows
     whose runs it measured (matched by run directory, the seeds checked): ``disagreement``,
     and for an arm compared with the same baseline run as the agreement's,
-    ``agreement_ratio_vs_ppo``, ``agreement_ratio_ci`` and ``agreement_probe_states``, the
+    ``agreement_ratio_vs_baseline``, ``agreement_ratio_ci`` and ``agreement_probe_states``, the
     disagreement of random actions on the task (``agreement_uniform``: the report's scale,
     where it has one) and the file in ``agreement_file`` (rows left without: ``None``). A pooled arm (several runs) is
     left without. An agreement.json that matches no row, or an arm measured on other seeds
     than its row's, is refused (``ValueError`` naming the file)."""
     for r in rows:
         r.setdefault("disagreement", None)
-        r.setdefault("agreement_ratio_vs_ppo", None)
+        r.setdefault("agreement_ratio_vs_baseline", None)
         r.setdefault("agreement_ratio_ci", None)
         r.setdefault("agreement_probe_states", None)
         r.setdefault("agreement_uniform", None)
@@ -486,7 +486,7 @@ def attach_agreement(rows: list[dict[str, Any]], paths: Sequence[Path]) -> None:
             cmp_ = rep["against_baseline"].get(name)
             if (base is not None and cmp_ is not None
                     and [Path(p).resolve() for p in base["runs"]] == [base_dir]):
-                r["agreement_ratio_vs_ppo"] = _finite(cmp_["ratio"])
+                r["agreement_ratio_vs_baseline"] = _finite(cmp_["ratio"])
                 r["agreement_ratio_ci"] = cmp_["ratio_ci"]
                 r["agreement_probe_states"] = int(cmp_["n_probe_states"])
         if not matched:
@@ -773,8 +773,8 @@ def _task_tables(result: dict[str, Any], level: str) -> list[str]:
             agreement = ""
             if agree:
                 dis = _num(r.get("disagreement"), 3)
-                if r.get("agreement_ratio_vs_ppo") is not None:
-                    ar = (f"{_num(r['agreement_ratio_vs_ppo'], 2)} "
+                if r.get("agreement_ratio_vs_baseline") is not None:
+                    ar = (f"{_num(r['agreement_ratio_vs_baseline'], 2)} "
                           f"{_civ(r['agreement_ratio_ci'], 2)}")
                 else:
                     ar = "(baseline)" if r["is_baseline"] else "n/a"

@@ -699,10 +699,10 @@ def test_table2_section_shows_the_cross_seed_agreement(runs: dict[str, Path],
     cmp_ = report["against_baseline"]["pph"]
     assert ppo["disagreement"] == pytest.approx(report["arms"]["ppo"]["disagreement"])
     assert pph["disagreement"] == pytest.approx(report["arms"]["pph"]["disagreement"])
-    assert pph["agreement_ratio_vs_ppo"] == pytest.approx(cmp_["ratio"])
+    assert pph["agreement_ratio_vs_baseline"] == pytest.approx(cmp_["ratio"])
     assert pph["agreement_ratio_ci"] == cmp_["ratio_ci"]
     assert pph["agreement_probe_states"] == report["probe"]["n_states"]
-    assert ppo["agreement_ratio_vs_ppo"] is None
+    assert ppo["agreement_ratio_vs_baseline"] is None
     assert pph["agreement_uniform"] == report["scale"]["independent_uniform"]
     md = out.with_suffix(".md").read_text()
     main_md, sec_md = md.split("## Stage", 1)
@@ -732,7 +732,7 @@ def test_table2_section_shows_the_cross_seed_agreement(runs: dict[str, Path],
         sec2 = table2.section("Stage", [stage], 99)
     finally:
         os.chdir(cwd)
-    assert {r["arm"]: r["agreement_ratio_vs_ppo"] for r in sec2["rows"]} == {
+    assert {r["arm"]: r["agreement_ratio_vs_baseline"] for r in sec2["rows"]} == {
         "PPO": None, "PPO+H (K=4, lam=2^-3)": pytest.approx(cmp_["ratio"])}
     bad_seeds = {**rel, "arms": {**rel["arms"], "pph": {**rel["arms"]["pph"], "seeds": [7]}}}
     (stage / "agreement.json").write_text(json.dumps(bad_seeds))
@@ -748,6 +748,8 @@ def test_table2_section_shows_the_cross_seed_agreement(runs: dict[str, Path],
                         str(out), "--n-resamples", "99"]) == 2
     claims = _script("claims")  # refused before any claim is computed
     assert claims.main(["--quick", "--stage", "s", str(stage), "--out", str(tmp_path)]) == 2
+    assert claims.main(["--quick", "--stage", "a b", str(runs["ppo"]), "--out",
+                        str(tmp_path)]) == 2  # a bad stage name, refused as early
 
 
 def test_fig4_by_preset_puts_each_preset_in_a_panel(runs: dict[str, Path],
@@ -781,15 +783,16 @@ def test_stage_rows_are_the_stage_against_its_own_ppo(tmp_path: Path) -> None:
               ["diving"] * 12 + ["hopping"] * 8, *h)
     _fake_run(tmp_path / "pph", PPH_CFG, (1500 + 80 * rng.standard_normal(20)).tolist(),
               ["hopping"] * 20, *h)
-    rows = {r["id"]: r for r in ec.stage_rows("paper_preset", find_runs([tmp_path]),
-                                             n_resamples=999)}
+    t2 = _script("table2")
+    rows = {r["id"]: r for r in ec.stage_rows("paper_preset",
+                                             t2.section("paper_preset", [tmp_path], 999))}
     assert sorted(rows) == ["table2_gaits_hopper_paper_preset", "table2_std_hopper_paper_preset"]
     std = rows["table2_std_hopper_paper_preset"]
     assert std["section"] == "Sec. 5.3, Table 2 (stage paper_preset)"
     assert std["numbers"]["ppo"]["n_seeds"] == 20 and std["verdict"].startswith("holds")
     assert rows["table2_gaits_hopper_paper_preset"]["verdict"].startswith("holds")
     with pytest.raises(ValueError, match="^name: got 'a b'"):
-        ec.stage_rows("a b", find_runs([tmp_path]))
+        ec.stage_rows("a b", t2.section("a b", [tmp_path], 99))
 
 
 def test_stage_agreement_row_follows_the_ratio_interval(tmp_path: Path) -> None:
@@ -804,8 +807,9 @@ def test_stage_agreement_row_follows_the_ratio_interval(tmp_path: Path) -> None:
                     ["diving"] * 20, *h)
     pph = _fake_run(tmp_path / "pph", PPH_CFG, (1500 + 700 * rng.standard_normal(20)).tolist(),
                     ["diving"] * 20, *h)
+    t2 = _script("table2")
     assert "table2_agreement_hopper_s" not in {
-        r["id"] for r in ec.stage_rows("s", find_runs([tmp_path]), 99, paths=[tmp_path])}
+        r["id"] for r in ec.stage_rows("s", t2.section("s", [tmp_path], 99))}
     for (lo, hi), start in (((0.5, 0.9), "holds only when read as 'the seeds agree more'"),
                             ((1.1, 1.6), "does not hold: PPO+H's seeds agree less"),
                             ((0.8, 1.2), "not shown: the ratio's 95% CI 0.80 to 1.20")):
@@ -818,15 +822,14 @@ def test_stage_agreement_row_follows_the_ratio_interval(tmp_path: Path) -> None:
             "against_baseline": {"pph": {"ratio": 0.7, "n_probe_states": 600,
                                          "ratio_ci": {"low": lo, "high": hi,
                                                       "method": "percentile"}}}}))
-        rows = {r["id"]: r for r in ec.stage_rows("s", find_runs([tmp_path]), 99,
-                                                 paths=[tmp_path])}
+        rows = {r["id"]: r for r in ec.stage_rows("s", t2.section("s", [tmp_path], 99))}
         row = rows["table2_agreement_hopper_s"]
         assert row["verdict"].startswith(start), row["verdict"]
         assert row["section"] == "Abstract, Sec. 1, Sec. 4.1 (stage s)"
         assert "600 probe states" in row["summary"]
         assert ("PPO 0.200, PPO+H 0.140 (fractions of the action range"
                 + ("; random actions: 0.382)" if scale else ")")) in row["summary"]
-        assert row["numbers"]["ppo_h"]["agreement_ratio_vs_ppo"] == 0.7
+        assert row["numbers"]["ppo_h"]["agreement_ratio_vs_baseline"] == 0.7
 
 
 SAC_CFG = {"algo": "sac", "env_id": "HalfCheetah-v5", "lam": 0.0, "k": 16, "gamma": 0.99,

@@ -122,7 +122,7 @@ def test_paper_preset_numbers_are_the_section_of_table2_json() -> None:
         ci, aci = r["std_ratio_ci"], r["agreement_ratio_ci"]
         assert _numbers(cells[2]) == [round(x, 2) for x in (r["std_ratio_vs_ppo"], ci["low"],
                                                             ci["high"])]
-        assert _numbers(cells[5]) == [round(x, 2) for x in (r["agreement_ratio_vs_ppo"],
+        assert _numbers(cells[5]) == [round(x, 2) for x in (r["agreement_ratio_vs_baseline"],
                                                             aci["low"], aci["high"])]
         assert sum(_numbers(cells[6])) == r["n_seeds"]  # every seed's gait label counted
     with pytest.raises(SystemExit, match="one section titled"):

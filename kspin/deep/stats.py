@@ -314,6 +314,11 @@ def _check_confidence(confidence: float) -> None:
         raise invalid("confidence", confidence, "a float in (0, 1)")
 
 
+def _check_method(method: str) -> None:
+    if method not in CI_METHODS:
+        raise invalid("method", method, f"one of {list(CI_METHODS)}")
+
+
 def _options(confidence: float, n_resamples: int, rng: Rng) -> np.random.Generator:
     _check_confidence(confidence)
     if isinstance(n_resamples, bool) or not isinstance(n_resamples, int | np.integer) \
@@ -486,8 +491,7 @@ def compare(
     """
     xa, xb = _sample(a, "a"), _sample(b, "b")
     gen = _options(confidence, n_resamples, rng)
-    if method not in CI_METHODS:
-        raise invalid("method", method, f"one of {list(CI_METHODS)}")
+    _check_method(method)
     conf, nres = float(confidence), int(n_resamples)
     ratio = float(_std_ratio(xa, xb))
     ratio_ci = _ci((xa, xb), _std_ratio, ratio, conf, nres, gen, method)
@@ -511,6 +515,21 @@ def compare(
         confidence=conf,
         n_resamples=nres,
     )
+
+
+def std_ratio_ci(a: Any, b: Any, confidence: float = 0.95,
+                 n_resamples: int = DEFAULT_RESAMPLES, *, rng: Rng, method: str = "BCa"
+                 ) -> Interval:
+    """The bootstrap CI of ``std(b) / std(a)`` alone: :func:`compare`'s ``std_ratio_ci``
+    without the mean difference's resamples (the same arguments give the same interval).
+
+    Args and Raises: as :func:`compare`'s.
+    """
+    xa, xb = _sample(a, "a"), _sample(b, "b")
+    gen = _options(confidence, n_resamples, rng)
+    _check_method(method)
+    return _ci((xa, xb), _std_ratio, float(_std_ratio(xa, xb)), float(confidence),
+               int(n_resamples), gen, method)
 
 
 def bonferroni_confidence(confidence: float, n_tests: int) -> float:

@@ -18,6 +18,7 @@ from kspin.deep.stats import (
     compare,
     iqm,
     seed_means,
+    std_ratio_ci,
     summarize,
 )
 
@@ -423,3 +424,20 @@ def test_compare_percentile_is_the_percentile_of_the_same_resamples() -> None:
     assert pct.std_ratio_ci.high == pytest.approx(np.quantile(dist, 0.975), rel=0.02)
     with pytest.raises(ValueError, match="^method: got 'bca'"):
         compare(a, b, n_resamples=R, rng=3, method="bca")
+
+
+def test_std_ratio_ci_is_compares_interval_alone() -> None:
+    """``std_ratio_ci``: the interval ``compare`` gives for the std ratio, from the same
+    arguments, in both methods and at a Bonferroni level; bad arguments refused by name."""
+    rng = np.random.default_rng(11)
+    a, b = rng.normal(0, 3, 12), np.concatenate([rng.normal(0, 1, 8), rng.normal(9, 1, 4)])
+    for method in ("BCa", "percentile"):
+        for conf in (0.95, bonferroni_confidence(0.95, 6)):
+            got = std_ratio_ci(a, b, conf, R, rng=5, method=method)
+            assert got == compare(a, b, conf, R, rng=5, method=method).std_ratio_ci
+    one = std_ratio_ci(a[:1], b, rng=0)  # one seed: undefined, as in compare
+    assert one.method is None and math.isnan(one.low) and math.isnan(one.high)
+    with pytest.raises(ValueError, match="^method: got 'bca'"):
+        std_ratio_ci(a, b, rng=3, method="bca")
+    with pytest.raises(ValueError, match="^confidence"):
+        std_ratio_ci(a, b, 1.5, rng=3)
