@@ -19,6 +19,18 @@ ARGS = ["--env", "Hopper-v5", "--seeds", "0", "1", "--total-steps", "4096", "--k
         "--eval-episodes", "3", "--quiet"]
 
 
+def _made_here() -> Path | None:
+    """The folder of PPO golden files made on a machine with this one's fingerprint: ``DATA``
+    itself, or a folder under it with a fingerprint.json of its own (the same runs made on
+    another CPU, from the commit that stored the first ones); None where no set matches."""
+    here = fingerprint()
+    for folder in [DATA, *sorted(p.parent for p in DATA.glob("*/fingerprint.json"))]:
+        if (folder / "golden_ppo").is_dir() and json.loads(
+                (folder / "fingerprint.json").read_text()) == here:
+            return folder
+    return None
+
+
 def _rows(path: Path) -> list[dict[str, str]]:
     with open(path) as f:
         return [{k: v for k, v in r.items() if k not in TIME_COLUMNS} for r in csv.DictReader(f)]
@@ -29,11 +41,12 @@ def test_ppo_reproduces_the_stored_run(name: str, lam: str, tmp_path: Path) -> N
     out = tmp_path / name
     argv = [*ARGS, "--lam", lam, "--out", str(out)]
     ref_rows = _rows(DATA / name / "metrics.csv")
-    here, there = fingerprint(), json.loads((DATA / "fingerprint.json").read_text())
-    if here == there:  # the whole run, through the command line, bit for bit
+    made = _made_here()
+    if made is not None:  # the whole run, through the command line, bit for bit
+        ref_rows = _rows(made / name / "metrics.csv")
         assert main(argv) == 0
         rows = _rows(out / "metrics.csv")
-        ref_eval = json.loads((DATA / name / "eval.json").read_text())
+        ref_eval = json.loads((made / name / "eval.json").read_text())
         ev = json.loads((out / "eval.json").read_text())
         # gait labels (Table 2's policy types) were added to eval.json after the stored runs
         gaits = [v.pop("gait") for v in ev["seeds"].values()]
@@ -43,6 +56,7 @@ def test_ppo_reproduces_the_stored_run(name: str, lam: str, tmp_path: Path) -> N
         assert rows == ref_rows  # bit for bit: every value's repr is the same
         assert ev == ref_eval
     else:  # another CPU or library version: float32-level agreement of the first update
+        here, there = fingerprint(), json.loads((DATA / "fingerprint.json").read_text())
         differ = [f"{k}: {there.get(k)} here {here.get(k)}" for k in here if here[k] != there.get(k)]
         warnings.warn("golden runs made elsewhere (" + "; ".join(differ) + "): only the first "
                       "update is run and compared, to float32 tolerance", stacklevel=1)
