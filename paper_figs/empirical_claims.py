@@ -76,6 +76,7 @@ from table2 import (  # noqa: E402
     build_table,
     ci_side,
     common_arm,
+    policies_text,
     setup_phrase,
 )
 
@@ -457,7 +458,9 @@ def sac_rows(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
                 f"± {_f(base['std'])}; {arm['arm']} {_f(arm['mean'])} ± {_f(arm['std'])}; std "
                 f"ratio {_f(c.std_ratio, 2)} (95% CI {_fmt_ci(ci)}; Bonferroni "
                 f"{100 * conf_fw:.2f}% CI {_fmt_ci(fci)}); mean difference "
-                f"{_f(c.mean_diff, sign=True)} (CI {_fmt_ci(dci, 1)})")
+                f"{_f(c.mean_diff, sign=True)} (CI {_fmt_ci(dci, 1)}); gaits: SAC "
+                f"{policies_text(base.get('gait_counts'))}, SAC+H "
+                f"{policies_text(arm.get('gait_counts'))}")
         if sb is None or db is None:
             verdict = "not shown: an interval is undefined (too few seeds, or a zero std)"
         elif db[1] < 0.0:

@@ -598,7 +598,8 @@ def _civ(ci: dict[str, Any] | None, nd: int = 1, shown: str = "BCa") -> str:
     return f"[{lo}, {hi}{tag}]"
 
 
-def _policies_ours(counts: dict[str, int] | None) -> str:
+def policies_text(counts: dict[str, int] | None) -> str:
+    """A row's gait counts as text ("running 6, flipping 4"), or "not classified"."""
     if counts is None:
         return NOT_CLASSIFIED
     return ", ".join(f"{k} {v}" for k, v in counts.items())
@@ -781,7 +782,7 @@ def _task_tables(result: dict[str, Any], level: str) -> list[str]:
                 agreement = f" | {dis} | {ar}"
             out.append(f"| {r['arm']} | {_preset_cell(r['preset'])} "
                        f"| {r['config'].get('total_steps', 'n/a')} "
-                       f"| {_seeds_cell(r)} | {_policies_ours(r['gait_counts'])} "
+                       f"| {_seeds_cell(r)} | {policies_text(r['gait_counts'])} "
                        f"| {_num(r['mean'])} ± {_num(r['std'])}"
                        f"{f' {MIXED}' if r['arm'] in mixed else ''} | {ratio}{agreement} "
                        f"| {red} | {diff} | {pp} | {pm} | {pr} |")

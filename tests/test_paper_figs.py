@@ -880,6 +880,7 @@ def test_sac_rows_pick_the_common_arm_and_follow_the_intervals(tmp_path: Path) -
         assert r["numbers"]["sac_h"]["arm"].startswith("SAC+H authors' variant (K=16, lam=2^-9")
         assert r["numbers"]["n_tests"] == 2
         assert r["numbers"]["familywise_confidence"] == pytest.approx(0.975)
+        assert r["summary"].endswith("gaits: SAC running 20, SAC+H running 20"), r["summary"]
     # the judged arm at a lower return: does not hold, its smaller spread named
     low = [dict(r) for r in rows]
     for r in low:
