@@ -1,13 +1,15 @@
 """Actor and critic MLPs stacked on a leading seed axis (PPO's actor-critic, DDPG's
-deterministic actor and Q critic).
+deterministic actor and Q critic, SAC's squashed-Gaussian actor and twin critics).
 
 Every parameter has shape ``[S, ...]``: seed ``i`` owns slice ``i`` and nothing else, so a
 batched forward ``x [S, B, in] -> [S, B, out]`` (``torch.baddbmm``) is ``S`` independent
 networks in one call, and one loss summed over seeds gives each seed the gradient of its own
-loss. Initialisation (CleanRL's orthogonal ``layer_init``: gain sqrt(2) for hidden layers,
-0.01 for the actor's output, 1 for the critic's; zero biases; log-std 0) draws from a
-``torch.Generator`` seeded per seed, so seed ``i`` alone and seed ``i`` in a batch start
-from the same weights.
+loss. Initialisation draws from a ``torch.Generator`` seeded per seed, so seed ``i`` alone
+and seed ``i`` in a batch start from the same weights: PPO's actor-critic with CleanRL's
+orthogonal ``layer_init`` (gain sqrt(2) for hidden layers, 0.01 for the actor's output, 1
+for the critic's; zero biases; log-std 0), DDPG's networks as in the DDPG paper (fan-in
+uniform, the output layer within 3e-3), SAC's with PyTorch's default (as SB3's and
+CleanRL's).
 """
 
 from __future__ import annotations
@@ -243,9 +245,13 @@ class StackedSquashedGaussianActor(nn.Module):
     heads on one MLP (SB3, CleanRL: here one output layer of ``2 * act_dim``), PyTorch's
     default initialisation.
 
-    The density of an action (eq. (26) of Haarnoja et al. with the affine map to the bounds):
-    ``log pi(a|s) = log N(u; mu, std^2) - sum_i log(scale_i (1 - tanh(u_i)^2) + 1e-6 scale_i)``
-    (SB3's ``1e-6`` inside the log, which keeps it finite at the bounds).
+    The density of an action is that of its squashed value ``tanh(u)`` in ``[-1, 1]`` (eq. (26)
+    of Haarnoja et al.; SB3's convention): ``log pi(a|s) = log N(u; mu, std^2) - sum_i log(1 -
+    tanh(u_i)^2 + 1e-6)``, SB3's ``1e-6`` keeping it finite at the bounds. The affine map to the
+    env's bounds is left out of the density: with it (CleanRL's ``- sum_i log scale_i``) the
+    entropy that automatic tuning aims at, ``-act_dim``, and the entropy bonus of the critics'
+    target would depend on the units of the bounds (on Humanoid's ``[-0.4, 0.4]`` the target
+    would sit about 15.6 nats higher). On bounds ``[-1, 1]`` the two are the same numbers.
 
     Args:
         n_seeds: ``S``.
@@ -289,8 +295,9 @@ class StackedSquashedGaussianActor(nn.Module):
         return mu, log_std
 
     def _squash_log_det(self, y: torch.Tensor) -> torch.Tensor:
-        """``sum_i log(scale_i (1 - y_i^2 + eps))`` for ``y = tanh(u)``: ``[S, B]``."""
-        return (torch.log(1.0 - y.pow(2) + self.EPS) + torch.log(self.action_scale)).sum(-1)
+        """``sum_i log(1 - y_i^2 + eps)`` for ``y = tanh(u)``: ``[S, B]`` (the density's
+        space: the class docstring)."""
+        return torch.log(1.0 - y.pow(2) + self.EPS).sum(-1)
 
     def sample(self, mu: torch.Tensor, log_std: torch.Tensor,
                noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -304,8 +311,9 @@ class StackedSquashedGaussianActor(nn.Module):
     def log_prob(self, mu: torch.Tensor, log_std: torch.Tensor,
                  action: torch.Tensor) -> torch.Tensor:
         """``log pi(action | s)`` of given actions ``[S, B, act_dim]`` in the env's space
-        (the H-term's stored actions): ``[S, B]``. Actions on the bounds are moved inside by
-        ``1e-6`` of the half-range before ``atanh``."""
+        (the H-term's stored actions), the density of their squashed value in ``[-1, 1]``:
+        ``[S, B]``. Actions on the bounds are moved inside by ``1e-6`` of the half-range
+        before ``atanh``."""
         y = ((action - self.action_bias) / self.action_scale).clamp(-1 + self.EPS, 1 - self.EPS)
         u = torch.atanh(y)
         return gaussian_log_prob(mu, log_std, u) - self._squash_log_det(y)

@@ -147,10 +147,11 @@ class OffPolicyConfig(HTermConfig, ReplayConfig):
 
     def _validate_env(self, obs_space: gym.Space, act_space: gym.Space) -> None:
         super()._validate_env(obs_space, act_space)
-        if not (np.all(np.isfinite(act_space.low)) and np.all(np.isfinite(act_space.high))):
+        if not (np.all(np.isfinite(act_space.low)) and np.all(np.isfinite(act_space.high))
+                and np.all(act_space.high > act_space.low)):
             raise ValueError(f"env_id: {self.env_id!r} has action space {act_space}, accepted: "
-                             f"an env with finite action bounds ({self.algo}'s actor is "
-                             "tanh-scaled)")
+                             f"an env with finite action bounds, high > low in every dimension "
+                             f"({self.algo}'s actor is tanh-scaled)")
         self._validate_memory(int(np.prod(obs_space.shape)), int(np.prod(act_space.shape)))
 
     def memory_bytes(self, obs_dim: int, act_dim: int) -> int:

@@ -54,7 +54,9 @@ def params(run: Run) -> dict[str, torch.Tensor]:
 
 # ------------------------------------------------------------------------------ known answers
 @pytest.mark.parametrize("squash", ["clip", "tanh"])
-def test_the_actor_density_is_the_squashed_gaussian_in_the_action_space(squash: str) -> None:
+def test_the_actor_density_is_the_squashed_gaussians_in_the_unit_box(squash: str) -> None:
+    """On bounds other than [-1, 1] the density is that of the squashed value in [-1, 1]
+    (SB3's): the env-space density (CleanRL's) less ``sum_i log scale_i``."""
     low, high = torch.tensor([-2.0, 0.0]), torch.tensor([2.0, 1.0])
     actor = StackedSquashedGaussianActor(3, 5, 2, (8,), "relu", low, high, (-5.0, 2.0), squash,
                                          [1, 2, 3])
@@ -64,13 +66,17 @@ def test_the_actor_density_is_the_squashed_gaussian_in_the_action_space(squash: 
     noise = torch.randn(3, 7, 2, generator=torch.Generator().manual_seed(1))
     act, logp = actor.sample(mu, log_std, noise)
     assert ((act > low) & (act < high)).all()
-    ref = torch.distributions.TransformedDistribution(
+    scale, bias = (high - low) / 2, (high + low) / 2
+    unit = torch.distributions.TransformedDistribution(
+        torch.distributions.Normal(mu, log_std.exp()), [torch.distributions.TanhTransform()])
+    env = torch.distributions.TransformedDistribution(
         torch.distributions.Normal(mu, log_std.exp()),
-        [torch.distributions.TanhTransform(), torch.distributions.AffineTransform(
-            (high + low) / 2, (high - low) / 2)])
-    want = ref.log_prob(act).sum(-1)
+        [torch.distributions.TanhTransform(), torch.distributions.AffineTransform(bias, scale)])
+    want = unit.log_prob((act - bias) / scale).sum(-1)
     # the 1e-6 inside the log (SB3's) is the only difference, away from the bounds
     torch.testing.assert_close(logp, want, rtol=1e-4, atol=1e-3)
+    torch.testing.assert_close(logp - torch.log(scale).sum(), env.log_prob(act).sum(-1),
+                               rtol=1e-4, atol=1e-3)
     torch.testing.assert_close(actor.log_prob(mu, log_std, act), logp, rtol=1e-4, atol=1e-3)
     torch.testing.assert_close(actor.deterministic(obs), (high + low) / 2
                                + (high - low) / 2 * torch.tanh(mu))
@@ -122,7 +128,7 @@ def test_one_update_equals_sb3s_steps_written_out(tmp_path: Path, monkeypatch) -
         u = mu + ls.exp() * noise
         y = torch.tanh(u)
         logp = (torch.distributions.Normal(mu, ls.exp()).log_prob(u).sum(-1)
-                - torch.log(scale * (1 - y.pow(2) + 1e-6)).sum(-1))
+                - torch.log(1 - y.pow(2) + 1e-6).sum(-1))  # SB3's, in [-1, 1]
         return bias + scale * y, logp
 
     alpha = log_alpha.detach().exp()
@@ -212,13 +218,11 @@ def test_the_h_term_reads_the_actors_density_of_the_stored_actions(tmp_path: Pat
     hb = seen["hb"]
     obs, actions = hb.obs[:, 0], hb.actions[:, 0]  # [S, W K, ...]
     mu, log_std = before.mean_logstd(obs)
-    ref = torch.distributions.TransformedDistribution(
-        torch.distributions.Normal(mu, log_std.exp()),
-        [torch.distributions.TanhTransform(),
-         torch.distributions.AffineTransform(before.action_bias, before.action_scale)])
+    ref = torch.distributions.TransformedDistribution(  # the density in [-1, 1]
+        torch.distributions.Normal(mu, log_std.exp()), [torch.distributions.TanhTransform()])
     y = (actions - before.action_bias) / before.action_scale
     assert (y.abs() < 1).all()  # SAC's own actions: inside the bounds
-    logp = ref.log_prob(actions).sum(-1)
+    logp = ref.log_prob(y).sum(-1)
     want = hterm_objective(logp.view(hb.rewards[:, 0].shape), hb.rewards[:, 0], hb.gamma)
     torch.testing.assert_close(seen["h"].detach(), want.detach() * hb.mask, rtol=1e-3,
                                atol=1e-3)
@@ -310,6 +314,51 @@ def test_a_fixed_entropy_coefficient_stays_fixed(tmp_path: Path) -> None:
     assert float(run.rows[-1]["losses/alpha/seed_0"]) == pytest.approx(0.05)
 
 
+def test_later_actor_steps_use_the_alpha_the_previous_entropy_step_left(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``policy_frequency = 2`` (CleanRL): the first actor step uses alpha before the update's
+    entropy step (SB3's order), the second the alpha after the first step's entropy step."""
+    run = make_run(tiny_sac(policy_frequency=2, total_steps=400), tmp_path / "r", 1)
+    algo, seen, before_steps = run.algo, [], []
+    step, alpha_step = algo._actor_step, algo._alpha_step
+
+    def record_actor(obs, act, logp, h, alpha, stats):
+        seen.append(alpha.clone())
+        return step(obs, act, logp, h, alpha, stats)
+
+    def record_alpha(logp, stats):
+        before_steps.append(algo.log_alpha.detach().exp().clone())
+        return alpha_step(logp, stats)
+
+    monkeypatch.setattr(algo, "_actor_step", record_actor)
+    monkeypatch.setattr(algo, "_alpha_step", record_alpha)
+    while algo.n_updates % 2:  # to an actor turn
+        algo.update({k: torch.zeros(1) for k in algo.update_stats})
+    seen.clear(), before_steps.clear()
+    algo.update({k: torch.zeros(1) for k in algo.update_stats})
+    assert len(seen) == 2 and len(before_steps) == 2
+    torch.testing.assert_close(seen[0], before_steps[0], rtol=0, atol=0)
+    torch.testing.assert_close(seen[1], before_steps[1], rtol=0, atol=0)  # after step 1's
+    assert not torch.equal(seen[0], seen[1])
+
+
+def test_a_checkpoint_with_env_space_densities_resumes_only_on_unit_bounds(
+        tmp_path: Path) -> None:
+    """Checkpoints written before the densities were measured in [-1, 1] (no ``density``
+    key) load where the bounds are [-1, 1] (the same numbers) and are refused elsewhere."""
+    run = make_run(tiny_sac(total_steps=300), tmp_path / "r", 1)
+    st = run.algo.learner_state()
+    assert st["density"] == "unit"
+    run.algo.load_learner_state(st)
+    old = {k: v for k, v in st.items() if k != "density"}
+    with pytest.raises(ValueError, match="^checkpoint: got a SAC checkpoint .*Pendulum-v1"):
+        run.algo.load_learner_state(old)
+    with torch.no_grad():  # the same run on bounds [-1, 1]
+        run.algo.actor.action_scale.fill_(1.0)
+        run.algo.actor.action_bias.zero_()
+    run.algo.load_learner_state(old)
+
+
 def test_presets(tmp_path: Path) -> None:
     sb3, clean = SACConfig(), SACConfig.preset("cleanrl")
     assert SACConfig.preset() == sb3 and SACConfig.DEFAULT_PRESET == "sb3"
@@ -332,6 +381,8 @@ def test_presets(tmp_path: Path) -> None:
     ({"ent_coef": -1.0}, r"ent_coef: got -1.0, accepted: None \(learnt\) or a float > 0"),
     ({"ent_coef_init": 0.0}, r"ent_coef_init: got 0.0, accepted: a float > 0"),
     ({"target_entropy": math.inf}, r"target_entropy: got inf, accepted: None"),
+    ({"ent_coef": 0.1, "target_entropy": -1.0},
+     r"target_entropy: got -1.0, accepted: None with a fixed ent_coef \(= 0.1\)"),
     ({"log_std_max": -30.0}, r"log_std_max: got -30.0, accepted: a finite float > log_std_min"),
     ({"log_std_squash": "sigmoid"}, r"log_std_squash: got 'sigmoid', accepted: 'clip' or "
                                     r"'tanh'"),
@@ -359,3 +410,15 @@ def test_the_cli_trains_sac(tmp_path: Path) -> None:
     assert cfg["algo"] == "sac" and cfg["lam"] == 0.125 and cfg["q_learning_rate"] is None
     with pytest.raises(SystemExit):  # SAC's presets are sb3 and cleanrl
         main(["--algo", "sac", "--preset", "paper"])
+
+
+def test_an_action_dimension_without_range_is_refused_naming_env_id() -> None:
+    """low == high in one dimension: the tanh-scaled actor's density would be infinite."""
+    import gymnasium as gym
+
+    obs = gym.spaces.Box(-1.0, 1.0, (3,))
+    flat = gym.spaces.Box(np.array([0.0, -1.0], dtype=np.float32),
+                          np.array([0.0, 1.0], dtype=np.float32))
+    with pytest.raises(ValueError, match=r"^env_id: 'Pendulum-v1' has action space .*high > low"):
+        tiny_sac()._validate_env(obs, flat)
+    tiny_sac()._validate_env(obs, gym.spaces.Box(-1.0, 1.0, (2,)))

@@ -20,7 +20,8 @@ al.), from ``B`` transitions of D1 (uniform, or prioritised with ``prioritized_r
 2. the critics' step on ``0.5 sum_i (Q_i(s, a) - y)^2``,
    ``y = r + gamma (1 - term) (min_i Q'_i(s', a') - alpha log pi(a'|s'))``, ``a' ~ pi(.|s')``;
 3. every ``policy_frequency`` updates, ``policy_frequency`` actor steps (the first with the
-   ``a~`` of step 1, later ones with fresh samples and their own entropy steps) on
+   ``a~`` and ``alpha`` of step 1, later ones with fresh samples, their own entropy steps and
+   the ``alpha`` the previous step's entropy step left, as CleanRL's) on
 
        L_actor = mean_B (alpha log pi(a~|s) - min_i Q_i(s, a~)) - lam * h,
        h = hterm_objective(log pi(a_j | s_j) over B' D2 windows, their rewards)
@@ -66,6 +67,11 @@ from kspin.deep.off_policy import (
     module_state,
     seed_slice,
 )
+
+DENSITY = "unit"
+"""Where SAC's log-densities are measured, as its checkpoints record it: the squashed value
+in ``[-1, 1]`` (:class:`~kspin.deep.networks.StackedSquashedGaussianActor`). Checkpoints
+without the key measured them in the env's bounds; on bounds ``[-1, 1]`` that is the same."""
 
 
 @dataclass
@@ -148,6 +154,8 @@ class SACConfig(OffPolicyConfig):
         need(self.target_entropy is None
              or (is_num(self.target_entropy) and math.isfinite(self.target_entropy)),
              "target_entropy", "None (= -act_dim) or a finite float")
+        need(self.ent_coef is None or self.target_entropy is None, "target_entropy",
+             f"None with a fixed ent_coef (= {self.ent_coef}): only automatic tuning reads it")
         need(is_num(self.log_std_min) and math.isfinite(self.log_std_min), "log_std_min",
              "a finite float")
         need(is_num(self.log_std_max) and math.isfinite(self.log_std_max)
@@ -237,9 +245,19 @@ class SAC(OffPolicyAlgorithm):
             "log_alpha": self.log_alpha.detach().cpu().clone(),
             "alpha_opt": (copy.deepcopy(self.alpha_opt.state_dict())
                           if self.alpha_opt is not None else None),
+            "density": DENSITY,
         }
 
     def load_learner_state(self, st: dict[str, Any]) -> None:
+        unit_bounds = bool(torch.all(self.actor.action_scale == 1.0)
+                           and torch.all(self.actor.action_bias == 0.0))
+        if st.get("density", "env") != DENSITY and not unit_bounds:
+            raise ValueError(
+                "checkpoint: got a SAC checkpoint whose log-densities include the bounds' "
+                "log scale (written before they were measured in [-1, 1]) on "
+                f"{self.cfg.env_id}, whose action bounds are not [-1, 1]: resumed, its entropy "
+                "tuning would change mid-run; accepted: a checkpoint written since, or an env "
+                "with bounds [-1, 1] (where both compute the same numbers)")
         self.actor.load_state_dict(st["actor"])
         self.critic.load_state_dict(st["critic"])
         self.critic_target.load_state_dict(st["critic_target"])
@@ -322,10 +340,10 @@ class SAC(OffPolicyAlgorithm):
         stats["n_critic"] += 1
         if actor_turn:  # step 3
             for j in range(cfg.policy_frequency):
-                if j > 0:
+                if j > 0:  # alpha after the previous step's entropy step (CleanRL's order)
+                    alpha = self.log_alpha.detach().exp()
                     act_pi, logp_pi, h = self._actor_pass(b["obs"], with_h)
                     self._alpha_step(logp_pi, stats)
-                    alpha = self.log_alpha.detach().exp()
                 self._actor_step(b["obs"], act_pi, logp_pi, h, alpha, stats)
         self.n_updates += 1
         if self.n_updates % cfg.target_network_frequency == 0:  # step 4
@@ -336,9 +354,11 @@ class SAC(OffPolicyAlgorithm):
                     stats: dict[str, torch.Tensor]) -> None:
         for p in self.critic_params:  # dQ/da flows through the critics; their weight
             p.requires_grad_(False)  # gradients are not needed
-        min_q = self.critic(obs, act_pi).min(0).values
-        for p in self.critic_params:
-            p.requires_grad_(True)
+        try:
+            min_q = self.critic(obs, act_pi).min(0).values
+        finally:
+            for p in self.critic_params:
+                p.requires_grad_(True)
         actor_loss = (alpha[:, None] * logp_pi - min_q).mean(1)  # [S]
         loss = actor_loss if h is None else actor_loss - self.cfg.lam * h
         grads = torch.autograd.grad(loss.sum(), self.actor_params)
