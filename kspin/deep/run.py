@@ -61,7 +61,7 @@ from kspin.deep.divergence import (
 )
 from kspin.deep.envs import EnvSet
 from kspin.deep.evaluate import evaluate
-from kspin.deep.gaits import has_rules, label_run
+from kspin.deep.gaits import has_rules, label_eval
 from kspin.deep.metrics import format_value, nanmean, write_metrics
 from kspin.deep.policy import load_policy
 from kspin.deep.registry import algorithm_for, read_config
@@ -407,17 +407,18 @@ def write_evaluation(act: ActFn, cfg: RunConfig, run_dir: Path, description: str
                      quiet: bool, extra: Callable[[], dict[str, Any]] | None = None,
                      diverged: dict[str, dict[str, Any]] | None = None) -> None:
     """The final evaluation of a trained run: ``cfg.eval_episodes`` test episodes per seed of
-    ``act``, the sections ``extra()`` adds, written to ``eval.json``; then the gait labels
-    (policy types, Table 2) for tasks that have gait rules, read from ``run_dir``'s policy.
+    ``act``, the sections ``extra()`` adds and the gait labels (policy types, Table 2) for
+    tasks that have gait rules, read from ``run_dir``'s policy, written to ``eval.json`` in
+    one atomic write: a run stopped before it has no eval.json and evaluates again.
     A seed in ``diverged`` (str(seed) -> its divergence record) gets no test episodes: its
     entry holds the record instead of a return (:func:`kspin.deep.evaluate.evaluate`)."""
     torch.set_num_threads(1)  # lockstep test episodes: small forwards, as in a rollout
     result = evaluate(act, cfg, cfg.eval_episodes, description=description, diverged=diverged)
     if extra is not None:
         result.update(extra())
-    atomic_write_json(run_dir / EVAL, result)
     if cfg.gait_episodes > 0 and has_rules(cfg.env_id) and len(diverged or ()) < len(cfg.seeds):
-        result = label_run(run_dir, episodes=cfg.gait_episodes)
+        result = label_eval(run_dir, result, episodes=cfg.gait_episodes)
+    atomic_write_json(run_dir / EVAL, result)  # once, labels included: eval.json means done
     if diverged:
         warnings.warn(f"{len(diverged)} of {len(cfg.seeds)} seeds diverged (seeds "
                       f"{sorted(map(int, diverged))}): eval.json records them instead of a "

@@ -4,6 +4,7 @@ save/load, resume after SIGKILL, the CLI, the six paper tasks."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import signal
 import warnings
@@ -363,6 +364,31 @@ def test_final_evaluation_labels_the_gait_of_every_seed(tmp_path: Path) -> None:
     assert "gait" not in json.loads((off / "eval.json").read_text())["seeds"]["0"]
     pend = train(tiny_config(env_id="Pendulum-v1", out=str(tmp_path / "p")))  # no gait rules
     assert "gait" not in json.loads((pend / "eval.json").read_text())["seeds"]["0"]
+
+
+def test_a_run_stopped_while_labelling_has_no_eval_json_and_labels_on_resume(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """eval.json is written once, gait labels included: a stop during the labelling (here
+    an interrupt from it) leaves no eval.json, so the run is not taken as finished, and its
+    resume evaluates and labels again, to the eval.json of a run never stopped."""
+    import kspin.deep.run as run_mod
+
+    cfg = tiny_config(seeds=(0,), gait_episodes=1, eval_episodes=1)
+    whole = train(dataclasses.replace(cfg, out=str(tmp_path / "whole")))
+    real = run_mod.label_eval
+
+    def stopped(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run_mod, "label_eval", stopped)
+    out = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        train(dataclasses.replace(cfg, out=str(out)))
+    assert (out / "policy.pt").exists() and not (out / "eval.json").exists()
+    monkeypatch.setattr(run_mod, "label_eval", real)
+    train(resume=out)
+    got, want = (json.loads((d / "eval.json").read_text()) for d in (out, whole))
+    assert "gait" in got["seeds"]["0"] and got == want
 
 
 def test_ppo_loss_with_lam_needs_the_d2_windows() -> None:

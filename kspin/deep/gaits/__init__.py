@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from kspin.deep.gaits.cli import count_table, main
 from kspin.deep.gaits.features import FEATURES
-from kspin.deep.gaits.labelling import label_run, label_seed, relabel_record
+from kspin.deep.gaits.labelling import label_eval, label_run, label_seed, relabel_record
 from kspin.deep.gaits.rules import (
     FLAGS,
     LABELS,
@@ -64,6 +64,7 @@ __all__ = [
     "count_table",
     "has_rules",
     "label_features",
+    "label_eval",
     "label_run",
     "label_seed",
     "labels_of",

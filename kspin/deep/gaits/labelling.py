@@ -1,8 +1,9 @@
 """Labelling a run's seeds: the test episodes of a seed, a finished run's eval.json.
 
 :func:`label_seed` records and classifies the test episodes of one seed's policy and takes
-the majority; :func:`label_run` does it for every seed of a finished run directory and
-writes each seed's record to ``eval["seeds"][str(seed)]["gait"]``; :func:`relabel_record`
+the majority; :func:`label_eval` does it for every seed of a finished run directory,
+adding each seed's record to ``eval["seeds"][str(seed)]["gait"]`` of an evaluation in
+memory, and :func:`label_run` does that to the run's eval.json; :func:`relabel_record`
 recomputes a stored record's labels from its stored features by today's rules.
 """
 
@@ -25,7 +26,7 @@ from kspin.deep.policy import load_policy
 from kspin.deep.registry import read_config
 from kspin.validation import invalid
 
-__all__ = ["label_run", "label_seed", "relabel_record"]
+__all__ = ["label_eval", "label_run", "label_seed", "relabel_record"]
 
 
 def label_seed(
@@ -77,17 +78,19 @@ def relabel_record(env_id: str, record: dict[str, Any]) -> dict[str, Any]:
 
 
 
-def label_run(run_dir: str | Path, episodes: int = 10,
-              seeds: Sequence[int] | None = None) -> dict[str, Any]:
-    """Label the seeds of a finished run and write them into its ``eval.json``.
+def label_eval(run_dir: str | Path, ev: dict[str, Any], episodes: int = 10,
+               seeds: Sequence[int] | None = None) -> dict[str, Any]:
+    """The gait labels of a finished run's seeds, added to its evaluation ``ev`` (the dict
+    eval.json holds) in memory: each seed's :func:`label_seed` result goes to
+    ``ev["seeds"][str(s)]["gait"]``, from the policy in ``run_dir``'s policy.pt.
 
     Episode ``j`` of seed ``s`` starts from ``derive_seed(s, 4, j)`` (the run's test
-    episodes). Each seed's :func:`label_seed` result goes to
-    ``eval["seeds"][str(s)]["gait"]``; the file is replaced atomically. A seed whose
-    training diverged (eval.json's ``diverged``) gets no label.
+    episodes). A seed whose training diverged (``ev``'s ``diverged``) gets no label. The
+    final evaluation writes eval.json once, labels included (a run stopped while labelling
+    has no eval.json yet, so it labels again when it resumes).
 
     Returns:
-        The updated eval dict.
+        ``ev``, updated.
     """
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -97,8 +100,6 @@ def label_run(run_dir: str | Path, episodes: int = 10,
     if not (run_dir / POLICY).exists():
         raise invalid("run_dir", str(run_dir), f"a finished run directory with {POLICY} "
                       "(this one has none: the run has not finished)")
-    if not (run_dir / EVAL).exists():
-        raise invalid("run_dir", str(run_dir), f"a finished run directory with {EVAL}")
     if int(episodes) < 1:
         raise invalid("episodes", episodes, "a positive int")
     chosen = list(cfg.seeds) if seeds is None else [int(s) for s in seeds]
@@ -106,7 +107,6 @@ def label_run(run_dir: str | Path, episodes: int = 10,
         if s not in cfg.seeds:
             raise invalid("seeds", s, f"seeds of the run {list(cfg.seeds)}")
     torch.set_num_threads(1)
-    ev = json.loads((run_dir / EVAL).read_text())
     max_steps = cfg.resolved_max_episode_steps()
     for s in chosen:
         if "diverged" in ev.get("seeds", {}).get(str(s), {}):
@@ -118,5 +118,21 @@ def label_run(run_dir: str | Path, episodes: int = 10,
         resets = [derive_seed(s, STREAM_EVAL, j) for j in range(int(episodes))]
         gait = label_seed(cfg.env_id, policy, resets, cfg.env_kwargs, max_steps)
         ev.setdefault("seeds", {}).setdefault(str(s), {})["gait"] = gait
+    return ev
+
+
+def label_run(run_dir: str | Path, episodes: int = 10,
+              seeds: Sequence[int] | None = None) -> dict[str, Any]:
+    """Label the seeds of a finished run and write them into its ``eval.json``
+    (:func:`label_eval` on the file's contents; the file is replaced atomically).
+
+    Returns:
+        The updated eval dict.
+    """
+    run_dir = Path(run_dir)
+    if not (run_dir / EVAL).is_file():
+        label_eval(run_dir, {}, episodes, seeds)  # a missing run or policy.pt named first
+        raise invalid("run_dir", str(run_dir), f"a finished run directory with {EVAL}")
+    ev = label_eval(run_dir, json.loads((run_dir / EVAL).read_text()), episodes, seeds)
     atomic_write_json(run_dir / EVAL, ev)
     return ev
