@@ -320,11 +320,21 @@ def _read_eval(path: Path) -> tuple[dict[str, Any] | None, str | None]:
     wrong)``."""
     try:
         ev = json.loads(path.read_text())
+        if _no_test_episodes(ev):  # a run without test episodes (eval_episodes = 0)
+            return ev, None
         seed_means(ev, skip_diverged=True)
     except (OSError, UnicodeDecodeError, ValueError, TypeError, KeyError, AttributeError) as exc:
         return None, (f"{EVAL}: {path} is damaged ({type(exc).__name__}: {str(exc)[:200]}); "
                       "accepted: the eval.json a finished run writes")
     return ev, None
+
+
+def _no_test_episodes(ev: Any) -> bool:
+    """Whether ``ev`` is the evaluation of a run with ``eval_episodes = 0``: its seeds listed,
+    none with a return."""
+    return (isinstance(ev, dict) and ev.get("episodes_per_seed") == 0
+            and isinstance(ev.get("seeds"), dict) and bool(ev["seeds"])
+            and all(isinstance(r, dict) and not r.get("returns") for r in ev["seeds"].values()))
 
 
 def _diverged_note(ev: dict[str, Any]) -> str | None:
@@ -344,6 +354,9 @@ def point_summary(point_dir: Path) -> dict[str, Any] | None:
 
     try:
         ev = json.loads((point_dir / EVAL).read_text())
+        if _no_test_episodes(ev):
+            return {"n_seeds": 0, "per_seed_means": {}, "mean": None, "std": None,
+                    "iqm": None, "test_episodes": 0}
         seeds, means = seed_means(ev, skip_diverged=True)
     except (OSError, ValueError, json.JSONDecodeError):
         return None

@@ -521,3 +521,18 @@ def test_a_damaged_eval_json_fails_the_point_naming_it(tmp_path: Path) -> None:
     (point / "system.json").write_text("\x00garbage")
     with pytest.raises(ValueError, match=r"run_dir: .*system.json is not JSON"):
         read_system(point)
+
+
+def test_a_point_without_test_episodes_is_done(tmp_path: Path) -> None:
+    """``eval_episodes = 0`` (a throughput sweep): the finished point's eval.json lists its
+    seeds with no returns; the point is done, with an empty summary, and the sweep exits 0."""
+    text = tiny_spec(str(tmp_path / "out"), 128).replace("eval_episodes = 1",
+                                                         "eval_episodes = 0")
+    spec = write_spec(tmp_path, text)
+    assert main([str(spec), "--backend", "serial", "--quiet"]) == 0
+    point = parse_spec(spec).points[0].dir
+    assert point_status(point) == ("done", None)
+    index = json.loads((tmp_path / "out" / "index.json").read_text())
+    (entry,) = index["points"]
+    assert entry["status"] == "done" and entry["summary"]["test_episodes"] == 0
+    assert entry["summary"]["mean"] is None
