@@ -216,7 +216,8 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
     like the original: how finished results are kept in the repository without policies,
     checkpoints or replay buffers. With ``policies`` the final policies (``policy.pt``) are
     copied too, so that :func:`kspin.deep.load_policy` works on the copy. Files are written
-    atomically.
+    atomically, ``eval.json`` last (an earlier copy's removed first): a copy cut off mid-way
+    is not taken for a finished run.
 
     Returns:
         ``dest`` as a ``Path``.
@@ -233,7 +234,9 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
     if out.resolve() == src.resolve():
         raise invalid("dest", str(out), "a directory other than the run directory itself")
     out.mkdir(parents=True, exist_ok=True)
-    for name in ("config.json", "eval.json", "system.json", "provenance.json"):
+    if (out / "eval.json").is_file():  # an earlier archive's: it marks a complete copy, so
+        (out / "eval.json").unlink()  # it goes first and comes back last
+    for name in ("config.json", "system.json", "provenance.json"):
         if (src / name).is_file():
             atomic_write_text(out / name, (src / name).read_text())
         elif (out / name).is_file():  # a stale copy from an earlier archive
@@ -258,6 +261,8 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
                     cells.append(f"{v:.{digits}g}")  # NaN -> "nan", as the runs write it
             lines.append(",".join(cells))
         atomic_write_text(out / "metrics.csv", "\n".join(lines) + "\n")
+    if (src / "eval.json").is_file():  # last: a copy cut off before it is not a finished run
+        atomic_write_text(out / "eval.json", (src / "eval.json").read_text())
     return out
 
 

@@ -195,6 +195,17 @@ lam = [0.0, 0.015625]
     rec = find_runs([archive_run(big, tmp_path / "big_archive")])[0]
     assert rec.metrics["global_step"][0] == 1001472
     assert rec.metrics["charts/episodic_return"][0] == pytest.approx(123.457, abs=1e-9)
+    # eval.json comes last: an archive cut off before it (here a metrics.csv that cannot be
+    # read) is not a finished run, and an earlier archive's eval.json goes first
+    again = tmp_path / "again"
+    archive_run(first, again)
+    assert (again / "eval.json").is_file()
+    (first / "metrics.csv").rename(first / "metrics.kept")
+    (first / "metrics.csv").write_text("update,global_step\n1,oops\n")
+    with pytest.raises(ValueError):
+        archive_run(first, again)
+    (first / "metrics.kept").replace(first / "metrics.csv")
+    assert (again / "config.json").is_file() and not (again / "eval.json").exists()
 
 
 def test_several_specs_run_as_one_queue(tmp_path: Path, capsys) -> None:
