@@ -1,8 +1,10 @@
 """Atomic file writes and checkpoint load/save.
 
-A file is written to ``<name>.tmp`` in the same directory, flushed, ``fsync``-ed and moved
-over the target with ``os.replace`` (atomic on POSIX), so a SIGKILL at any moment leaves
-either the previous or the new complete file, never a torn one.
+A file is written to a temporary file of its own in the same directory
+(``<name>.<pid>.<random>.tmp``, so two processes writing one file never share it), flushed,
+``fsync``-ed and moved over the target with ``os.replace`` (atomic on POSIX), then the
+directory is ``fsync``-ed so that the rename survives a power loss: a SIGKILL at any moment
+leaves either the previous or the new complete file, never a torn one.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import io
 import json
 import os
 import pickle
+import secrets
 import shutil
 from pathlib import Path
 from typing import Any
@@ -48,9 +51,9 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     the path and the bytes needed and free; the temporary file is removed and the previous
     ``path`` (a checkpoint, say) left as it was."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     try:
-        with open(tmp, "wb") as f:
+        with open(tmp, "xb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
@@ -63,6 +66,21 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
                                 "version is intact: free space, then resume") from None
         raise
     os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(directory: Path) -> None:
+    """``fsync`` a directory (its entries: a rename into it), where the OS allows it."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def atomic_write_text(path: Path, text: str) -> None:

@@ -233,6 +233,35 @@ def test_a_full_disk_while_checkpointing_keeps_the_previous_checkpoint(tmp_path,
     assert path.read_bytes() == before and sorted(os.listdir(tmp_path)) == ["checkpoint.pt"]
 
 
+def test_two_writers_of_one_file_do_not_share_a_temporary_file(tmp_path) -> None:
+    """Two processes writing one file (two sweeps on one out, say, both updating index.json)
+    each write a temporary file of their own: every write lands whole, none fails for a
+    temporary file the other moved away, and none is left behind."""
+    import os
+    import threading
+
+    from kspin.deep import checkpoint as ck
+
+    path, errors = tmp_path / "index.json", []
+
+    def writer(tag: str) -> None:
+        try:
+            for i in range(200):
+                ck.atomic_write_json(path, {"by": tag, "i": i, "pad": tag * 2000})
+        except Exception as exc:  # noqa: BLE001 - any failure is the finding
+            errors.append(exc)
+
+    threads = [threading.Thread(target=writer, args=(t,)) for t in "ab"]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    got = json.loads(path.read_text())
+    assert got["pad"] == got["by"] * 2000 and got["i"] == 199
+    assert sorted(os.listdir(tmp_path)) == ["index.json"]
+
+
 def test_the_disk_check_counts_the_checkpoints(tmp_path, monkeypatch) -> None:
     """A run refuses to start where two of its final checkpoints, the policy and the metrics
     would not fit, before config.json is written (the rerun with room works); the estimate
