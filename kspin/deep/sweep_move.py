@@ -39,17 +39,20 @@ unpickled here; the sweep then reads checkpoints with ``weights_only=True``.
 
 from __future__ import annotations
 
+import gzip
 import hashlib
 import io
 import json
+import lzma
 import os
 import shutil
 import stat
 import tarfile
 import time
 import zipfile
+import zlib
 from collections.abc import Iterator
-from contextlib import ExitStack
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import IO, Any
 
@@ -271,7 +274,8 @@ def unpack(spec: Spec, source: str | os.PathLike[str], replace: bool = False,
         raise invalid("unpack", str(source), f"a sweep pack written by --pack ({exc})") from None
     staging = spec.out / ".unpack"
     with tar, ExitStack() as locks:
-        m = _read_manifest(tar, source)
+        with _read_errors(source):
+            m = _read_manifest(tar, source)
         foreign = sorted(set(m["points"]) - set(by_name))
         if foreign:
             raise invalid("unpack", str(source), f"a pack of {spec.path}'s points; "
@@ -305,7 +309,8 @@ def unpack(spec: Spec, source: str | os.PathLike[str], replace: bool = False,
                               "own here (--replace discards it in favour of the pack's)")
         shutil.rmtree(staging, ignore_errors=True)  # what a crashed unpack left
         try:
-            _stage(tar, m, staging, source)
+            with _read_errors(source):
+                _stage(tar, m, staging, source)
             for name in m["points"]:
                 _check_config(staging / name, by_name[name], source)
             for name, entry in m["points"].items():
@@ -316,6 +321,17 @@ def unpack(spec: Spec, source: str | os.PathLike[str], replace: bool = False,
             shutil.rmtree(staging, ignore_errors=True)
     write_index(spec)
     return lines
+
+
+@contextmanager
+def _read_errors(source: Path) -> Iterator[None]:
+    """A pack cut off or damaged inside its compression (an ``EOFError``, a tar, xz, gzip or
+    zlib error while reading it) as a ``ValueError`` naming the file."""
+    try:
+        yield
+    except (EOFError, tarfile.TarError, lzma.LZMAError, zlib.error, gzip.BadGzipFile) as exc:
+        raise invalid("unpack", str(source), "a complete sweep pack written by --pack (this "
+                      f"one is cut off or damaged: {type(exc).__name__}: {exc})") from None
 
 
 def _stage(tar: tarfile.TarFile, m: dict[str, Any], staging: Path, source: Path) -> None:

@@ -176,6 +176,23 @@ def test_unpack_refuses_a_damaged_or_foreign_pack_and_writes_nothing(
     assert not (tmp_path / "outside.json").exists() and not (spec.out / ".unpack").exists()
 
 
+@pytest.mark.parametrize("keep", [0.3, 0.9])
+def test_unpack_refuses_a_cut_off_pack_naming_it_and_writes_nothing(
+        machine_a: tuple[Path, Path], packed: tuple[Path, Path], tmp_path: Path,
+        keep: float) -> None:
+    """A compressed pack cut off part-way (a copy that stopped) is refused by name, not with
+    the decompressor's EOFError, and leaves nothing behind."""
+    data = machine_a[1].read_bytes()
+    cut = tmp_path / "cut.tar.xz"
+    cut.write_bytes(data[: int(len(data) * keep)])
+    spec = parse_spec(packed[1])
+    with pytest.raises(ValueError, match=rf"^unpack: got '{cut}', accepted: a complete sweep "
+                       r"pack written by --pack \(this one is cut off or damaged: "):
+        unpack(spec, cut)
+    assert [spec_point_status(spec, p)[0] for p in spec.points] == ["pending", "pending"]
+    assert not (spec.out / ".unpack").exists()
+
+
 def test_unpack_refuses_a_point_with_other_seeds(packed: tuple[Path, Path],
                                                  tmp_path: Path) -> None:
     src, spec_path = packed
