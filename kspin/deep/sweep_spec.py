@@ -180,9 +180,9 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
         parts = ([arm["name"]] if arm.get("name") else []) + [
             f"{k}={_value_name(v)}" for k, v in values.items()]
         name = ",".join(parts) or "base"
-        if Path(name).is_absolute() or ".." in Path(name).parts or name == ".":
-            raise invalid("arms.name" if arm.get("name") else "grid", name, "point names that "
-                          "stay inside out (no '..' part, not an absolute path)")
+        if "/" in name or "\\" in name or name in (".", ".."):
+            raise invalid("arms.name" if arm.get("name") else "grid", name, "point names "
+                          "that are one directory of out (no '/' or '\\', not '.' or '..')")
         point_dir = out / name
         kwargs = {k: _coerce(cfg_cls, k, v) for k, v in merged.items()}
         if "torch_threads" not in kwargs and jobs is not None:

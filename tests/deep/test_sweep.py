@@ -115,6 +115,9 @@ h_gamma = 0.8
     ('out = "o"\nnum_cpus = 0', r"num_cpus: got 0, accepted: an int >= 1"),
     ('out = "o"\nbase = 1', r"base: got 1, accepted: a TOML table"),
     ('out = [1', r"spec: got '.*spec.toml', accepted: valid TOML"),
+    ('out = "o"\n[[arms]]\nname = "ppo/h"\nlam = 0.1', r"arms.name: got 'ppo/h', accepted: "
+                                                      r"point names that are one directory"),
+    ('out = "o"\n[[arms]]\nname = ".."\nlam = 0.1', r"arms.name: got '..', accepted: point"),
 ])
 def test_bad_specs_are_refused_before_anything_starts(text: str, message: str,
                                                       tmp_path: Path) -> None:
@@ -466,7 +469,7 @@ def test_sweep_edges_are_refused_naming_what_is_wrong(tmp_path: Path) -> None:
     for bad in ("../../x", "/abs"):
         spec = write_spec(tmp_path, text + f'\n[[arms]]\nname = "{bad}"\n')
         with pytest.raises(ValueError, match=r"arms.name: got .*accepted: point names that "
-                           r"stay inside out"):
+                           r"are one directory of out"):
             parse_spec(spec)
     spec = write_spec(tmp_path, text + '\n[[arms]]\nname = "a"\n[[arms]]\nname = "a"\n')
     with pytest.raises(ValueError, match=r"arms.name: got \['a,lam=0.0', 'a,lam=0.125'\], "
