@@ -205,6 +205,7 @@ def parse_spec(path: str | Path, jobs: int | None = None) -> Spec:
                 Path(archive) if archive is not None else None, archive_policies)
     for p in points:
         _check_archived(spec, p)
+        _check_started(p)
     return spec
 
 
@@ -247,6 +248,28 @@ def _check_archived(spec: Spec, point: Point) -> None:
         raise invalid(f"point {point.name}", str(d),
                       f"an archived copy with the spec's setup and seeds; it differs in {shown}"
                       " (rename the point or move the archived copy away)")
+
+
+def _check_started(point: Point) -> None:
+    """Refuse a spec whose ``out`` holds the point started (or finished) with another setup
+    or other seeds: the spec was edited after the point began, and resuming it (or taking its
+    result) would give the old setup's run under the new spec's name."""
+    f = point.dir / CONFIG
+    if not f.is_file():
+        return
+    try:
+        got = json.loads(f.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise invalid(f"point {point.name}", str(f), f"a readable config.json ({exc})") from None
+    if not isinstance(got, dict):
+        raise invalid(f"point {point.name}", str(f), "a config.json holding a JSON object")
+    diff = setup_differences(got, point)
+    if diff:
+        shown = ", ".join(f"{k}={v} (spec: {w})" for k, v, w in diff[:4])
+        raise invalid(f"point {point.name}", str(point.dir),
+                      f"a run directory with the spec's setup and seeds; it differs in {shown}"
+                      " (the spec was edited after the point started: rename the point, or "
+                      "move its directory away)")
 
 
 # ------------------------------------------------------------------------------ point state

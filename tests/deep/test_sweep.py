@@ -550,3 +550,21 @@ def test_a_point_without_test_episodes_is_done(tmp_path: Path) -> None:
     (entry,) = index["points"]
     assert entry["status"] == "done" and entry["summary"]["test_episodes"] == 0
     assert entry["summary"]["mean"] is None
+
+
+def test_a_spec_edited_after_its_points_started_is_refused(tmp_path: Path) -> None:
+    """A point in out that started under other settings (here total_steps) is not resumed
+    or taken as the edited spec's result: the spec is refused naming the point and the key;
+    the setup as it was still parses, and a new point of the edited spec is not affected."""
+    out = tmp_path / "out"
+    spec = write_spec(tmp_path, tiny_spec(str(out), 128))
+    assert main([str(spec), "--backend", "serial", "--quiet"]) == 0
+    edited = write_spec(tmp_path, tiny_spec(str(out), 256), "edited.toml")
+    with pytest.raises(ValueError, match=r"^point base: got '.*out/base', accepted: a run "
+                       r"directory with the spec's setup and seeds; it differs in "
+                       r"total_steps=128 \(spec: 256\)"):
+        parse_spec(edited)
+    assert main([str(edited), "--backend", "serial", "--quiet"]) == 2
+    parse_spec(spec)
+    moved = write_spec(tmp_path, tiny_spec(str(tmp_path / "elsewhere"), 256), "moved.toml")
+    assert len(parse_spec(moved).points) == 1
