@@ -239,7 +239,10 @@ the run driver evaluates and labels the merged policy, ``kspin/deep/run.py``).""
                         f"ends:\n{_tail(log)}\nresume the run with --resume {run_dir}")
             seen_now = _metrics_stamp(run_dir, n_g)
             if seen_now != seen:  # merge only when a group has written a row: a merge reads
-                seen = seen_now   # every row of every group, too much for twice a second
+                if seen is not None and any(  # every row of every group, too much for twice
+                        now[1] < then[1] for now, then in zip(seen_now, seen, strict=True)):
+                    merged.clear()  # a resumed group cut its file back to its checkpoint
+                seen = seen_now   # a second
                 done = _write_metrics(cfg, run_dir, done, merged)
                 bar.n = done * cfg.iteration_steps
                 bar.refresh()
@@ -249,7 +252,8 @@ the run driver evaluates and labels the merged policy, ``kspin/deep/run.py``).""
         for proc in procs.values():
             proc.wait()
         bar.close()
-    _write_metrics(cfg, run_dir, -1, merged)  # the groups' last rows (and a first write)
+    _write_metrics(cfg, run_dir, -1)  # every group's rows read again: the run's final file
+    # is the groups' files merged, not rows read while a resumed group rewrote its own
     if not (run_dir / POLICY).exists():
         states = [load_policy_file(group_dir(run_dir, g) / POLICY) for g in range(n_g)]
         for st in states:

@@ -219,6 +219,29 @@ def test_resume_after_the_groups_finished_merges_and_evaluates(grouped_run: Path
     assert json.loads((run_dir / "eval.json").read_bytes()) == json.loads(want["eval.json"])
 
 
+def test_rows_a_resumed_group_drops_are_not_in_the_merged_metrics(grouped_run: Path,
+                                                                  tmp_path: Path) -> None:
+    """Rows a killed group logged past its checkpoint (planted here, with other values, as a
+    segment on another CPU would have them) are cut when the group resumes; the run's
+    metrics.csv is the groups' files merged once they finish, without those rows, although the
+    parent merges while the groups start (before they cut them)."""
+    run_dir = Path(shutil.copytree(grouped_run, tmp_path / "r"))
+    want = read_metrics(run_dir)
+    for n in ("metrics.csv", "policy.pt", "eval.json"):
+        (run_dir / n).unlink()
+    for g in "01":
+        gdir = run_dir / "groups" / g
+        (gdir / "policy.pt").unlink()
+        rows = list(csv.DictReader(io.StringIO((gdir / "metrics.csv").read_text())))
+        last = rows[-1]
+        stale = {k: (str(int(v) + 1) if k in ("update", "global_step") else
+                     v if v.lstrip("-").isdigit() else "-1.5") for k, v in last.items()}
+        with open(gdir / "metrics.csv", "a", newline="") as f:
+            csv.DictWriter(f, fieldnames=list(rows[-1])).writerow(stale)
+    train(resume=run_dir)
+    assert read_metrics(run_dir) == want
+
+
 def test_stale_or_edited_groups_are_refused(grouped_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "r"
     (out / "groups" / "0").mkdir(parents=True)
