@@ -119,6 +119,9 @@ __all__ = ["FAILED", "INDEX", "LOCK", "POINT", "STATUSES", "Point", "Spec", "arc
            "main", "parse_spec", "point_status", "run_local", "run_point", "run_ray", "run_serial",
            "setup_differences", "spec_point_status", "status_lines", "write_index"]
 
+LOCK_WAIT_S = 2.0
+"""How long a worker keeps trying to take its point's lock before it leaves the point to the
+process that holds it (a status probe, index write or pack check holds it for a moment)."""
 PARENT_ENV = "KSPIN_SWEEP_PARENT"
 """Environment variable with the local backend driver's pid, for its workers."""
 
@@ -129,7 +132,7 @@ def run_point(point_dir: str | Path) -> str:
     (``done``, ``failed``, or ``running`` if another process holds the lock)."""
     point_dir = Path(point_dir)
     point_dir.mkdir(parents=True, exist_ok=True)
-    with held_lock(point_dir) as mine:
+    with held_lock(point_dir, wait_s=LOCK_WAIT_S) as mine:
         if not mine:
             return "running"
         if (point_dir / EVAL).exists():

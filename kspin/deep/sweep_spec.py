@@ -291,16 +291,22 @@ def lock_file(point_dir: Path) -> Path:
 
 
 @contextmanager
-def held_lock(point_dir: Path) -> Iterator[bool]:
+def held_lock(point_dir: Path, wait_s: float = 0.0) -> Iterator[bool]:
     """Hold the point's ``sweep.lock`` for a ``with`` block: yields True where this process
     took it (no other sweep runs, packs or unpacks the point until the block ends), False
-    where a live process holds it (the block must then leave the point alone)."""
+    where a live process holds it (the block must then leave the point alone). ``wait_s``:
+    how long to keep trying (a status probe holds the lock for a moment)."""
+    deadline = time.monotonic() + wait_s
     with open(lock_file(point_dir), "a") as fh:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            yield False
-            return
+        while True:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    yield False
+                    return
+                time.sleep(0.05)
         try:
             yield True
         finally:
@@ -308,12 +314,19 @@ def held_lock(point_dir: Path) -> Iterator[bool]:
 
 
 def locked_by_other(point_dir: Path) -> bool:
-    """True if a live process holds the point's lock."""
+    """True if a live process holds the point's lock. The probe takes a shared lock for a
+    moment, so probes do not block one another; a worker taking the point waits that moment
+    out (:func:`held_lock`'s ``wait_s``)."""
     lock = lock_file(point_dir)
     if not lock.exists():
         return False
-    with held_lock(point_dir) as mine:
-        return not mine
+    with open(lock, "a") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(fh, fcntl.LOCK_UN)
+        return False
 
 
 def point_status(point_dir: Path, lock: bool = True) -> tuple[str, str | None]:

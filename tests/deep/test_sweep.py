@@ -360,6 +360,28 @@ def test_a_locked_point_is_not_run_twice(tmp_path: Path) -> None:
     assert point_status(held)[0] == "done"
 
 
+def test_a_worker_waits_out_a_status_probe_and_probes_do_not_block_each_other(
+        tmp_path: Path) -> None:
+    """A probe (status, index) holds a point's lock only shared and for a moment: two probes
+    at once both see the point free, and a worker that starts during a probe's moment waits
+    it out and trains the point instead of leaving it as "running"."""
+    import threading
+
+    from kspin.deep.sweep_spec import locked_by_other
+
+    spec = parse_spec(write_spec(tmp_path, TINY.format(out=tmp_path / "o", steps=128)), jobs=1)
+    point = spec.points[0].dir
+    point.mkdir(parents=True)
+    with open(point / LOCK, "a") as fh:  # a probe's shared lock, held a little longer
+        fcntl.flock(fh, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        assert not locked_by_other(point)  # a second probe is not blocked by the first
+        release = threading.Timer(0.5, fcntl.flock, (fh, fcntl.LOCK_UN))
+        release.start()
+        run_serial(spec, quiet=True)  # its worker waited 0.5 s, then trained the point
+        release.join()
+    assert point_status(point)[0] == "done"
+
+
 def test_a_failed_point_is_retried_only_when_asked(tmp_path: Path) -> None:
     spec = parse_spec(write_spec(tmp_path, TINY.format(out=tmp_path / "o", steps=128)), jobs=1)
     bad = spec.points[0].dir
