@@ -42,8 +42,9 @@ GROUPS_DIR = "groups"
 
 
 class DiskFullError(OSError):
-    """No space left on the device while writing a file (``errno.ENOSPC``); the file's
-    previous version, if any, is intact."""
+    """No space left on the device (``errno.ENOSPC``) or the disk quota used up
+    (``errno.EDQUOT``) while writing a file; the file's previous version, if any, is
+    intact."""
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -59,9 +60,9 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             os.fsync(f.fileno())
     except OSError as exc:
         tmp.unlink(missing_ok=True)
-        if exc.errno == errno.ENOSPC:
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT):
             free = shutil.disk_usage(path.parent).free
-            raise DiskFullError(errno.ENOSPC, f"no space left on the device of {path} while "
+            raise DiskFullError(exc.errno, f"no space left on the device of {path} while "
                                 f"writing it ({len(data)} bytes, {free} free); its previous "
                                 "version is intact: free space, then resume") from None
         raise

@@ -81,7 +81,7 @@ class RunConfig(FieldChecks):
     Python literals, ``true``/``false``/``none`` in any case as booleans and None, else as
     strings; as the SB3 zoo)."""
     seeds: tuple[int, ...] = (0,)
-    """Run seeds (distinct, >= 0). Seed i's result does not depend on the other seeds (to
+    """Run seeds (distinct, in [0, 2**31)). Seed i's result does not depend on the other seeds (to
     float32 round-off: a batched matmul may round differently for another batch size)."""
     total_steps: int = 1_000_000
     """Environment steps per seed; rounded down to whole iterations of the algorithm."""

@@ -108,8 +108,10 @@ class ReplayConfig(RunConfig):
         need(is_int(self.buffer_size) and self.buffer_size >= 1, "buffer_size", "an int >= 1")
         need(is_int(self.batch_size) and self.batch_size >= 1, "batch_size", "an int >= 1")
         low = self.MIN_LEARNING_STARTS
-        need(is_int(self.learning_starts) and low <= self.learning_starts <= self.total_steps,
-             "learning_starts", f"an int in [{low}, total_steps = {self.total_steps}]")
+        last = self.run_steps - 1 if is_int(self.total_steps) else self.total_steps
+        need(is_int(self.learning_starts) and low <= self.learning_starts <= last,
+             "learning_starts", f"an int in [{low}, {last}]: below the {last + 1} env steps "
+             "per seed the run takes (whole iterations), so that it updates at least once")
         need(is_int(self.train_freq) and self.train_freq >= 1, "train_freq", "an int >= 1")
 
 
@@ -147,6 +149,10 @@ class OffPolicyConfig(HTermConfig, ReplayConfig):
 
     def _validate_env(self, obs_space: gym.Space, act_space: gym.Space) -> None:
         super()._validate_env(obs_space, act_space)
+        if len(act_space.shape) != 1:
+            raise ValueError(f"env_id: {self.env_id!r} has action space {act_space}, accepted: "
+                             f"an env with a 1-D Box of actions ({self.algo}'s actor outputs a "
+                             "vector)")
         if not (np.all(np.isfinite(act_space.low)) and np.all(np.isfinite(act_space.high))
                 and np.all(act_space.high > act_space.low)):
             raise ValueError(f"env_id: {self.env_id!r} has action space {act_space}, accepted: "

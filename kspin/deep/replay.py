@@ -181,7 +181,7 @@ def _reserve(path: Path) -> None:
         try:
             os.posix_fallocate(f.fileno(), 0, size)
         except OSError as exc:
-            if exc.errno == errno.ENOSPC:
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT):
                 raise ValueError(f"replay: no space left on the device of {path} for its "
                                  f"{size} bytes; accepted: a disk with room for the replay "
                                  "buffers (reduce --buffer-size or --seeds)") from None

@@ -223,6 +223,8 @@ def setup_differences(got: dict[str, Any], point: Point) -> list[tuple[str, Any,
     value in ``got``, the point's value) with ``"<absent>"`` for a missing key: ``"seeds"``
     first if the seeds differ, then every key of :func:`kspin.deep.results.comparison_key`
     (every key but bookkeeping) that differs."""
+    if not isinstance(got, dict):  # a config.json holding a list or a number: no setup
+        return [("config.json", type(got).__name__, "a JSON object")]
     want = point.config.resolved(str(point.dir)).to_dict()
     a, b = dict(comparison_key(got)), dict(comparison_key(want))
     diff = [(k, a.get(k, "<absent>"), b.get(k, "<absent>"))
@@ -261,8 +263,6 @@ def _check_started(point: Point) -> None:
         got = json.loads(f.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise invalid(f"point {point.name}", str(f), f"a readable config.json ({exc})") from None
-    if not isinstance(got, dict):
-        raise invalid(f"point {point.name}", str(f), "a config.json holding a JSON object")
     diff = setup_differences(got, point)
     if diff:
         shown = ", ".join(f"{k}={v} (spec: {w})" for k, v, w in diff[:4])

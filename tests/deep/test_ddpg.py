@@ -280,9 +280,11 @@ def test_same_seed_same_results(tmp_path: Path) -> None:
     ({"num_envs": 2}, r"num_envs: got 2, accepted: 1"),
     ({"tau": 0.0}, r"tau: got 0.0, accepted: a float in \(0, 1\]"),
     ({"batch_size": 0}, r"batch_size: got 0, accepted: an int >= 1"),
-    ({"learning_starts": 0}, r"learning_starts: got 0, accepted: an int in \[1, total_steps"),
+    ({"learning_starts": 0}, r"learning_starts: got 0, accepted: an int in \[1, 599\]"),
     ({"learning_starts": 10_000}, r"learning_starts: got 10000, accepted: an int in \[1, "
-                                  r"total_steps = 600\]"),
+                                  r"599\]: below the 600 env steps per seed the run takes"),
+    ({"learning_starts": 600, "total_steps": 650},  # 6 whole iterations of 100: no update
+     r"learning_starts: got 600, accepted: an int in \[1, 599\]"),
     ({"buffer_size": 0}, r"buffer_size: got 0, accepted: an int >= 1"),
     ({"per_alpha": 1.5}, r"per_alpha: got 1.5, accepted: a float in \[0, 1\]"),
     ({"steps_per_iteration": 1000}, r"total_steps: got 600, accepted: an int >= "

@@ -422,3 +422,12 @@ def test_an_action_dimension_without_range_is_refused_naming_env_id() -> None:
     with pytest.raises(ValueError, match=r"^env_id: 'Pendulum-v1' has action space .*high > low"):
         tiny_sac()._validate_env(obs, flat)
     tiny_sac()._validate_env(obs, gym.spaces.Box(-1.0, 1.0, (2,)))
+
+
+def test_an_action_box_of_more_than_one_axis_is_refused_naming_env_id() -> None:
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=r"^env_id: 'Pendulum-v1' has action space .*a 1-D "
+                       r"Box of actions"):
+        tiny_sac()._validate_env(gym.spaces.Box(-1.0, 1.0, (3,)),
+                                 gym.spaces.Box(-1.0, 1.0, (2, 2)))

@@ -588,5 +588,9 @@ def test_a_spec_edited_after_its_points_started_is_refused(tmp_path: Path) -> No
         parse_spec(edited)
     assert main([str(edited), "--backend", "serial", "--quiet"]) == 2
     parse_spec(spec)
+    (out / "base" / "config.json").write_text("[1, 2]")  # not a config: named, no traceback
+    with pytest.raises(ValueError, match=r"it differs in config.json=list \(spec: a JSON "
+                       r"object\)"):
+        parse_spec(spec)
     moved = write_spec(tmp_path, tiny_spec(str(tmp_path / "elsewhere"), 256), "moved.toml")
     assert len(parse_spec(moved).points) == 1

@@ -31,7 +31,8 @@ that reach the time limit: T = 1000). The default, one update per step, is DDPG'
 Randomness per seed: one ``numpy.random.Generator`` (``derive_seed(seed, 2)``) draws, in a
 fixed order, the warm-up and exploration noise, the replay samples (uniform indices or PER's
 stratified uniforms) and the D2 windows; the networks are initialised from
-``derive_seed(seed, 3)`` (actor, then critic; the targets are copies).
+``derive_seed(seed, 3)`` (the actor) and ``derive_seed(seed, 3, 1)`` (the critic; the targets
+are copies).
 """
 
 from __future__ import annotations
