@@ -248,9 +248,12 @@ def stack_differences(packed: dict[str, Any], here: dict[str, Any]) -> list[str]
 
 
 def _safe_rel(name: str) -> tuple[str, str] | None:
-    """(point, path inside it) of a member name that stays inside one point's directory."""
+    """(point, path inside it) of a member name that stays inside one point's directory and
+    is not the point's lock (held by this unpack; a pack never carries it)."""
     parts = name.split("/")
     if name.startswith("/") or len(parts) < 2 or any(x in ("", ".", "..") for x in parts):
+        return None
+    if parts[1:] == [LOCK]:
         return None
     return parts[0], "/".join(parts[1:])
 

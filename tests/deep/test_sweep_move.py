@@ -159,8 +159,22 @@ def _foreign(info: tarfile.TarInfo, data: bytes):
     return [(info, data)]
 
 
+def _lock(info: tarfile.TarInfo, data: bytes):
+    """A hand-made pack that lists a point's sweep.lock in its manifest and carries one."""
+    if info.name == MANIFEST:
+        m = json.loads(data)
+        m["points"]["lam=0.0"]["files"]["sweep.lock"] = {
+            "bytes": 0, "sha256": hashlib.sha256(b"").hexdigest()}
+        data = json.dumps(m).encode()
+        info.size = len(data)
+        lock = tarfile.TarInfo("lam=0.0/sweep.lock")
+        return [(info, data), (lock, b"")]
+    return [(info, data)]
+
+
 @pytest.mark.parametrize(("edit", "message"), [
     (_link, r"'lam=0.0/evil' \(not a regular file\) is not"),
+    (_lock, r"'lam=0.0/sweep.lock' \(a regular file\) is not"),
     (_escape, r"'lam=0.0/../../outside.json' \(a regular file\) is not"),
     (_flip, r"lam=0.125/metrics.csv has \d+ bytes and another SHA-256 than listed"),
     (_foreign, r"'lam=9.0' is not one of them"),
