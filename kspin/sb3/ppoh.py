@@ -144,9 +144,32 @@ class PPOH(PPO):
         return float(self.hterm.lam)
 
     # ------------------------------------------------------------------------- set-up
+    #: The H-term's arguments of the constructor, which a loaded model keeps as saved.
+    HTERM_ARGS: ClassVar[tuple[str, ...]] = ("lam", "k", "h_gamma", "h_reward_norm",
+                                             "d2_capacity", "keep_fraction",
+                                             "windows_per_minibatch")
+
+    @classmethod
+    def load(cls, path: Any, env: Any = None, device: Any = "auto",
+             custom_objects: dict[str, Any] | None = None, print_system_info: bool = False,
+             force_reset: bool = True, **kwargs: Any) -> PPOH:
+        """SB3's ``load``. Keyword arguments change SB3's attributes as in SB3 (``gamma``,
+        ``batch_size``, ... reach the H-term's derived values too); the H-term's own
+        (:data:`HTERM_ARGS`) are refused by name: D2's windows were cut and ranked under the
+        saved settings."""
+        given = sorted(set(kwargs) & set(cls.HTERM_ARGS))
+        if given:
+            raise invalid(given[0], kwargs[given[0]], "no H-term argument to PPOH.load (a "
+                          "loaded model keeps the H-term settings it was saved with, "
+                          "model.hterm; train a new PPOH for others)")
+        return super().load(path, env=env, device=device, custom_objects=custom_objects,
+                            print_system_info=print_system_info, force_reset=force_reset,
+                            **kwargs)
+
     def _setup_model(self) -> None:
         super()._setup_model()
         if self.d2 is not None:  # PPOH.load: D2, its generator and episodes come from the file
+            self.hterm.gamma, self.hterm.batch_size = self.gamma, self.batch_size  # load kwargs
             if self.env is not None:
                 self._check_env_fits(self.env)
             if self.d2_episodes is None or self.d2_episodes.num_envs != self.n_envs:

@@ -176,6 +176,23 @@ def test_save_load_continues_identically(tmp_path: Path) -> None:
     np.testing.assert_array_equal(a.d2.rew, b.d2.rew)
 
 
+def test_load_keywords_reach_the_h_term_and_its_own_are_refused(tmp_path: Path) -> None:
+    """``PPOH.load(..., batch_size=..., gamma=...)`` changes SB3's values as SB3's load does,
+    and the H-term's derived B' and discount follow; an H-term argument (``lam``, ``k``, ...)
+    is refused naming it rather than silently ignored."""
+    a = PPOH("MlpPolicy", pendulum(), seed=4, lam=0.1, k=8, **SMALL).learn(128)
+    a.save(tmp_path / "m.zip")
+    b = PPOH.load(tmp_path / "m.zip", env=pendulum(9), device="cpu", batch_size=16,
+                  gamma=0.9)  # saved with 32 and 0.99
+    assert (b.batch_size, b.hterm.batch_size, b.hterm.resolved_windows_per_minibatch) == (
+        16, 16, 2)
+    assert (b.hterm.gamma, b.hterm.resolved_h_gamma) == (0.9, 0.9)
+    for key, value in (("lam", 0.5), ("k", 4), ("h_reward_norm", "minmax")):
+        with pytest.raises(ValueError, match=rf"^{key}: got .*accepted: no H-term argument to "
+                           r"PPOH.load"):
+            PPOH.load(tmp_path / "m.zip", env=pendulum(9), device="cpu", **{key: value})
+
+
 @pytest.mark.parametrize(("kwargs", "message"), [
     ({"lam": -1.0}, r"lam: got -1.0, accepted: a float >= 0"),
     ({"lam": float("nan")}, r"lam: got nan, accepted"),
