@@ -243,12 +243,14 @@ def main(args: Args) -> str:
     optimizer = torch.optim.Adam(agent.parameters(), lr=args.learning_rate, eps=1e-5)
 
     # storage of one rollout; dones[t] = 1 where step t begins an episode
-    obs = torch.zeros((args.num_steps, args.num_envs) + envs.single_observation_space.shape)
-    actions = torch.zeros((args.num_steps, args.num_envs) + envs.single_action_space.shape)
-    logprobs = torch.zeros((args.num_steps, args.num_envs))
-    rewards = torch.zeros((args.num_steps, args.num_envs))
-    dones = torch.zeros((args.num_steps, args.num_envs))
-    values = torch.zeros((args.num_steps, args.num_envs))
+    obs = torch.zeros((args.num_steps, args.num_envs)
+                      + envs.single_observation_space.shape).to(device)
+    actions = torch.zeros((args.num_steps, args.num_envs)
+                          + envs.single_action_space.shape).to(device)
+    logprobs = torch.zeros((args.num_steps, args.num_envs)).to(device)
+    rewards = torch.zeros((args.num_steps, args.num_envs)).to(device)
+    dones = torch.zeros((args.num_steps, args.num_envs)).to(device)
+    values = torch.zeros((args.num_steps, args.num_envs)).to(device)
     raw_rewards = np.zeros((args.num_steps, args.num_envs))  # H-term: D2's rewards
 
     # H-term: buffer D2 and its own generator (the lam = 0 loop draws nothing from it)
@@ -295,8 +297,9 @@ def main(args: Args) -> str:
 
         # H-term: the rollout's finished episodes into D2 (windows never cross an episode)
         full = args.lam > 0
-        episodes.add(d2, 0, obs.numpy() if full else None, actions.numpy() if full else None,
-                     raw_rewards, dones.numpy().astype(bool), next_done.numpy().astype(bool))
+        episodes.add(d2, 0, obs.cpu().numpy() if full else None,
+                     actions.cpu().numpy() if full else None, raw_rewards,
+                     dones.cpu().numpy().astype(bool), next_done.cpu().numpy().astype(bool))
 
         # GAE (dones[t + 1] = 1: step t ended its episode; truncation treated as termination)
         with torch.no_grad():
