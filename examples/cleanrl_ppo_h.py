@@ -154,6 +154,8 @@ def check(args: Args) -> None:
     need(args.h_gamma is None or 0 < args.h_gamma <= 1, "h_gamma", "None or a float in (0, 1]")
     need(0 < args.keep_fraction <= 1, "keep_fraction", "a float in (0, 1]")
     need(args.d2_capacity >= 1, "d2_capacity", "an int >= 1")
+    need(args.windows_per_minibatch is None or args.windows_per_minibatch >= 1,
+         "windows_per_minibatch", "None (minibatch_size // k) or an int >= 1")
     need(args.num_minibatches >= 1 and args.batch_size % args.num_minibatches == 0,
          "num_minibatches", f"a divisor of num_envs * num_steps = {args.batch_size}")
     need(args.num_iterations >= 1, "total_timesteps",
@@ -239,6 +241,10 @@ def main(args: Args) -> str:
         [make_env(args.env_id, args.gamma) for _ in range(args.num_envs)],
         autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)  # a done step returns the reset obs
     assert isinstance(envs.single_action_space, gym.spaces.Box), "continuous actions only"
+    limit = envs.envs[0].spec.max_episode_steps if envs.envs[0].spec else None
+    if limit is not None and args.k > limit:  # no episode would give a window: h stays 0
+        raise ValueError(f"k: got {args.k}, accepted: an int in [1, {limit}] (an episode of "
+                         f"{args.env_id} lasts at most {limit} steps)")
     agent = Agent(envs).to(device)
     optimizer = torch.optim.Adam(agent.parameters(), lr=args.learning_rate, eps=1e-5)
 

@@ -43,6 +43,7 @@ def test_runs_a_few_thousand_steps_and_logs_charts_and_losses(tmp_path, monkeypa
     (["--lam", "-1"], r"lam: got -1.0, accepted: a float >= 0"),
     (["--h-reward-norm", "scaled"], r"h_reward_norm: got 'scaled', accepted: 'none' or 'minmax'"),
     (["--num-minibatches", "3"], r"num_minibatches: got 3, accepted: a divisor of"),
+    (["--windows-per-minibatch", "-2"], r"windows_per_minibatch: got -2, accepted: None"),
 ])
 def test_bad_arguments_are_refused_naming_them(argv, message) -> None:
     with pytest.raises(ValueError, match=message):
@@ -56,3 +57,11 @@ def test_help_lists_every_field_with_its_docstring() -> None:
 
     assert set(docs) == {f.name for f in dataclasses.fields(ex.Args)}
     assert docs["lam"].startswith("H-term temperature")
+
+
+def test_a_window_longer_than_the_episodes_is_refused(tmp_path, monkeypatch) -> None:
+    ex = load_example()
+    monkeypatch.chdir(tmp_path)
+    args = ex.parse_args(["--env-id", "Pendulum-v1", "--k", "201", "--total-timesteps", "2048"])
+    with pytest.raises(ValueError, match=r"^k: got 201, accepted: an int in \[1, 200\]"):
+        ex.main(args)
