@@ -104,6 +104,12 @@ H_END_FRACTION = 0.1
 ALPHA = 0.05
 DDPG_TASKS = ("HalfCheetah", "Hopper")  # the DDPG family's stage of the campaign
 SAC_TASKS = ("HalfCheetah", "Hopper")  # stages S1 and S2 (benchmarks/sac/)
+#: The tests the SAC verdict's family-wise level counts: S1's three SAC+H arms on
+#: HalfCheetah (the judged arm is the one of them with the smallest spread there, so its
+#: HalfCheetah interval is one of three looks) and S2's one arm on Hopper. Bonferroni over
+#: these 4 covers the pick; over the 2 tasks alone the picked arm's HalfCheetah interval
+#: would lean towards a reduction (benchmarks/sac/README.md, amended before any SAC+H run).
+SAC_FAMILY_TESTS = 4
 
 
 def _is_plain(config: Mapping[str, Any], algo: str) -> bool:
@@ -331,7 +337,8 @@ def _setup_mix(arm: str, env: str, pooled: list[dict[str, Any]]) -> str:
 
 
 def ddpg_row(task: str, rows: list[dict[str, Any]],
-             pooled: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+             pooled: list[dict[str, Any]] | None = None,
+             n_resamples: int = DEFAULT_RESAMPLES) -> dict[str, Any]:
     """``fig4_ddpg_<task>``: DDPG+H highest return and smallest spread of the DDPG family.
     ``pooled``: ``table2.build_table``'s ``pooled_setups``; an arm pooled from runs of
     different setups says so beside its numbers."""
@@ -358,7 +365,7 @@ def ddpg_row(task: str, rows: list[dict[str, Any]],
         vs = {}
         for name, base in (("DDPG", ddpg), ("DDPG+PER", per)):
             c = compare(base["per_seed_means"], r["per_seed_means"], CONFIDENCE,
-                        DEFAULT_RESAMPLES, rng=RNG)
+                        n_resamples, rng=RNG)
             vs[name] = {"mean_diff": c.mean_diff, "mean_diff_ci": c.mean_diff_ci.to_dict(),
                         "std_ratio": c.std_ratio, "std_ratio_ci": c.std_ratio_ci.to_dict()}
         nums["ddpg_h"][r["arm"]] = {"mean": r["mean"], "std": r["std"],
@@ -415,8 +422,9 @@ def sac_rows(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
     Written before any SAC+H run trained (with ``benchmarks/sac/README.md``'s rule). The
     SAC+H arm is the one every task with SAC+H runs has (stage S2's pick, which S1 has too);
     where tasks share none, a task's only SAC+H arm. Per task: the std ratio and the mean
-    difference against SAC with BCa 95% CIs; family-wise: the same at ``1 - 0.05 / m`` over
-    the ``m`` tasks that have both arms (Bonferroni). The verdict: **holds** when the std
+    difference against SAC with BCa 95% CIs; family-wise: the same at ``1 - 0.05 / m`` with
+    ``m`` = :data:`SAC_FAMILY_TESTS` (Bonferroni over S1's three arms and S2's one, since the
+    judged arm was picked on HalfCheetah by its spread; also while a task has no runs yet). The verdict: **holds** when the std
     ratio's family-wise CI is below 1 and the mean difference's 95% CI is not below 0;
     **holds only per task** when only the 95% CI is below 1; **does not hold** when the
     spread grows (std ratio CI above 1) or the return drops (mean difference CI below 0, a
@@ -430,8 +438,10 @@ def sac_rows(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
         mine = [r for r in arms if r["arm"] == common] if common is not None else arms
         picked[env] = mine[0] if len(mine) == 1 else None
     bases = {e: _find(rows, e, lambda c: _is_plain(c, "sac"), "SAC") for e in envs}
-    both = [e for e in envs if picked[e] is not None and bases[e][0] is not None]
-    conf_fw = bonferroni_confidence(CONFIDENCE, max(len(both), 1))
+    # the family is the pre-registered one, even while a task has no runs yet: a partial
+    # result is read at the level the full one will be (benchmarks/sac/README.md)
+    n_tests = SAC_FAMILY_TESTS
+    conf_fw = bonferroni_confidence(CONFIDENCE, n_tests)
     out = []
     for task, env in zip(SAC_TASKS, envs, strict=True):
         cid, sec = f"sac_std_{task.lower()}", "kspin: SAC+H (not in the paper)"
@@ -440,7 +450,8 @@ def sac_rows(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
                 f"return on {task} without lowering its mean, as Table 2 says of PPO+H")
         how = ("SAC+H (the arm both tasks have) against SAC: std ratio and mean difference, "
                "BCa bootstrap 95% CIs, seeds resampled independently per arm; family-wise: "
-               f"Bonferroni over the {len(both)} task(s) with both arms")
+               f"Bonferroni over the {n_tests} looks of the question (S1's three SAC+H arms, "
+               "one picked by its spread, and S2's one), whichever have runs")
         base, why = bases[env]
         arm = picked[env]
         if base is None or arm is None:
@@ -481,7 +492,7 @@ def sac_rows(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
         nums = {"env": env, "sac": {k: base[k] for k in ("n_seeds", "mean", "std")},
                 "sac_h": {k: arm[k] for k in ("arm", "n_seeds", "mean", "std")},
                 "std_ratio": c.std_ratio, "std_ratio_ci": ci, "std_ratio_ci_familywise": fci,
-                "familywise_confidence": conf_fw, "n_tests": len(both),
+                "familywise_confidence": conf_fw, "n_tests": n_tests,
                 "mean_diff": c.mean_diff, "mean_diff_ci": dci,
                 "gait_counts": {"sac": base.get("gait_counts"), "sac_h": arm.get("gait_counts")}}
         out.append(claim_row(cid, sec, says, how, nums, summ, verdict))
@@ -737,7 +748,7 @@ def empirical_rows(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESA
     rows, family = table["rows"], table.get("std_ratio_family")
     out = [std_row(t, rows, family) for t in TASKS]
     out += [gait_row(t, rows) for t in TASKS]
-    out += [ddpg_row(t, rows, table.get("pooled_setups")) for t in DDPG_TASKS]
+    out += [ddpg_row(t, rows, table.get("pooled_setups"), n_resamples) for t in DDPG_TASKS]
     if any(algo_of(r["config"]) == "sac" for r in rows):  # SAC's rows once it has runs
         out += sac_rows(rows, n_resamples)
     out += hvalue_rows(records)

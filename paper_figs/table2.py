@@ -391,8 +391,9 @@ AGREEMENT = "agreement.json"
 
 def _is_num(x: Any) -> bool:
     """A number that is not a bool, inf and nan included: unlike
-    :func:`kspin.deep.config.is_num`, since a ratio over a baseline whose seeds all agree
-    (disagreement 0) is inf or nan, and the report records it as such."""
+    :func:`kspin.deep.config.is_num`. (A ratio over a baseline whose seeds all agree,
+    disagreement 0, is inf or nan; the report records it as null, which
+    :func:`_valid_report` accepts too.)"""
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
@@ -407,7 +408,8 @@ def _valid_report(rep: Any) -> bool:
                   and _is_num(a.get("disagreement"))
                   and isinstance(a.get("seeds"), list) and all(_is_num(s) for s in a["seeds"])
                   for a in rep["arms"].values())
-    cmps_ok = all(name in rep["arms"] and isinstance(c, dict) and _is_num(c.get("ratio"))
+    cmps_ok = all(name in rep["arms"] and isinstance(c, dict)  # ratio: null where not finite
+                  and (c.get("ratio") is None or _is_num(c.get("ratio")))
                   and _is_num(c.get("n_probe_states")) and isinstance(c.get("ratio_ci"), dict)
                   and {"low", "high", "method"} <= set(c["ratio_ci"])
                   for name, c in rep["against_baseline"].items())

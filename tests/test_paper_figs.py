@@ -878,8 +878,8 @@ def test_sac_rows_pick_the_common_arm_and_follow_the_intervals(tmp_path: Path) -
     for r in got.values():
         assert r["verdict"].startswith("holds ("), r["verdict"]
         assert r["numbers"]["sac_h"]["arm"].startswith("SAC+H authors' variant (K=16, lam=2^-9")
-        assert r["numbers"]["n_tests"] == 2
-        assert r["numbers"]["familywise_confidence"] == pytest.approx(0.975)
+        assert r["numbers"]["n_tests"] == 4  # S1's three arms, one picked, and S2's
+        assert r["numbers"]["familywise_confidence"] == pytest.approx(0.9875)
         assert r["summary"].endswith("gaits: SAC running 20, SAC+H running 20"), r["summary"]
     # the judged arm at a lower return: does not hold, its smaller spread named
     low = [dict(r) for r in rows]
@@ -889,7 +889,14 @@ def test_sac_rows_pick_the_common_arm_and_follow_the_intervals(tmp_path: Path) -
     v = {r["id"]: r["verdict"] for r in ec.sac_rows(low, n_resamples=999)}
     assert all(x.startswith("does not hold: the return drops") and "held low" in x
                for x in v.values()), v
-    # no SAC+H on Hopper: its row is not computed, HalfCheetah's has one test
+    # HalfCheetah alone (S1 before S2), its one arm judged: still the whole family's level
+    one = [r for r in rows if r["env"] == "HalfCheetah-v5" and "2^-3" not in r["arm"]]
+    got = {r["id"]: r for r in ec.sac_rows(one, n_resamples=999)}
+    assert got["sac_std_hopper"]["status"].startswith("not computed")
+    assert got["sac_std_halfcheetah"]["numbers"]["n_tests"] == 4
+    assert got["sac_std_halfcheetah"]["numbers"]["familywise_confidence"] == pytest.approx(
+        0.9875)
+    # no SAC+H on Hopper and two on HalfCheetah: no arm to judge
     only = [r for r in rows if not (r["env"] == "Hopper-v5" and r["arm"] != "SAC")]
     got = {r["id"]: r for r in ec.sac_rows(only, n_resamples=999)}
     assert got["sac_std_hopper"]["status"].startswith("not computed")
@@ -911,3 +918,18 @@ def test_table2_records_a_section_title_as_one_readable_shell_word() -> None:
     for word, shown in cases.items():
         assert table2.shell_word(word) == shown
         assert shlex.split(table2.shell_word(word)) == [word]
+
+
+def test_an_agreement_report_with_a_non_finite_ratio_is_read() -> None:
+    """A baseline whose seeds all act alike has disagreement 0, so an arm's ratio is inf or
+    nan, which the report writes as null: still the report kspin.deep.agreement writes."""
+    table2 = _script("table2")
+    rep = {"baseline": "ppo",
+           "arms": {"ppo": {"run_dir": "a", "disagreement": 0.0, "seeds": [0, 1]},
+                    "pph": {"run_dir": "b", "disagreement": 0.1, "seeds": [0, 1]}},
+           "against_baseline": {"pph": {"ratio": None, "n_probe_states": 10, "ratio_ci": {
+               "low": None, "high": None, "method": None}}}}
+    assert table2._valid_report(rep)
+    assert not table2._valid_report({**rep, "against_baseline": {"pph": {
+        "ratio": "high", "n_probe_states": 10, "ratio_ci": rep["against_baseline"]["pph"][
+            "ratio_ci"]}}})

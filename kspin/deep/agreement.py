@@ -159,12 +159,11 @@ def measure(runs: Mapping[str, str | Path], baseline: str, per_episode: int = 50
                  for n in names},
         "against_baseline": {},
     }
-    gen = np.random.default_rng(rng)
-    for n in names:
-        if n != baseline:
+    for n in names:  # each comparison from the same seed: an arm's CI does not depend on
+        if n != baseline:  # which arms come before it (as Table 2's comparisons)
             report["against_baseline"][n] = compare_agreement(
                 actions[baseline], actions[n], low, high, n_resamples=n_resamples,
-                rng=gen).to_dict()
+                rng=rng).to_dict()
     arrays = {"states": states, "origin_arm": np.asarray(origin_arm)[from_episode],
               "origin_seed": np.asarray(origin_seed)[from_episode],
               "arm_names": np.asarray(names), "low": np.asarray(low), "high": np.asarray(high),
@@ -200,9 +199,8 @@ def recompute(npz: str | Path, baseline: str, n_resamples: int = DEFAULT_RESAMPL
         raise ValueError(f"npz: {npz} holds Python objects (a pickle), which are never "
                          "loaded; accepted: the agreement.npz kspin.deep.agreement wrote "
                          "(numbers only)") from None
-    gen = np.random.default_rng(rng)
     return {n: compare_agreement(acts[baseline], acts[n], low, high, n_resamples=n_resamples,
-                                 rng=gen).to_dict() for n in names if n != baseline}
+                                 rng=rng).to_dict() for n in names if n != baseline}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

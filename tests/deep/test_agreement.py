@@ -64,6 +64,25 @@ def test_measure_and_recompute_from_the_saved_arrays(two_arms, tmp_path) -> None
     assert report2 == report
 
 
+def test_an_arms_interval_does_not_depend_on_the_arms_before_it(two_arms, tmp_path) -> None:
+    """Each comparison with the baseline is drawn from the report's seed alone: with another
+    arm compared first (a copy of PPO+H here), PPO+H's interval is the one a comparison of
+    its actions with the baseline's gives from that seed by itself."""
+    from kspin.deep.stats import compare_agreement
+
+    other = shutil.copytree(two_arms["pph"], tmp_path / "other")
+    report, arrays = measure({"ppo": two_arms["ppo"], "other": other, "pph": two_arms["pph"]},
+                             "ppo", per_episode=4, n_resamples=200, rng=5)
+    states = arrays["states"]
+    alone = compare_agreement(seed_actions(two_arms["ppo"], states),
+                              seed_actions(two_arms["pph"], states), arrays["low"],
+                              arrays["high"], n_resamples=200, rng=5).to_dict()
+    got = report["against_baseline"]["pph"]["ratio_ci"]
+    assert (got["low"], got["high"], got["method"]) == (
+        pytest.approx(alone["ratio_ci"]["low"]), pytest.approx(alone["ratio_ci"]["high"]),
+        alone["ratio_ci"]["method"])
+
+
 def test_an_archive_with_policies_measures_like_the_run(two_arms, tmp_path) -> None:
     arch = {n: archive_run(d, tmp_path / n, policies=True) for n, d in two_arms.items()}
     a, _ = measure(two_arms, "ppo", per_episode=4, n_resamples=100, rng=0)
