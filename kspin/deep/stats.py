@@ -620,10 +620,13 @@ def _actions(actions: Any, low: Any, high: Any, name: str) -> tuple[np.ndarray, 
 
 def mean_diff_permutation_p(a: Any, b: Any, n_resamples: int = DEFAULT_RESAMPLES, *,
                             rng: Rng) -> float:
-    """Two-sided permutation test of ``mean(b) - mean(a)`` over seed means: the share of the
-    splits of the pooled seeds into groups of ``len(a)`` and ``len(b)`` whose difference is
-    at least as extreme (``scipy.stats.permutation_test``, independent samples; exact, over
-    every split, when there are at most ``n_resamples`` of them, as for 3 or 5 seeds a side).
+    """Two-sided permutation test of ``mean(b) - mean(a)`` over seed means, over the splits
+    of the pooled seeds into groups of ``len(a)`` and ``len(b)``
+    (``scipy.stats.permutation_test``, independent samples; exact, over every split, when
+    there are at most ``n_resamples`` of them, as for 3 or 5 seeds a side). The p is
+    scipy's two-sided one: twice the smaller of the two one-sided shares (the splits whose
+    difference is at least, and at most, the observed one), capped at 1. With equal group
+    sizes that is the share of splits at least as extreme in absolute value.
 
     Where a bootstrap over 3 to 5 seeds undercovers, this test holds its level; its p cannot
     go below ``2 / C(len(a) + len(b), len(a))`` (0.1 for 3 seeds a side).
