@@ -219,6 +219,14 @@ class RunConfig(FieldChecks):
                   and _json_plain(self.env_kwargs), "env_kwargs",
                   "a dict of keyword names to JSON values (numbers, strings, booleans, None, "
                   "lists, dicts)")
+        for key in sorted(set(self.env_kwargs) & set(MAKE_ONLY_KWARGS)):
+            raise invalid(f"env_kwargs.{key}", self.env_kwargs[key], MAKE_ONLY_KWARGS[key])
+        for key, value in sorted(self.env_kwargs.items()):
+            if isinstance(value, str) and value.strip().lower() in ("true", "false"):
+                raise invalid(f"env_kwargs.{key}", value, "a Python bool (True, False), "
+                              "not its spelling as a string (the command line's --env-kwargs "
+                              "reads the spelling; a dict given to the config is used as it "
+                              "is, and any non-empty string counts as true)")
         if isinstance(self, D2Config):  # every H-term or D2 config, without it asking
             self._validate_d2()         # (first: an algorithm's checks may use lam and k)
         self._validate_fields()
@@ -469,6 +477,16 @@ class HTermConfig(D2Config):
 MAX_TOTAL_STEPS = 10**12
 """Largest ``total_steps``: a trillion env steps per seed, far past any run (a mistyped
 ``1e20`` is refused instead of accepted)."""
+
+MAKE_ONLY_KWARGS: dict[str, str] = {
+    "max_episode_steps": "no such key: the time limit is max_episode_steps "
+                         "(--max-episode-steps; gymnasium.make's own wrapper is not kept)",
+    "autoreset": "no such key: the envs are reset by kspin itself",
+    "disable_env_checker": "no such key: kspin creates its envs without the checker",
+    "apply_api_compatibility": "no such key: Gymnasium 1.x envs only",
+}
+"""Arguments of ``gymnasium.make`` itself, not of the env: kspin builds each env and keeps
+its unwrapped core, so such a key would have no effect; each is refused with what to do."""
 
 ADDED_FIELDS: dict[str, Any] = {"seed_groups": 1, "precision": "fp32", "gait_episodes": 3,
                                 "env_kwargs": {}}

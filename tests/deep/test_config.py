@@ -277,6 +277,14 @@ def test_env_kwargs_reach_gymnasium_make_and_config_json(tmp_path: Path, _cli) -
         tiny_config(env_kwargs={"x": object()}).validate()
     res = _cli("--env-kwargs", "novalue", cwd=tmp_path)
     assert res.returncode == 2 and "env_kwargs: got 'novalue', accepted: KEY=VALUE" in res.stderr
+    # gymnasium.make's own arguments would be dropped with its wrappers: refused, with what to do
+    with pytest.raises(ValueError, match=r"^env_kwargs.max_episode_steps: got 5, accepted: no "
+                       r"such key: the time limit is max_episode_steps"):
+        tiny_config(env_id="Pendulum-v1", env_kwargs={"max_episode_steps": 5}).validate()
+    # a boolean spelled as a string in Python would be read as true by the env
+    with pytest.raises(ValueError, match=r"^env_kwargs.is_slippery: got 'false', accepted: a "
+                       r"Python bool"):
+        tiny_config(env_id="Pendulum-v1", env_kwargs={"is_slippery": "false"}).validate()
 
 
 def test_a_crafted_policy_file_is_refused_without_running_it(tmp_path: Path) -> None:
