@@ -22,9 +22,10 @@ score, and the stability measure of the paper's "shock".
   across seeds their mean with a bootstrap 95% CI (:func:`kspin.deep.stats.summarize`).
 
 The tabular model of an env (:func:`tabular_model`) is read from the env's own table:
-toy-text envs (FrozenLake, CliffWalking, Taxi) through their ``P`` list
-(:func:`kspin.exact.frozenlake.frozenlake_table`), ``kspin/Gridworld-v0`` through
-:func:`kspin.exact.gridworld`.
+toy-text envs through their ``P`` list (:func:`kspin.exact.frozenlake.frozenlake_table`)
+where the states an episode ends in absorb with zero reward (FrozenLake; CliffWalking and
+Taxi go on after their episodes end in that table and are refused by name),
+``kspin/Gridworld-v0`` through :func:`kspin.exact.gridworld`.
 """
 
 from __future__ import annotations
@@ -68,11 +69,28 @@ def tabular_model(env_id: str, env_kwargs: dict[str, Any] | None = None):
         if isinstance(env, ex.GridworldEnv):
             return ex.gridworld(gamma=1.0, slip=env.slip)
         if hasattr(env, "P") and hasattr(env, "initial_state_distrib"):
+            _check_terminals_absorb(env, env_id)
             P, R, d0 = frozenlake_table(env)
             return ex.TabularMDP(P, R, d0, 1.0, name=env_id)
     finally:
         env.close()
     raise invalid("env_id", env_id, TABULAR_ACCEPTED)
+
+
+def _check_terminals_absorb(env: gym.Env, env_id: str) -> None:
+    """Refuse a toy-text env whose ``P`` table goes on after an episode ends: the exact
+    score counts reward until the horizon, so every state that a ``terminated`` transition
+    enters must loop on itself with zero reward under every action (FrozenLake's holes and
+    goal do; CliffWalking's goal and Taxi's drop-off state move on at -1 a step)."""
+    table = env.unwrapped.P
+    ends = {s2 for s in table for a in table[s] for _p, s2, _r, term in table[s][a] if term}
+    for s in sorted(ends):
+        outcomes = [o for a in table[s] for o in table[s][a]]
+        if not all(s2 == s and r == 0 for p, s2, r, _t in outcomes if p > 0):
+            raise invalid("env_id", env_id, TABULAR_ACCEPTED + " whose terminal states absorb "
+                          f"with zero reward (state {s}, which an episode ends in, moves on or "
+                          "pays reward in the env's P table, so the exact score would count "
+                          "steps after the episode's end)")
 
 
 def finite_horizon_return(P: np.ndarray, R: np.ndarray, d0: np.ndarray, pi: np.ndarray,

@@ -287,6 +287,14 @@ def test_dhn_refuses_a_box_observation_space(tmp_path: Path) -> None:
         _dhn(tmp_path, "CartPole-v1").validate()
 
 
+def test_an_env_that_goes_on_after_its_episodes_end_is_refused(tmp_path: Path) -> None:
+    """CliffWalking's P table moves on from the goal at -1 a step, so a horizon-100 exact
+    score would count reward after the episode's end: refused naming env_id and the state."""
+    with pytest.raises(ValueError, match=r"^env_id: got 'CliffWalking-v1', accepted: .*whose "
+                       r"terminal states absorb with zero reward \(state 47"):
+        _dhn(tmp_path, "CliffWalking-v1").validate()
+
+
 def test_dhn_refuses_k_longer_than_the_episode_limit(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"^k: got 101, accepted: an int in \[1, 100\]"):
         _dhn(tmp_path, GW, k=101).validate()
