@@ -336,3 +336,13 @@ def test_k_longer_than_a_rollout_is_refused() -> None:
     with pytest.raises(ValueError, match=r"k: got 100, accepted: an int in \[1, n_steps = 64\]"):
         tiny_config(k=100, n_steps=64, total_steps=128).validate()
     tiny_config(k=64, n_steps=64, total_steps=128, minibatch_size=32).validate()
+
+
+def test_scaled_h_rewards_need_the_reward_normaliser() -> None:
+    """``h_reward_norm = "scaled"`` divides by the reward normaliser's scale: with
+    normalize_reward off there is none, so the setting is refused naming it (lam > 0)."""
+    with pytest.raises(ValueError, match=r"^h_reward_norm: got 'scaled', accepted: 'none' or "
+                       r"'minmax' with normalize_reward off"):
+        tiny_config(lam=0.125, h_reward_norm="scaled", normalize_reward=False).validate()
+    tiny_config(lam=0.0, h_reward_norm="scaled", normalize_reward=False).validate()
+    tiny_config(lam=0.125, h_reward_norm="scaled").validate()

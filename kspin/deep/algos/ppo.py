@@ -42,7 +42,8 @@ class PPOConfig(HTermConfig, RunConfig):
     ``ppo_continuous_action.py`` where it is silent; each field's docstring says which.
     Presets: ``paper`` (default; Table 6, "Mini-batch size 32" read as 32 *samples* per
     minibatch, see ``docs/deep.md``) and ``cleanrl`` (32 minibatches of 64 samples, 2 x 64
-    networks).
+    networks). Both bootstrap a time-limit truncation as SB3 does (``bootstrap_truncated``),
+    where CleanRL's file ends the return there; ``bootstrap_truncated=False`` is CleanRL's.
     """
 
     algo: ClassVar[str] = "ppo"
@@ -140,6 +141,10 @@ class PPOConfig(HTermConfig, RunConfig):
              "a float > 0")
         need(is_num(self.clip_obs) and self.clip_obs > 0, "clip_obs", "a float > 0")
         need(is_num(self.clip_reward) and self.clip_reward > 0, "clip_reward", "a float > 0")
+        need(not (self.lam > 0 and self.h_reward_norm == "scaled"
+                  and self.normalize_reward is not True), "h_reward_norm",
+             "'none' or 'minmax' with normalize_reward off ('scaled' divides the H-term's "
+             "rewards by the reward normaliser's return scale, as the learner's are)")
         need(self.k <= self.n_steps, "k", f"an int in [1, n_steps = {self.n_steps}] (a "
              "window of the H-term at most one rollout long: with longer ones every window "
              "spans rollouts of older policies)")
