@@ -106,7 +106,14 @@ def finite_horizon_return(P: np.ndarray, R: np.ndarray, d0: np.ndarray, pi: np.n
 
     Returns:
         The expected undiscounted reward of the first ``horizon`` steps (float64).
+
+    Raises:
+        ValueError: naming ``horizon`` or the arrays whose shapes do not fit.
     """
+    P, R, d0 = _check_model(P, R, d0, horizon)
+    pi = np.asarray(pi, dtype=np.float64)
+    if pi.shape != R.shape:
+        raise invalid("pi", f"shape {pi.shape}", f"[S, A] = {list(R.shape)}, as R")
     P_pi = np.einsum("sa,sat->st", pi, P)
     r_pi = np.einsum("sa,sa->s", pi, R)
     x = np.asarray(d0, dtype=np.float64)
@@ -115,6 +122,22 @@ def finite_horizon_return(P: np.ndarray, R: np.ndarray, d0: np.ndarray, pi: np.n
         total += float(x @ r_pi)
         x = x @ P_pi
     return total
+
+
+def _check_model(P: Any, R: Any, d0: Any, horizon: Any
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(P, R, d0)`` as float64 arrays of shapes ``[S, A, S]``, ``[S, A]``, ``[S]``, and
+    ``horizon`` an int >= 0; else ``ValueError`` naming what does not fit."""
+    if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 0:
+        raise invalid("horizon", horizon, "an int >= 0")
+    P = np.asarray(P, dtype=np.float64)
+    R = np.asarray(R, dtype=np.float64)
+    d0 = np.asarray(d0, dtype=np.float64)
+    n_s = P.shape[0] if P.ndim == 3 else -1
+    if P.ndim != 3 or P.shape[2] != n_s or R.shape != P.shape[:2] or d0.shape != (n_s,):
+        raise invalid("P, R, d0", f"shapes {P.shape}, {R.shape}, {d0.shape}",
+                      "[S, A, S], [S, A], [S]")
+    return P, R, d0
 
 
 def optimal_finite_horizon_return(P: np.ndarray, R: np.ndarray, d0: np.ndarray,
@@ -130,15 +153,7 @@ def optimal_finite_horizon_return(P: np.ndarray, R: np.ndarray, d0: np.ndarray,
     Returns:
         The optimal expected undiscounted reward of the first ``horizon`` steps.
     """
-    if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 0:
-        raise invalid("horizon", horizon, "an int >= 0")
-    P = np.asarray(P, dtype=np.float64)
-    R = np.asarray(R, dtype=np.float64)
-    d0 = np.asarray(d0, dtype=np.float64)
-    n_s = P.shape[0] if P.ndim == 3 else -1
-    if P.ndim != 3 or P.shape[2] != n_s or R.shape != P.shape[:2] or d0.shape != (n_s,):
-        raise invalid("P, R, d0", f"shapes {P.shape}, {R.shape}, {d0.shape}",
-                      "[S, A, S], [S, A], [S]")
+    P, R, d0 = _check_model(P, R, d0, horizon)
     v = np.zeros(P.shape[0])
     for _ in range(int(horizon)):
         v = (R + P @ v).max(axis=1)
@@ -171,11 +186,20 @@ def monte_carlo_score(env_id: str, env_kwargs: dict[str, Any] | None, pi: np.nda
     from ``reset(seed=derive_seed(seed, STREAM_MC, index, j + 1))``. ``envs``: ``agents``
     unwrapped instances of the env to reuse (each is reset here); ``None`` makes them.
     """
+    if isinstance(agents, bool) or not isinstance(agents, int | np.integer) or agents < 1:
+        raise invalid("agents", agents, "an int >= 1")
+    if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 0:
+        raise invalid("horizon", horizon, "an int >= 0")
     rng = np.random.Generator(np.random.PCG64(derive_seed(seed, STREAM_MC, index, 0)))
     own = envs is None
     if envs is None:
         envs = [make_env(env_id, env_kwargs) for _ in range(agents)]
     space = envs[0].observation_space
+    if len(envs) != agents:
+        raise invalid("envs", f"{len(envs)} envs", f"one env per agent ({agents})")
+    if np.shape(pi) != (int(space.n), int(envs[0].action_space.n)):
+        raise invalid("pi", f"shape {np.shape(pi)}", f"[S, A] = [{int(space.n)}, "
+                      f"{int(envs[0].action_space.n)}], the env's states and actions")
     o_start = int(space.start)
     a_start = int(envs[0].action_space.start)
     state = np.array([int(env.reset(seed=derive_seed(seed, STREAM_MC, index, j + 1))[0])

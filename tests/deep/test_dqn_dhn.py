@@ -186,6 +186,13 @@ def test_optimal_finite_horizon_return_is_the_ceiling() -> None:
         optimal_finite_horizon_return(P, R, d0, 2.5)
     with pytest.raises(ValueError, match=r"P, R, d0: got .*accepted: \[S, A, S\]"):
         optimal_finite_horizon_return(P, R[:, :1], d0, 3)
+    pi = np.full(R.shape, 1.0 / R.shape[1])
+    with pytest.raises(ValueError, match=r"^horizon: got -1, accepted: an int >= 0"):
+        finite_horizon_return(P, R, d0, pi, -1)
+    with pytest.raises(ValueError, match=r"^pi: got 'shape \(\d+, 1\)', accepted: \[S, A\]"):
+        finite_horizon_return(P, R, d0, pi[:, :1], 3)
+    with pytest.raises(ValueError, match=r"^agents: got 0, accepted: an int >= 1"):
+        monte_carlo_score(FL, {}, pi, 0, 100, seed=0, index=1)
 
 
 def test_exact_success_probability_inside_the_monte_carlo_ci() -> None:
