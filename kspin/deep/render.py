@@ -106,7 +106,11 @@ def gif_steps(trace: Trace, fps: float = 20.0, max_frames: int = 300) -> tuple[l
     = max(1, round(1 / (fps * dt)))``, made larger until at most ``max_frames`` remain; the
     last state is always shown."""
     stride = max(1, round(1.0 / (fps * trace.dt)))
-    while (trace.steps // stride) + 1 > max_frames:
+
+    def frames(k: int) -> int:  # every k-th state from 0, and the last one
+        return trace.steps // k + 1 + (trace.steps % k != 0)
+
+    while frames(stride) > max_frames and stride < max(1, trace.steps):
         stride += 1
     steps = list(range(0, trace.steps + 1, stride))
     if steps[-1] != trace.steps:
@@ -335,6 +339,10 @@ def render_run(run_dir: str | Path, seed: int, gif: str | Path | None,
     task_of(cfg.env_id)
     if not isinstance(episode, int) or episode < 0:
         raise invalid("episode", episode, "an int >= 0")
+    max_steps = kwargs.pop("max_steps", None)
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int)
+                                  or max_steps < 1):
+        raise invalid("max_steps", max_steps, "None (the run's time limit) or an int >= 1")
     torch.set_num_threads(1)
     policy = load_policy(run_dir, seed)
     title = kwargs.pop("title", None) or (
@@ -342,8 +350,8 @@ def render_run(run_dir: str | Path, seed: int, gif: str | Path | None,
         else f"{cfg.env_id}  {run_dir.name}  algo={cfg.algo}  seed {seed}  test episode {episode}")
     return render_rollout(cfg.env_id, policy, derive_seed(seed, STREAM_EVAL, episode), gif,
                           strip, env_kwargs=cfg.env_kwargs,
-                          max_steps=kwargs.pop("max_steps", None)
-                          or cfg.resolved_max_episode_steps(), title=title, **kwargs)
+                          max_steps=max_steps or cfg.resolved_max_episode_steps(),
+                          title=title, **kwargs)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -317,6 +317,56 @@ def test_gaits_cli_bad_input(tiny_run, tmp_path, capsys):
         label_run(tiny_run, seeds=[7])
 
 
+def test_labelling_a_run_without_eval_json_labels_nothing_before_refusing(
+        tiny_run, tmp_path, monkeypatch):
+    """A run stopped during its final evaluation has policy.pt but no eval.json: label_run
+    refuses it at once, without recording any episode first."""
+    import kspin.deep.gaits.labelling as lab
+
+    run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
+    (run / "eval.json").unlink()
+
+    def no_episodes(*args, **kwargs):
+        raise AssertionError("an episode was recorded before the refusal")
+
+    monkeypatch.setattr(lab, "label_seed", no_episodes)
+    with pytest.raises(ValueError, match=r"run_dir: got .*accepted: a finished run directory "
+                       r"with eval.json"):
+        label_run(run)
+
+
+def test_gaits_cli_prints_only_the_seeds_it_labelled(tiny_run, tmp_path, capsys):
+    """``--seeds 0``: the report and its counts are the seeds labelled now, not older labels
+    of other seeds that eval.json holds (made with another number of episodes)."""
+    run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
+    ev = json.loads((run / "eval.json").read_text())
+    ev["seeds"]["9"] = {**ev["seeds"]["0"], "gait": {**ev["seeds"]["0"]["gait"],
+                                                     "label": "diving"}}
+    (run / "eval.json").write_text(json.dumps(ev))
+    r = _gaits_cli(capsys, str(run), "--episodes", "2", "--seeds", "0")
+    assert r.returncode == 0, r.stderr
+    assert "seed 0:" in r.stdout and "seed 9:" not in r.stdout
+
+
+def test_gif_steps_keeps_at_most_max_frames_and_the_last_state() -> None:
+    from types import SimpleNamespace
+
+    from kspin.deep.render import gif_steps
+
+    for steps, dt, cap in ((599, 0.05, 300), (1000, 0.008, 300), (7, 0.05, 3), (1, 0.05, 2)):
+        got, frame_s = gif_steps(SimpleNamespace(steps=steps, dt=dt), 20.0, cap)
+        assert len(got) <= cap and got[0] == 0 and got[-1] == steps, (steps, len(got))
+        assert got == sorted(set(got)) and frame_s > 0
+
+
+def test_render_run_refuses_a_max_steps_below_one(tiny_run, tmp_path):
+    from kspin.deep.render import render_run
+
+    with pytest.raises(ValueError, match=r"^max_steps: got 0, accepted: None \(the run's "
+                       r"time limit\) or an int >= 1"):
+        render_run(tiny_run, 0, tmp_path / "g.gif", max_steps=0)
+
+
 def test_render_cli_writes_gif_and_filmstrip(tiny_run, tmp_path):
     from PIL import Image
 

@@ -47,9 +47,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     env_id = ev.get("env_id") or _env_of(args.run_dir)
-    per_seed = {s: v["gait"]["label"] for s, v in ev["seeds"].items() if "gait" in v}
+    now = None if args.seeds is None else {str(s) for s in args.seeds}  # labelled this time
+    shown = {s: v for s, v in ev["seeds"].items() if "gait" in v and (now is None or s in now)}
+    per_seed = {s: v["gait"]["label"] for s, v in shown.items()}
     print(f"{env_id}: {args.run_dir} ({args.episodes} episodes per seed)")
-    for s, v in ev["seeds"].items():
+    for s, v in shown.items():
         if "gait" in v:
             g = v["gait"]
             agree = g["counts"][g["label"]] if g["label"] in g["counts"] else 0

@@ -78,6 +78,26 @@ def relabel_record(env_id: str, record: dict[str, Any]) -> dict[str, Any]:
 
 
 
+def _labelling(run_dir: Path, episodes: int, seeds: Sequence[int] | None
+               ) -> tuple[Any, list[int]]:
+    """The run's config and the seeds to label, once ``run_dir`` is a finished run of a task
+    with gait rules and ``episodes`` and ``seeds`` fit it; else ``ValueError`` naming what."""
+    if not run_dir.is_dir():
+        raise invalid("run_dir", str(run_dir), "an existing kspin.deep run directory")
+    cfg = read_config(run_dir)
+    task_of(cfg.env_id)
+    if not (run_dir / POLICY).exists():
+        raise invalid("run_dir", str(run_dir), f"a finished run directory with {POLICY} "
+                      "(this one has none: the run has not finished)")
+    if int(episodes) < 1:
+        raise invalid("episodes", episodes, "a positive int")
+    chosen = list(cfg.seeds) if seeds is None else [int(s) for s in seeds]
+    for s in chosen:
+        if s not in cfg.seeds:
+            raise invalid("seeds", s, f"seeds of the run {list(cfg.seeds)}")
+    return cfg, chosen
+
+
 def label_eval(run_dir: str | Path, ev: dict[str, Any], episodes: int = 10,
                seeds: Sequence[int] | None = None) -> dict[str, Any]:
     """The gait labels of a finished run's seeds, added to its evaluation ``ev`` (the dict
@@ -93,19 +113,7 @@ def label_eval(run_dir: str | Path, ev: dict[str, Any], episodes: int = 10,
         ``ev``, updated.
     """
     run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise invalid("run_dir", str(run_dir), "an existing kspin.deep run directory")
-    cfg = read_config(run_dir)
-    task_of(cfg.env_id)
-    if not (run_dir / POLICY).exists():
-        raise invalid("run_dir", str(run_dir), f"a finished run directory with {POLICY} "
-                      "(this one has none: the run has not finished)")
-    if int(episodes) < 1:
-        raise invalid("episodes", episodes, "a positive int")
-    chosen = list(cfg.seeds) if seeds is None else [int(s) for s in seeds]
-    for s in chosen:
-        if s not in cfg.seeds:
-            raise invalid("seeds", s, f"seeds of the run {list(cfg.seeds)}")
+    cfg, chosen = _labelling(run_dir, episodes, seeds)
     torch.set_num_threads(1)
     max_steps = cfg.resolved_max_episode_steps()
     for s in chosen:
@@ -130,8 +138,8 @@ def label_run(run_dir: str | Path, episodes: int = 10,
         The updated eval dict.
     """
     run_dir = Path(run_dir)
+    _labelling(run_dir, episodes, seeds)  # a missing run, policy.pt or bad seed named first
     if not (run_dir / EVAL).is_file():
-        label_eval(run_dir, {}, episodes, seeds)  # a missing run or policy.pt named first
         raise invalid("run_dir", str(run_dir), f"a finished run directory with {EVAL}")
     ev = label_eval(run_dir, json.loads((run_dir / EVAL).read_text()), episodes, seeds)
     atomic_write_json(run_dir / EVAL, ev)
