@@ -384,14 +384,31 @@ def lam_of(config: Mapping[str, Any]) -> float:
 def comparison_key(config: Mapping[str, Any]) -> tuple[tuple[str, str], ...]:
     """The part of a config that runs pooled into one arm must share.
 
-    Every key except :data:`BOOKKEEPING_KEYS` (and, for ``lam == 0``, the H-term's
-    :data:`HTERM_KEYS`), with values as JSON text, sorted by key: two runs with equal keys
-    are the same training setup on different seeds.
+    Every key except :data:`BOOKKEEPING_KEYS` (and, for a config with an H-term at
+    ``lam == 0``, the H-term's :data:`HTERM_KEYS`; DHN has no ``lam``: its window keys are
+    its loss and stay), with values as JSON text, whole floats and ints written alike
+    (``0`` and ``0.0``), sorted by key: two runs with equal keys are the same training setup
+    on different seeds.
     """
-    skip = BOOKKEEPING_KEYS | (HTERM_KEYS if lam_of(config) == 0.0 else frozenset())
+    no_h = "lam" in config and lam_of(config) == 0.0
+    skip = BOOKKEEPING_KEYS | (HTERM_KEYS if no_h else frozenset())
     config = {**ADDED_FIELDS, **config}  # an archived run without a later key has its default
-    return tuple((k, json.dumps(v, sort_keys=True)) for k, v in sorted(config.items())
-                 if k not in skip)
+    return tuple((k, json.dumps(_as_floats(v), sort_keys=True))
+                 for k, v in sorted(config.items()) if k not in skip)
+
+
+def _as_floats(v: Any) -> Any:
+    """``v`` with every int (not bool) as a float, in lists and dicts too: a setting written
+    ``0`` in one file and ``0.0`` in another is one setting."""
+    if isinstance(v, bool) or v is None or isinstance(v, str):
+        return v
+    if isinstance(v, int):
+        return float(v)
+    if isinstance(v, list | tuple):
+        return [_as_floats(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _as_floats(x) for k, x in v.items()}
+    return v
 
 
 # ---------------------------------------------------------------------------------------

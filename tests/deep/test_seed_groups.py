@@ -323,3 +323,20 @@ def test_a_run_written_before_these_fields_existed_resumes(tmp_path: Path) -> No
     assert read_metrics(run_dir) == read_metrics(full)
     assert (json.loads((run_dir / "eval.json").read_text())
             == json.loads((full / "eval.json").read_text()))
+
+
+def test_comparison_key_keeps_dhns_window_keys_and_reads_0_as_0_0() -> None:
+    """DHN has no lam: its K and D2 settings are its loss, so two DHN setups with other K
+    are two arms; a setting written 0 in one config and 0.0 in another is one setting
+    (whole numbers in lists too), while True stays apart from 1."""
+    from kspin.deep.algos import DHNConfig
+    from kspin.deep.results import comparison_key
+
+    a = DHNConfig(env_id="FrozenLake8x8-v1", k=16).to_dict()
+    assert comparison_key(a) != comparison_key({**a, "k": 8})
+    assert comparison_key(a) != comparison_key({**a, "keep_fraction": 0.5})
+    ppo = tiny_config(lam=0.0).to_dict()
+    assert comparison_key(ppo) == comparison_key({**ppo, "ent_coef": 0})
+    assert comparison_key(ppo) == comparison_key({**ppo, "hidden_sizes": [16.0, 16.0]})
+    assert comparison_key(ppo) != comparison_key({**ppo, "norm_adv": 1})
+    assert comparison_key(ppo) == comparison_key({**ppo, "k": 99})  # lam = 0: K is no setting
