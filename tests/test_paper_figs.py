@@ -7,10 +7,12 @@ Three tiny runs (Pendulum-v1: PPO, PPO+H, DDPG+H; a few hundred steps) are train
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import math
 import os
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -146,8 +148,15 @@ def test_curves_and_band(runs: dict[str, Path]) -> None:
     np.testing.assert_allclose(std[ok], np.nanstd(values, axis=0, ddof=1)[ok])
     band = curve_band(np.array([[1.0, np.nan], [3.0, np.nan]]))
     assert band[1][0] == pytest.approx(math.sqrt(2)) and math.isnan(band[0][1])
-    st, vals, seeds = pooled_curves([load_run(runs["ppo"]), rec], "charts/hvalue")
-    assert vals.shape == (6, 3) and seeds == [0, 1, 2, 0, 1, 2]
+    other = load_run(runs["ppo"])  # the same run's seeds as 3, 4, 5: another run of the arm
+    moved = dataclasses.replace(other, config={**other.config, "seeds": [3, 4, 5]}, metrics={
+        re.sub(r"/seed_(\d+)$", lambda m: f"/seed_{int(m.group(1)) + 3}", k): v
+        for k, v in other.metrics.items()})
+    st, vals, seeds = pooled_curves([moved, rec], "charts/hvalue")
+    assert vals.shape == (6, 3) and seeds == [3, 4, 5, 0, 1, 2]
+    with pytest.raises(ValueError, match=r"^records: got seeds \[0, 1, 2\] in more than one "
+                       r"run, accepted: runs of one arm on disjoint seeds"):
+        pooled_curves([other, rec], "charts/hvalue")  # a copy and its original, say
 
 
 def test_group_arms_names_arms_by_the_given_label(runs: dict[str, Path]) -> None:

@@ -227,7 +227,10 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
         raise invalid("run_dir", str(src), _RUN_ACCEPTED)
     if not isinstance(digits, int) or not 1 <= digits <= 17:
         raise invalid("digits", digits, "an int in [1, 17]")
-    if isinstance(columns, str) or not all(isinstance(c, str) for c in columns):
+    if isinstance(columns, str):
+        raise invalid("columns", columns, "an iterable of column names (strings)")
+    columns = list(columns)  # a generator is read once
+    if not all(isinstance(c, str) for c in columns):
         raise invalid("columns", columns, "an iterable of column names (strings)")
     keep = set(columns)
     out = Path(dest)
@@ -246,6 +249,8 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
             raise invalid("run_dir", str(src), f"a finished run with its {POLICY} (policies=True)")
         load_policy_file(src / POLICY)  # tensors only, or refused naming the file
         atomic_write_bytes(out / POLICY, (src / POLICY).read_bytes())
+    elif (out / POLICY).is_file():  # an earlier archive's: another run's policy
+        (out / POLICY).unlink()
     metrics = _read_metrics(src / "metrics.csv")
     cols = [c for c in metrics if c in keep or c.rsplit("/seed_", 1)[0] in keep]
     if cols:
@@ -261,6 +266,8 @@ def archive_run(run_dir: str | os.PathLike[str], dest: str | os.PathLike[str],
                     cells.append(f"{v:.{digits}g}")  # NaN -> "nan", as the runs write it
             lines.append(",".join(cells))
         atomic_write_text(out / "metrics.csv", "\n".join(lines) + "\n")
+    elif (out / "metrics.csv").is_file():  # nothing to keep: not an earlier archive's rows
+        (out / "metrics.csv").unlink()
     if (src / "eval.json").is_file():  # last: a copy cut off before it is not a finished run
         atomic_write_text(out / "eval.json", (src / "eval.json").read_text())
     return out
@@ -520,9 +527,16 @@ def pooled_curves(records: Iterable[RunRecord], column: str
     no row, e.g. an unfinished run); seeds in the runs' order (by path), each run's in its
     config's order.
     """
+    records = list(records)
     parts = [(curves(r, column), r.seeds) for r in records]
     if not parts:
         return np.zeros(0), np.zeros((0, 0)), []
+    every = [s for _, sds in parts for s in sds]
+    twice = sorted({s for s in every if every.count(s) > 1})
+    if twice:  # the same run reached through two paths (a copy and its original), say
+        raise invalid("records", [str(r.path) for r in records],
+                      "runs of one arm on disjoint seeds", got=f"seeds {twice} in more than "
+                      "one run")
     steps = np.unique(np.concatenate([st for (st, _), _ in parts]))
     rows: list[np.ndarray] = []
     seeds: list[int] = []

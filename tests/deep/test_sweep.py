@@ -209,6 +209,14 @@ lam = [0.0, 0.015625]
         archive_run(first, again)
     (first / "metrics.kept").replace(first / "metrics.csv")
     assert (again / "config.json").is_file() and not (again / "eval.json").exists()
+    # another run archived over it leaves nothing of the earlier one: no policy.pt where it
+    # copies none, no metrics.csv where it keeps no column; a generator of columns is read once
+    (again / "policy.pt").write_bytes(b"an earlier run's policy")
+    archive_run(first, again, columns=(c for c in ("update", "global_step")))
+    assert not (again / "policy.pt").exists()
+    assert (again / "metrics.csv").read_text().splitlines()[0] == "update,global_step"
+    archive_run(first, again, columns=["no_such_column"])
+    assert not (again / "metrics.csv").exists() and (again / "eval.json").is_file()
 
 
 def test_several_specs_run_as_one_queue(tmp_path: Path, capsys) -> None:
