@@ -508,8 +508,11 @@ def group_arms(records: Iterable[RunRecord], label: Callable[[Mapping[str, Any]]
             dicts = [dict(key) for key, _ in setups]
             keys = sorted({k for d in dicts for k in d})
             differ = [k for k in keys if len({d.get(k, "<absent>") for d in dicts}) > 1]
-            names = [lab + " [" + ", ".join(f"{k}={d.get(k, '<absent>')}" for k in differ)
-                     + "]" for d in dicts]
+            config = {**ADDED_FIELDS}
+            shown = [{k: json.dumps({**config, **recs[0].config}[k], sort_keys=True)
+                      for k in d} for d, (_, recs) in zip(dicts, setups, strict=True)]
+            names = [lab + " [" + ", ".join(f"{k}={w.get(k, '<absent>')}" for k in differ)
+                     + "]" for w in shown]  # the values as the runs wrote them
         for name, (_, recs) in zip(names, setups, strict=True):
             recs = sorted(recs, key=lambda r: str(r.path))
             order = () if sort_key is None else sort_key(recs[0].config)
