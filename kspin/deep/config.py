@@ -324,11 +324,8 @@ class RunConfig(FieldChecks):
 
     # ------------------------------------------------------------------------------ dicts
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict of all fields (tuples as lists) and ``algo``."""
-        d = dataclasses.asdict(self)
-        for key, val in d.items():
-            if isinstance(val, tuple):
-                d[key] = list(val)
+        """JSON-ready dict of all fields (tuples as lists, at any depth) and ``algo``."""
+        d = {k: _lists(v) for k, v in dataclasses.asdict(self).items()}
         d["algo"] = self.algo
         return d
 
@@ -523,6 +520,16 @@ def available_cpus() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         return os.cpu_count() or 1
+
+
+def _lists(x: Any) -> Any:
+    """``x`` with every tuple, at any depth (``env_kwargs``' ranges too), as a list: what
+    the config becomes in config.json, so a checkpoint's copy compares equal to it."""
+    if isinstance(x, tuple | list):
+        return [_lists(v) for v in x]
+    if isinstance(x, dict):
+        return {k: _lists(v) for k, v in x.items()}
+    return x
 
 
 def _json_plain(x: Any) -> bool:

@@ -47,7 +47,7 @@ from kspin.deep.checkpoint import (
     load_checkpoint,
     load_policy_file,
 )
-from kspin.deep.config import ADDED_FIELDS, RunConfig, bf16_unsupported
+from kspin.deep.config import ADDED_FIELDS, RunConfig, _lists, bf16_unsupported
 from kspin.deep.d2_buffer import D2Buffer
 from kspin.deep.divergence import (
     DivergedWarning,
@@ -293,6 +293,12 @@ def train(
                              "new run with --precision fp32")
         cfg.validate()
         state = load_checkpoint(run_dir) if (run_dir / CHECKPOINT).exists() else None
+        if state is None and (run_dir / EVAL).exists() and cfg.seed_groups == 1:
+            raise ValueError(f"resume: {run_dir} holds a finished run's {EVAL} but no "
+                             f"{CHECKPOINT} (an archived copy, or a run whose checkpoint was "
+                             "deleted): training it again from step 0 would overwrite its "
+                             "results; accepted: a run directory with its checkpoint (or a "
+                             "new run)")
         if state is not None and _saved_config(state.get("config")) != cfg.to_dict():
             raise ValueError(f"resume: {run_dir / CHECKPOINT} was written with another config "
                              f"than {run_dir / CONFIG}; accepted: an unmodified run directory")
@@ -433,7 +439,7 @@ def _saved_config(d: Any) -> Any:
     """A checkpoint's config dict with the fields added since it was written
     (:data:`kspin.deep.config.ADDED_FIELDS`) at the value they mean, for comparison with the
     run's config; any other difference still counts."""
-    return {**ADDED_FIELDS, **d} if isinstance(d, dict) else d
+    return _lists({**ADDED_FIELDS, **d}) if isinstance(d, dict) else d
 
 
 def _record_system(run_dir: Path, global_step: int | None, new: bool) -> None:

@@ -391,6 +391,37 @@ def test_a_run_stopped_while_labelling_has_no_eval_json_and_labels_on_resume(
     assert "gait" in got["seeds"]["0"] and got == want
 
 
+def test_a_tuple_inside_env_kwargs_resumes(tmp_path: Path) -> None:
+    """``env_kwargs`` with a tuple value (Hopper's healthy_z_range, as the command line's
+    literal_eval gives it): the checkpoint's config and config.json agree, so it resumes."""
+    cfg = tiny_config(env_kwargs={"healthy_z_range": (0.5, 2.0)}, checkpoint_every=1,
+                      out=str(tmp_path / "r"))
+    n = {"i": 0}
+
+    def stop_after_one(progress) -> bool:
+        n["i"] += 1
+        return n["i"] < 1
+
+    train(cfg, callback=stop_after_one)
+    assert json.loads((tmp_path / "r" / "config.json").read_text())["env_kwargs"] == {
+        "healthy_z_range": [0.5, 2.0]}
+    train(resume=tmp_path / "r")
+    assert (tmp_path / "r" / "eval.json").is_file()
+
+
+def test_a_finished_run_without_its_checkpoint_is_not_trained_again(tmp_path: Path) -> None:
+    """An archived copy (or a run whose checkpoint.pt was deleted) holds policy.pt and
+    eval.json but no checkpoint: resume refuses it rather than retrain from step 0 over its
+    results."""
+    out = train(tiny_config(out=str(tmp_path / "r")))
+    (out / "checkpoint.pt").unlink()
+    before = (out / "metrics.csv").read_text()
+    with pytest.raises(ValueError, match=r"^resume: .* holds a finished run's eval.json but "
+                       r"no checkpoint.pt"):
+        train(resume=out)
+    assert (out / "metrics.csv").read_text() == before
+
+
 def test_ppo_loss_with_lam_needs_the_d2_windows() -> None:
     from kspin.deep.networks import StackedActorCritic
 
