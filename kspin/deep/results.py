@@ -293,8 +293,10 @@ def _sweep_runs(sweep_dir: Path) -> list[Path]:
                           got=f"{str(sweep_dir)!r} (point {p!r})")
         found = _point_dir(sweep_dir, Path(d))[:1]
         kept = p.get("archived_dir")
-        if not found and isinstance(kept, str) and kept:  # finished, kept in the spec's archive
-            found = _point_dir(sweep_dir, Path(kept))[:1]
+        if isinstance(kept, str) and kept and not (found and (found[0] / "eval.json").is_file()):
+            # finished and kept in the spec's archive: that copy, not a directory here that
+            # is missing or did not finish (a leftover of an interrupted or failed attempt)
+            found = _point_dir(sweep_dir, Path(kept))[:1] or found
         dirs.extend(found)
     return dirs
 

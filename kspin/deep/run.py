@@ -279,6 +279,10 @@ def train(
     if resume is not None:
         run_dir = Path(resume)
         cfg = read_config(run_dir, "resume")
+        if config is not None and not isinstance(config, RunConfig):
+            raise ValueError(f"config: got {type(config).__name__}, accepted: None or the "
+                             "run's own config (an algorithm's config such as PPOConfig) with "
+                             "resume")
         if config is not None and config.to_dict() != cfg.to_dict() and (
             type(config) is not type(cfg)
             or _resolved_like(config.validate(), cfg, run_dir) != cfg.to_dict()

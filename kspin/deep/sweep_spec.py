@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from kspin.deep.checkpoint import CONFIG, EVAL, atomic_write_json
-from kspin.deep.config import RunConfig, available_cpus
+from kspin.deep.config import ADDED_FIELDS, RunConfig, available_cpus
 from kspin.deep.divergence import describe
 from kspin.deep.registry import algo_names, resolve_algo
 from kspin.deep.results import archive_run, comparison_key
@@ -227,7 +227,11 @@ def setup_differences(got: dict[str, Any], point: Point) -> list[tuple[str, Any,
         return [("config.json", type(got).__name__, "a JSON object")]
     want = point.config.resolved(str(point.dir)).to_dict()
     a, b = dict(comparison_key(got)), dict(comparison_key(want))
-    diff = [(k, a.get(k, "<absent>"), b.get(k, "<absent>"))
+    raw_a, raw_b = {**ADDED_FIELDS, **got}, want  # shown as the files write them
+
+    def shown(key: str, keyed: dict[str, str], raw: dict[str, Any]) -> str:
+        return json.dumps(raw[key], sort_keys=True) if key in keyed else "<absent>"
+    diff = [(k, shown(k, a, raw_a), shown(k, b, raw_b))
             for k in sorted(a.keys() | b.keys()) if a.get(k) != b.get(k)]
     if list(got.get("seeds", [])) != list(want["seeds"]):
         diff.insert(0, ("seeds", got.get("seeds"), want["seeds"]))

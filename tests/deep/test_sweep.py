@@ -293,6 +293,13 @@ def test_archived_points_count_as_done_on_a_new_machine(tmp_path: Path, capsys,
     (tmp_path / "runs" / "lam=0.125").mkdir()
     (tmp_path / "runs" / "lam=0.125" / FAILED).write_text('{"error": "killed"}')
     assert [ln for ln in _status(spec) if "lam=0.125" in ln] == ["archived    lam=0.125"]
+    shutil.copy(tmp_path / "kept" / "lam=0.125" / "config.json",  # started again, cut off
+                tmp_path / "runs" / "lam=0.125" / "config.json")
+    main([str(spec), "--status"])  # the index, as a sweep leaves it
+    capsys.readouterr()
+    assert (tmp_path / "kept" / "lam=0.125").resolve() in [
+        r.path.resolve() for r in find_runs([tmp_path / "runs"])]  # the finished copy
+    (tmp_path / "runs" / "lam=0.125" / "config.json").unlink()
     # bookkeeping may change (where it runs, how often it checkpoints, how seeds are grouped)
     write_spec(tmp_path, text.replace("checkpoint_every = 1", "checkpoint_every = 3\n"
                                       "seed_groups = 2"))

@@ -419,6 +419,8 @@ def test_a_finished_run_without_its_checkpoint_is_not_trained_again(tmp_path: Pa
     with pytest.raises(ValueError, match=r"^resume: .* holds a finished run's eval.json but "
                        r"no checkpoint.pt"):
         train(resume=out)
+    with pytest.raises(ValueError, match=r"^config: got dict, accepted: None or the run's own"):
+        train({"lam": 0.0}, resume=out)  # type: ignore[arg-type]
     assert (out / "metrics.csv").read_text() == before
 
 
