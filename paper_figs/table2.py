@@ -53,6 +53,9 @@ An arm pooled from archived runs whose setups differ in MuJoCo version or torch 
 the provenance file beside their stage folders says, ``docs/results/table2/provenance.json``,
 ``benchmarks/provenance.py``) gets a footnote (†) under its task's table naming each run's
 seeds and setup, and so do the comparisons made against it (``pooled_setups`` in the JSON).
+An arm whose baseline differs from it in more than the arm's own switch (the H-term, PER),
+e.g. other network sizes, has those keys in ``baseline_differs`` and its comparison marked
+(‡), with a line under its task's table; the tables published here have none.
 """
 
 from __future__ import annotations
@@ -127,6 +130,8 @@ CUSTOM = "custom"
 PROVENANCE = "provenance.json"
 PROVENANCE_SCHEMA = "kspin-campaign-provenance/"
 MIXED = "†"
+UNLIKE = "‡"
+"""The mark of a row whose baseline differs from it in more than the arm's own switch."""
 
 
 def _setup_of(path: Path, cache: dict[Path, dict[str, Any] | None]) -> dict[str, Any] | None:
@@ -224,6 +229,14 @@ def _baseline_of(config: dict[str, Any], candidates: list[tuple[str, dict[str, A
         if best is None or (n_diff, label) < best:
             best = (n_diff, label)
     return None if best is None else best[1]
+
+
+def baseline_differences(config: dict[str, Any], base: dict[str, Any]) -> list[str]:
+    """The keys, outside the arm's own switches (H-term, PER), in which an arm's setup
+    differs from its baseline's: empty where the comparison is of the arm's switch alone."""
+    mine = {k: v for k, v in comparison_key(config) if k not in _BASELINE_FREE}
+    theirs = {k: v for k, v in comparison_key(base) if k not in _BASELINE_FREE}
+    return sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
 
 
 def preset_of(config: dict[str, Any]) -> dict[str, Any]:
@@ -535,6 +548,8 @@ def build_table(records: Sequence[RunRecord], n_resamples: int = DEFAULT_RESAMPL
             "is_baseline": is_baseline(config),
             "baseline": base,
             "baseline_n_seeds": base_n,
+            "baseline_differs": (None if base is None else baseline_differences(
+                config, dict(arms[(env, base)][0].config))),
             "config": config,
             "preset": preset_of(config),
             "runs": [_shown(r.path) for r in recs],
@@ -764,6 +779,8 @@ def _task_tables(result: dict[str, Any], level: str) -> list[str]:
                 diff = f"{_num(r['mean_diff'])} {_civ(r['mean_diff_ci'])}"
                 if r["baseline"] in mixed:  # compared against a pool of setups
                     ratio, diff = f"{ratio} {MIXED}", f"{diff} {MIXED}"
+                if r.get("baseline_differs"):  # against a baseline of another setup
+                    ratio, diff = f"{ratio} {UNLIKE}", f"{diff} {UNLIKE}"
             if p is None:
                 pp = pm = pr = "n/a"
             else:
@@ -791,6 +808,10 @@ def _task_tables(result: dict[str, Any], level: str) -> list[str]:
         out.append("")
         if notes:
             out += [_pooled_note(n, rows) for n in notes] + [""]
+        unlike = [r for r in rows if r.get("baseline_differs")]
+        if unlike:  # a comparison of more than the arm's own switch: said under the table
+            out += [f"{UNLIKE} {r['arm']}: compared with {r['baseline']}, whose setup also "
+                    f"differs in {', '.join(r['baseline_differs'])}" for r in unlike] + [""]
     return out
 
 

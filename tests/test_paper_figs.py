@@ -942,3 +942,23 @@ def test_an_agreement_report_with_a_non_finite_ratio_is_read() -> None:
     assert not table2._valid_report({**rep, "against_baseline": {"pph": {
         "ratio": "high", "n_probe_states": 10, "ratio_ci": rep["against_baseline"]["pph"][
             "ratio_ci"]}}})
+
+
+def test_an_arm_whose_baseline_differs_in_more_than_its_switch_is_marked(tmp_path: Path) -> None:
+    """PPO+H whose only PPO has other hidden sizes: the row names the keys beyond the
+    H-term in which its baseline differs (JSON) and marks its comparison (Markdown)."""
+    table2 = _script("table2")
+    h = ([1.0] * 20, [0.5] * 20)
+    rng = np.random.default_rng(4)
+    _fake_run(tmp_path / "ppo", PPO_CFG, (1500 + 800 * rng.standard_normal(20)).tolist(),
+              ["diving"] * 20, *h)
+    _fake_run(tmp_path / "pph", {**PPH_CFG, "hidden_sizes": [256, 256]},
+              (1500 + 700 * rng.standard_normal(20)).tolist(), ["diving"] * 20, *h)
+    res = table2.build_table(find_runs([tmp_path]), n_resamples=99)
+    (row,) = [r for r in res["rows"] if not r["is_baseline"]]
+    assert row["baseline_differs"] == ["hidden_sizes"]
+    md = "\n".join(table2.render_markdown(res, "cmd").splitlines())
+    assert f"{table2.UNLIKE} {row['arm']}: compared with PPO, whose setup also differs in " \
+        "hidden_sizes" in md
+    same = table2.build_table(find_runs([tmp_path / "ppo"]), n_resamples=99)
+    assert all(r["baseline_differs"] is None for r in same["rows"])
