@@ -66,6 +66,7 @@ import math
 import shlex
 import sys
 import time
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -320,8 +321,9 @@ def _family_members(rows: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], s
     ``empirical_claims.sac_rows`` picks it); else none."""
     ppo = [r for r in rows if paper_task(r["env"]) is not None and r["baseline"] is not None
            and algo_of(r["config"]) == "ppo" and matches_arm(r["config"], PPO_H)]
-    if ppo:
-        return ppo, arm_label(PPO_H), "PPO"
+    if ppo:  # a task with two such setups is left out (ambiguous_envs), not counted twice
+        per_env = Counter(r["env"] for r in ppo)
+        return [r for r in ppo if per_env[r["env"]] == 1], arm_label(PPO_H), "PPO"
     sach = [r for r in rows if paper_task(r["env"]) is not None and r["baseline"] is not None
             and algo_of(r["config"]) == "sac" and lam_of(r["config"]) > 0.0]
     arm = common_arm(sach)
@@ -355,6 +357,9 @@ def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
     """
     by_key = {(r["env"], r["arm"]): r for r in rows}
     members, arm, base_name = _family_members(rows)
+    ambiguous = sorted({r["env"] for r in rows if paper_task(r["env"]) is not None
+                        and r["baseline"] is not None and algo_of(r["config"]) == "ppo"
+                        and matches_arm(r["config"], PPO_H)} - {r["env"] for r in members})
     m = len(members)
     conf = bonferroni_confidence(CONFIDENCE, max(m, 1))
     tasks = []
@@ -385,6 +390,7 @@ def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
             "ppo_share_of_paper": share})
     count = lambda key, side: sum(t[key] == side for t in tasks)  # noqa: E731
     return {"arm": arm, "baseline_name": base_name, "method": "Bonferroni",
+            "ambiguous_envs": ambiguous,
             "confidence": CONFIDENCE,
             "per_test_confidence": conf, "n_tests": m, "tasks": tasks,
             "n_below": count("per_task", "below"),
@@ -651,8 +657,11 @@ def family_line(fam: dict[str, Any]) -> str:
     """One sentence on the family-wise view (:func:`std_family`'s result)."""
     m, pct = fam["n_tests"], f"{100 * fam['per_test_confidence']:.2f}%"
     base = fam.get("baseline_name", "PPO")
+    left = (f" Left out: {', '.join(fam['ambiguous_envs'])}, where two setups of the arm ran "
+            "(neither is taken for the task)." if fam.get("ambiguous_envs") else "")
     if m == 0:
-        return "No family-wise view: no task has both an H-term arm of the family and its baseline."
+        return ("No family-wise view: no task has both an H-term arm of the family and its "
+                "baseline." + left)
     names = lambda key, side: ", ".join(  # noqa: E731
         t["task"] for t in fam["tasks"] if t[key] == side) or "none"
     return (f"Family ({fam['arm']} against {base}, {m} task(s)): the 95% interval excludes 1 on "
@@ -666,7 +675,7 @@ def family_line(fam: dict[str, Any]) -> str:
             f"{names('familywise', 'above')}). " + (
                 "With one task the family-wise interval is the per-task one." if m == 1 else
                 f"The family-wise view is the one to read for \"{base}+H reduces the spread "
-                f"over the {_NUMBER_WORDS.get(m, str(m))} tasks\"."))
+                f"over the {_NUMBER_WORDS.get(m, str(m))} tasks\".") + left)
 
 
 _NUMBER_WORDS = {2: "two", 3: "three", 4: "four", 5: "five", 6: "six", 7: "seven", 8: "eight",

@@ -962,3 +962,19 @@ def test_an_arm_whose_baseline_differs_in_more_than_its_switch_is_marked(tmp_pat
         "hidden_sizes" in md
     same = table2.build_table(find_runs([tmp_path / "ppo"]), n_resamples=99)
     assert all(r["baseline_differs"] is None for r in same["rows"])
+
+
+def test_a_task_with_two_setups_of_the_arm_is_left_out_of_the_family(tmp_path: Path) -> None:
+    """Two PPO+H setups of the family's arm on one task (another keep_fraction): the task is
+    not counted twice in the Bonferroni family but left out, and the family line says so."""
+    table2 = _script("table2")
+    h = ([1.0] * 20, [0.5] * 20)
+    rng = np.random.default_rng(5)
+    _fake_run(tmp_path / "ppo", PPO_CFG, (1500 + 800 * rng.standard_normal(20)).tolist(),
+              ["diving"] * 20, *h)
+    for name, extra in (("a", {}), ("b", {"keep_fraction": 0.5})):
+        _fake_run(tmp_path / name, {**PPH_CFG, **extra},
+                  (1500 + 600 * rng.standard_normal(20)).tolist(), ["diving"] * 20, *h)
+    fam = table2.build_table(find_runs([tmp_path]), n_resamples=99)["std_ratio_family"]
+    assert fam["n_tests"] == 0 and fam["ambiguous_envs"] == ["Hopper-v5"]
+    assert "Left out: Hopper-v5, where two setups of the arm ran" in table2.family_line(fam)
