@@ -37,16 +37,41 @@ def load_policy(run_dir: str | Path, seed: int) -> Policy:
                          "accepted: a finished run directory (resume an unfinished one with "
                          f"--resume {run_dir})")
     state = load_policy_file(path)
+    _check_own(state, cfg, path)
     env = make_env(cfg.env_id, cfg.env_kwargs)
     obs_dim, encode = obs_encoder(env.observation_space)
     low, high, act_dim = action_bounds(env.action_space)
     env.close()
-    if cfg.seed_groups > 1:
-        act = grouped_policy_act(cfg, state, seed, obs_dim, act_dim)
-    else:
-        act = algorithm_for(cfg.algo).policy_act(cfg, state, cfg.seeds.index(seed), obs_dim,
-                                                 act_dim)
+    try:
+        if cfg.seed_groups > 1:
+            act = grouped_policy_act(cfg, state, seed, obs_dim, act_dim)
+        else:
+            act = algorithm_for(cfg.algo).policy_act(cfg, state, cfg.seeds.index(seed),
+                                                     obs_dim, act_dim)
+    except (KeyError, IndexError, TypeError, AttributeError, RuntimeError) as exc:
+        raise invalid("policy", str(path), f"the {POLICY} a finished {cfg.algo} run of this "
+                      f"config writes (its networks do not fit: {type(exc).__name__}: "
+                      f"{str(exc).splitlines()[0][:200] if str(exc) else ''})") from None
     return Policy(act, low, high, encode)
+
+
+def _check_own(state: object, cfg: object, path: Path) -> None:
+    """Refuse a policy file that is not a dict, or whose recorded config is another run's
+    setup than the directory's config.json (a policy.pt copied from elsewhere)."""
+    from kspin.deep.results import comparison_key
+
+    if not isinstance(state, dict):
+        raise invalid("policy", str(path), f"a {POLICY} holding a dict of the run's networks",
+                      got=f"{str(path)!r} (a {type(state).__name__})")
+    theirs = state.get("config")
+    if isinstance(theirs, dict) and dict(comparison_key(theirs)) != dict(
+            comparison_key(cfg.to_dict())):  # type: ignore[attr-defined]
+        mine = dict(comparison_key(cfg.to_dict()))  # type: ignore[attr-defined]
+        other = dict(comparison_key(theirs))
+        keys = sorted(k for k in mine.keys() | other.keys() if mine.get(k) != other.get(k))
+        raise invalid("policy", str(path), f"the {POLICY} of the run whose config.json is "
+                      f"beside it (this one was written by another setup: {', '.join(keys[:4])}"
+                      " differ)")
 
 
 def tabular_policy(run_dir: str | Path, seed: int) -> np.ndarray:

@@ -497,3 +497,22 @@ def test_a_callback_stops_training_and_resume_continues_exactly(tmp_path: Path) 
     with pytest.raises(ValueError, match="callback: got a callback with seed_groups = 2"):
         train(tiny_config(out=str(tmp_path / "y"), seeds=(0, 1), seed_groups=2),
               callback=seen.append)
+
+
+def test_a_policy_file_of_another_run_or_shape_is_refused_naming_it(tmp_path: Path) -> None:
+    """load_policy reads policy.pt as data and checks it is this run's: one copied from a
+    run of another setup is refused naming the keys; a dict without the run's networks is
+    refused naming the file, not with a KeyError from inside the algorithm."""
+    import shutil
+
+    a = train(tiny_config(out=str(tmp_path / "a")))
+    b = train(tiny_config(hidden_sizes=(8,), out=str(tmp_path / "b")))
+    load_policy(a, 0)
+    shutil.copy(b / "policy.pt", a / "policy.pt")
+    with pytest.raises(ValueError, match=r"^policy: got '.*policy.pt', accepted: the policy.pt "
+                       r"of the run whose config.json is beside it .*hidden_sizes"):
+        load_policy(a, 0)
+    torch.save({"nothing": torch.zeros(1)}, a / "policy.pt")
+    with pytest.raises(ValueError, match=r"^policy: got '.*policy.pt', accepted: the policy.pt "
+                       r"a finished ppo run of this config writes"):
+        load_policy(a, 0)
