@@ -325,7 +325,7 @@ class RunConfig(FieldChecks):
     # ------------------------------------------------------------------------------ dicts
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict of all fields (tuples as lists, at any depth) and ``algo``."""
-        d = {k: _lists(v) for k, v in dataclasses.asdict(self).items()}
+        d = {k: tuples_as_lists(v) for k, v in dataclasses.asdict(self).items()}
         d["algo"] = self.algo
         return d
 
@@ -522,13 +522,13 @@ def available_cpus() -> int:
         return os.cpu_count() or 1
 
 
-def _lists(x: Any) -> Any:
+def tuples_as_lists(x: Any) -> Any:
     """``x`` with every tuple, at any depth (``env_kwargs``' ranges too), as a list: what
     the config becomes in config.json, so a checkpoint's copy compares equal to it."""
     if isinstance(x, tuple | list):
-        return [_lists(v) for v in x]
+        return [tuples_as_lists(v) for v in x]
     if isinstance(x, dict):
-        return {k: _lists(v) for k, v in x.items()}
+        return {k: tuples_as_lists(v) for k, v in x.items()}
     return x
 
 

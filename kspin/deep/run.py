@@ -47,7 +47,7 @@ from kspin.deep.checkpoint import (
     load_checkpoint,
     load_policy_file,
 )
-from kspin.deep.config import ADDED_FIELDS, RunConfig, _lists, bf16_unsupported
+from kspin.deep.config import ADDED_FIELDS, RunConfig, bf16_unsupported, tuples_as_lists
 from kspin.deep.d2_buffer import D2Buffer
 from kspin.deep.divergence import (
     DivergedWarning,
@@ -443,7 +443,7 @@ def _saved_config(d: Any) -> Any:
     """A checkpoint's config dict with the fields added since it was written
     (:data:`kspin.deep.config.ADDED_FIELDS`) at the value they mean, for comparison with the
     run's config; any other difference still counts."""
-    return _lists({**ADDED_FIELDS, **d}) if isinstance(d, dict) else d
+    return tuples_as_lists({**ADDED_FIELDS, **d}) if isinstance(d, dict) else d
 
 
 def _record_system(run_dir: Path, global_step: int | None, new: bool) -> None:
