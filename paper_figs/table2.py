@@ -95,7 +95,7 @@ from kspin.deep.results import (  # noqa: E402
     HTERM_KEYS,
     RunRecord,
     algo_of,
-    comparison_key,
+    differing_keys,
     find_runs,
     lam_of,
 )
@@ -220,13 +220,11 @@ def _baseline_of(config: dict[str, Any], candidates: list[tuple[str, dict[str, A
     algorithm family, lam 0, no PER; of several, the one whose setup differs least."""
     algo = algo_of(config)
     family = "ddpg" if algo == "ddpg-per" else algo
-    mine = {k: v for k, v in comparison_key(config) if k not in _BASELINE_FREE}
     best: tuple[int, str] | None = None
     for label, cfg in candidates:
         if algo_of(cfg) != family or not is_baseline(cfg):
             continue
-        theirs = {k: v for k, v in comparison_key(cfg) if k not in _BASELINE_FREE}
-        n_diff = sum(mine.get(k) != theirs.get(k) for k in set(mine) | set(theirs))
+        n_diff = len(baseline_differences(config, cfg))
         if best is None or (n_diff, label) < best:
             best = (n_diff, label)
     return None if best is None else best[1]
@@ -235,9 +233,7 @@ def _baseline_of(config: dict[str, Any], candidates: list[tuple[str, dict[str, A
 def baseline_differences(config: dict[str, Any], base: dict[str, Any]) -> list[str]:
     """The keys, outside the arm's own switches (H-term, PER), in which an arm's setup
     differs from its baseline's: empty where the comparison is of the arm's switch alone."""
-    mine = {k: v for k, v in comparison_key(config) if k not in _BASELINE_FREE}
-    theirs = {k: v for k, v in comparison_key(base) if k not in _BASELINE_FREE}
-    return sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+    return differing_keys(config, base, ignore=_BASELINE_FREE)
 
 
 def preset_of(config: dict[str, Any]) -> dict[str, Any]:
@@ -314,22 +310,25 @@ def ci_side(ci: dict[str, Any] | None, value: float = 1.0) -> str:
     return "below" if hi < value else "above" if lo > value else "contains"
 
 
-def _family_members(rows: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], str, str]:
+def _family_members(rows: list[dict[str, Any]]
+                    ) -> tuple[list[dict[str, Any]], str, str, list[str]]:
     """The rows of the family-wise view, its arm's label and its baseline's name: the
     ``arms.PPO_H`` rows against PPO where the table has any; else, for SAC (stages S1 and
     S2, ``benchmarks/sac/``), the SAC+H arm that every paper task with SAC+H rows has (as
-    ``empirical_claims.sac_rows`` picks it); else none."""
+    ``empirical_claims.sac_rows`` picks it); else none. Last, the tasks left out because
+    two setups of the PPO+H arm ran there (neither is taken)."""
     ppo = [r for r in rows if paper_task(r["env"]) is not None and r["baseline"] is not None
            and algo_of(r["config"]) == "ppo" and matches_arm(r["config"], PPO_H)]
     if ppo:  # a task with two such setups is left out (ambiguous_envs), not counted twice
         per_env = Counter(r["env"] for r in ppo)
-        return [r for r in ppo if per_env[r["env"]] == 1], arm_label(PPO_H), "PPO"
+        return ([r for r in ppo if per_env[r["env"]] == 1], arm_label(PPO_H), "PPO",
+                sorted(e for e, n in per_env.items() if n > 1))
     sach = [r for r in rows if paper_task(r["env"]) is not None and r["baseline"] is not None
             and algo_of(r["config"]) == "sac" and lam_of(r["config"]) > 0.0]
     arm = common_arm(sach)
     if arm is not None:
-        return [r for r in sach if r["arm"] == arm], arm, "SAC"
-    return [], arm_label(PPO_H), "PPO"
+        return [r for r in sach if r["arm"] == arm], arm, "SAC", []
+    return [], arm_label(PPO_H), "PPO", []
 
 
 def common_arm(rows: list[dict[str, Any]]) -> str | None:
@@ -356,10 +355,7 @@ def std_family(rows: list[dict[str, Any]], n_resamples: int = DEFAULT_RESAMPLES
     "ppo_share_of_paper"}`` (``per_task`` and ``familywise``: :func:`ci_side` against 1).
     """
     by_key = {(r["env"], r["arm"]): r for r in rows}
-    members, arm, base_name = _family_members(rows)
-    ambiguous = sorted({r["env"] for r in rows if paper_task(r["env"]) is not None
-                        and r["baseline"] is not None and algo_of(r["config"]) == "ppo"
-                        and matches_arm(r["config"], PPO_H)} - {r["env"] for r in members})
+    members, arm, base_name, ambiguous = _family_members(rows)
     m = len(members)
     conf = bonferroni_confidence(CONFIDENCE, max(m, 1))
     tasks = []

@@ -219,14 +219,18 @@ class RunConfig(FieldChecks):
                   and _json_plain(self.env_kwargs), "env_kwargs",
                   "a dict of keyword names to JSON values (numbers, strings, booleans, None, "
                   "lists, dicts)")
-        for key in sorted(set(self.env_kwargs) & set(MAKE_ONLY_KWARGS)):
+        make_only = sorted(set(self.env_kwargs) & set(MAKE_ONLY_KWARGS))
+        if make_only:
+            key = make_only[0]
             raise invalid(f"env_kwargs.{key}", self.env_kwargs[key], MAKE_ONLY_KWARGS[key])
-        for key, value in sorted(self.env_kwargs.items()):
-            if isinstance(value, str) and value.strip().lower() in ("true", "false"):
-                raise invalid(f"env_kwargs.{key}", value, "a Python bool (True, False), "
-                              "not its spelling as a string (the command line's --env-kwargs "
-                              "reads the spelling; a dict given to the config is used as it "
-                              "is, and any non-empty string counts as true)")
+        spelled = sorted(k for k, v in self.env_kwargs.items()
+                         if isinstance(v, str) and v.strip().lower() in ("true", "false"))
+        if spelled:
+            key = spelled[0]
+            raise invalid(f"env_kwargs.{key}", self.env_kwargs[key], "a Python bool (True, "
+                          "False), not its spelling as a string (the command line's "
+                          "--env-kwargs reads the spelling; a dict given to the config is "
+                          "used as it is, and any non-empty string counts as true)")
         if isinstance(self, D2Config):  # every H-term or D2 config, without it asking
             self._validate_d2()         # (first: an algorithm's checks may use lam and k)
         self._validate_fields()

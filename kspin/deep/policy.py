@@ -58,17 +58,15 @@ def load_policy(run_dir: str | Path, seed: int) -> Policy:
 def _check_own(state: object, cfg: object, path: Path) -> None:
     """Refuse a policy file that is not a dict, or whose recorded config is another run's
     setup than the directory's config.json (a policy.pt copied from elsewhere)."""
-    from kspin.deep.results import comparison_key
+    from kspin.deep.results import differing_keys
 
     if not isinstance(state, dict):
         raise invalid("policy", str(path), f"a {POLICY} holding a dict of the run's networks",
                       got=f"{str(path)!r} (a {type(state).__name__})")
     theirs = state.get("config")
-    if isinstance(theirs, dict) and dict(comparison_key(theirs)) != dict(
-            comparison_key(cfg.to_dict())):  # type: ignore[attr-defined]
-        mine = dict(comparison_key(cfg.to_dict()))  # type: ignore[attr-defined]
-        other = dict(comparison_key(theirs))
-        keys = sorted(k for k in mine.keys() | other.keys() if mine.get(k) != other.get(k))
+    keys = (differing_keys(cfg.to_dict(), theirs)  # type: ignore[attr-defined]
+            if isinstance(theirs, dict) else [])
+    if keys:
         raise invalid("policy", str(path), f"the {POLICY} of the run whose config.json is "
                       f"beside it (this one was written by another setup: {', '.join(keys[:4])}"
                       " differ)")

@@ -33,6 +33,7 @@ import csv
 import json
 import math
 import os
+from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,6 +51,7 @@ __all__ = [
     "HTERM_KEYS",
     "RunRecord",
     "comparison_key",
+    "differing_keys",
     "curve_band",
     "curves",
     "find_runs",
@@ -406,6 +408,16 @@ def comparison_key(config: Mapping[str, Any]) -> tuple[tuple[str, str], ...]:
                  for k, v in sorted(config.items()) if k not in skip)
 
 
+def differing_keys(a: Mapping[str, Any], b: Mapping[str, Any],
+                   ignore: Iterable[str] = ()) -> list[str]:
+    """The keys of :func:`comparison_key` (less ``ignore``) in which configs ``a`` and ``b``
+    differ, sorted: empty where they are one training setup."""
+    skip = set(ignore)
+    mine = {k: v for k, v in comparison_key(a) if k not in skip}
+    theirs = {k: v for k, v in comparison_key(b) if k not in skip}
+    return sorted(k for k in mine.keys() | theirs.keys() if mine.get(k) != theirs.get(k))
+
+
 def _as_floats(v: Any) -> Any:
     """``v`` with every int (not bool) as a float, in lists and dicts too: a setting written
     ``0`` in one file and ``0.0`` in another is one setting."""
@@ -510,9 +522,9 @@ def group_arms(records: Iterable[RunRecord], label: Callable[[Mapping[str, Any]]
             dicts = [dict(key) for key, _ in setups]
             keys = sorted({k for d in dicts for k in d})
             differ = [k for k in keys if len({d.get(k, "<absent>") for d in dicts}) > 1]
-            config = {**ADDED_FIELDS}
-            shown = [{k: json.dumps({**config, **recs[0].config}[k], sort_keys=True)
-                      for k in d} for d, (_, recs) in zip(dicts, setups, strict=True)]
+            full = [{**ADDED_FIELDS, **recs[0].config} for _, recs in setups]
+            shown = [{k: json.dumps(c[k], sort_keys=True) for k in d}
+                     for d, c in zip(dicts, full, strict=True)]
             names = [lab + " [" + ", ".join(f"{k}={w.get(k, '<absent>')}" for k in differ)
                      + "]" for w in shown]  # the values as the runs wrote them
         for name, (_, recs) in zip(names, setups, strict=True):
@@ -536,8 +548,7 @@ def pooled_curves(records: Iterable[RunRecord], column: str
     parts = [(curves(r, column), r.seeds) for r in records]
     if not parts:
         return np.zeros(0), np.zeros((0, 0)), []
-    every = [s for _, sds in parts for s in sds]
-    twice = sorted({s for s in every if every.count(s) > 1})
+    twice = sorted(s for s, n in Counter(s for _, sds in parts for s in sds).items() if n > 1)
     if twice:  # the same run reached through two paths (a copy and its original), say
         raise invalid("records", [str(r.path) for r in records],
                       "runs of one arm on disjoint seeds", got=f"seeds {twice} in more than "

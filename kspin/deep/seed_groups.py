@@ -238,11 +238,13 @@ the run driver evaluates and labels the merged policy, ``kspin/deep/run.py``).""
                         f"seed group {g} (seeds {list(gcfgs[g].seeds)}) {how}; its log {log} "
                         f"ends:\n{_tail(log)}\nresume the run with --resume {run_dir}")
             seen_now = _metrics_stamp(run_dir, n_g)
-            if seen_now != seen:  # merge only when a group has written a row: a merge reads
-                if seen is not None and any(  # every row of every group, too much for twice
+            # merge only when a group has written a row: a merge reads every row of every
+            # group, too much for twice a second
+            if seen_now != seen:
+                if seen is not None and any(
                         now[1] < then[1] for now, then in zip(seen_now, seen, strict=True)):
                     merged.clear()  # a resumed group cut its file back to its checkpoint
-                seen = seen_now   # a second
+                seen = seen_now
                 done = _write_metrics(cfg, run_dir, done, merged)
                 bar.n = done * cfg.iteration_steps
                 bar.refresh()

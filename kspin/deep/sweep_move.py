@@ -63,6 +63,7 @@ from kspin.deep.sweep_spec import (
     Point,
     Spec,
     archived_dir,
+    differences_text,
     held_lock,
     setup_differences,
     spec_point_status,
@@ -385,9 +386,8 @@ def _check_config(staged: Path, point: Point, source: Path) -> None:
         raise invalid("unpack", str(source), f"a readable {point.name}/{CONFIG} ({exc})") from None
     diff = setup_differences(got, point)
     if diff:
-        shown = ", ".join(f"{k}={v} (spec: {w})" for k, v, w in diff[:4])
         raise invalid("unpack", str(source), f"point {point.name} with the spec's setup and "
-                      f"seeds; it differs in {shown}")
+                      f"seeds; it differs in {differences_text(diff)}")
 
 
 def _install(staged: Path, point_dir: Path) -> None:

@@ -238,42 +238,44 @@ def setup_differences(got: dict[str, Any], point: Point) -> list[tuple[str, Any,
     return diff
 
 
+def differences_text(diff: list[tuple[str, Any, Any]]) -> str:
+    """:func:`setup_differences`' first four, as ``key=value (spec: value)``."""
+    return ", ".join(f"{k}={v} (spec: {w})" for k, v, w in diff[:4])
+
+
+def _refuse_other_setup(point: Point, run_dir: Path, read_as: str, what: str,
+                        hint: str) -> None:
+    """Refuse ``run_dir`` (a copy of ``point``) when its config.json is not the point's
+    setup and seeds, naming the point and the keys; an unreadable file is named as
+    ``read_as``."""
+    f = run_dir / CONFIG
+    try:
+        got = json.loads(f.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise invalid(read_as, str(f), f"a readable config.json ({exc})") from None
+    diff = setup_differences(got, point)
+    if diff:
+        raise invalid(f"point {point.name}", str(run_dir), f"{what} with the spec's setup and "
+                      f"seeds; it differs in {differences_text(diff)} ({hint})")
+
+
 def _check_archived(spec: Spec, point: Point) -> None:
     """Refuse a spec whose archive holds the point with another setup or other seeds: the
     spec was edited after the point finished, and the archived result is not this point's."""
     d = archived_dir(spec, point)
-    if d is None:
-        return
-    try:
-        got = json.loads((d / CONFIG).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise invalid("archive", str(d / CONFIG), f"a readable config.json ({exc})") from None
-    diff = setup_differences(got, point)
-    if diff:
-        shown = ", ".join(f"{k}={v} (spec: {w})" for k, v, w in diff[:4])
-        raise invalid(f"point {point.name}", str(d),
-                      f"an archived copy with the spec's setup and seeds; it differs in {shown}"
-                      " (rename the point or move the archived copy away)")
+    if d is not None:
+        _refuse_other_setup(point, d, "archive", "an archived copy",
+                            "rename the point or move the archived copy away")
 
 
 def _check_started(point: Point) -> None:
     """Refuse a spec whose ``out`` holds the point started (or finished) with another setup
     or other seeds: the spec was edited after the point began, and resuming it (or taking its
     result) would give the old setup's run under the new spec's name."""
-    f = point.dir / CONFIG
-    if not f.is_file():
-        return
-    try:
-        got = json.loads(f.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise invalid(f"point {point.name}", str(f), f"a readable config.json ({exc})") from None
-    diff = setup_differences(got, point)
-    if diff:
-        shown = ", ".join(f"{k}={v} (spec: {w})" for k, v, w in diff[:4])
-        raise invalid(f"point {point.name}", str(point.dir),
-                      f"a run directory with the spec's setup and seeds; it differs in {shown}"
-                      " (the spec was edited after the point started: rename the point, or "
-                      "move its directory away)")
+    if (point.dir / CONFIG).is_file():
+        _refuse_other_setup(point, point.dir, f"point {point.name}", "a run directory",
+                            "the spec was edited after the point started: rename the point, "
+                            "or move its directory away")
 
 
 # ------------------------------------------------------------------------------ point state

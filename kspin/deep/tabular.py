@@ -124,12 +124,17 @@ def finite_horizon_return(P: np.ndarray, R: np.ndarray, d0: np.ndarray, pi: np.n
     return total
 
 
+def _need_count(name: str, value: Any, low: int) -> None:
+    """``value`` an int (numpy's too, not a bool) >= ``low``, else ``ValueError`` naming it."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+        raise invalid(name, value, f"an int >= {low}")
+
+
 def _check_model(P: Any, R: Any, d0: Any, horizon: Any
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(P, R, d0)`` as float64 arrays of shapes ``[S, A, S]``, ``[S, A]``, ``[S]``, and
     ``horizon`` an int >= 0; else ``ValueError`` naming what does not fit."""
-    if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 0:
-        raise invalid("horizon", horizon, "an int >= 0")
+    _need_count("horizon", horizon, 0)
     P = np.asarray(P, dtype=np.float64)
     R = np.asarray(R, dtype=np.float64)
     d0 = np.asarray(d0, dtype=np.float64)
@@ -186,10 +191,8 @@ def monte_carlo_score(env_id: str, env_kwargs: dict[str, Any] | None, pi: np.nda
     from ``reset(seed=derive_seed(seed, STREAM_MC, index, j + 1))``. ``envs``: ``agents``
     unwrapped instances of the env to reuse (each is reset here); ``None`` makes them.
     """
-    if isinstance(agents, bool) or not isinstance(agents, int | np.integer) or agents < 1:
-        raise invalid("agents", agents, "an int >= 1")
-    if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 0:
-        raise invalid("horizon", horizon, "an int >= 0")
+    _need_count("agents", agents, 1)
+    _need_count("horizon", horizon, 0)
     rng = np.random.Generator(np.random.PCG64(derive_seed(seed, STREAM_MC, index, 0)))
     own = envs is None
     if envs is None:

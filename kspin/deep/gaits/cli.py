@@ -52,11 +52,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     per_seed = {s: v["gait"]["label"] for s, v in shown.items()}
     print(f"{env_id}: {args.run_dir} ({args.episodes} episodes per seed)")
     for s, v in shown.items():
-        if "gait" in v:
-            g = v["gait"]
-            agree = g["counts"][g["label"]] if g["label"] in g["counts"] else 0
-            print(f"  seed {s}: {g['label']} ({agree}/{len(g['episodes'])} episodes; "
-                  f"median margin {float(np.median(g['margins'])):+.2f})")
+        g = v["gait"]
+        agree = g["counts"][g["label"]] if g["label"] in g["counts"] else 0
+        print(f"  seed {s}: {g['label']} ({agree}/{len(g['episodes'])} episodes; "
+              f"median margin {float(np.median(g['margins'])):+.2f})")
     print(count_table(env_id, per_seed))
     return 0
 

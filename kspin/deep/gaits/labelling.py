@@ -113,7 +113,12 @@ def label_eval(run_dir: str | Path, ev: dict[str, Any], episodes: int = 10,
         ``ev``, updated.
     """
     run_dir = Path(run_dir)
-    cfg, chosen = _labelling(run_dir, episodes, seeds)
+    return _add_labels(run_dir, ev, episodes, seeds, *_labelling(run_dir, episodes, seeds))
+
+
+def _add_labels(run_dir: Path, ev: dict[str, Any], episodes: int,
+                seeds: Sequence[int] | None, cfg: Any, chosen: list[int]) -> dict[str, Any]:
+    """:func:`label_eval`'s work once :func:`_labelling` has checked its input."""
     torch.set_num_threads(1)
     max_steps = cfg.resolved_max_episode_steps()
     for s in chosen:
@@ -138,9 +143,10 @@ def label_run(run_dir: str | Path, episodes: int = 10,
         The updated eval dict.
     """
     run_dir = Path(run_dir)
-    _labelling(run_dir, episodes, seeds)  # a missing run, policy.pt or bad seed named first
-    if not (run_dir / EVAL).is_file():
+    checked = _labelling(run_dir, episodes, seeds)  # a missing run, policy.pt or bad seed
+    if not (run_dir / EVAL).is_file():               # named first
         raise invalid("run_dir", str(run_dir), f"a finished run directory with {EVAL}")
-    ev = label_eval(run_dir, json.loads((run_dir / EVAL).read_text()), episodes, seeds)
+    ev = _add_labels(run_dir, json.loads((run_dir / EVAL).read_text()), episodes, seeds,
+                     *checked)
     atomic_write_json(run_dir / EVAL, ev)
     return ev
